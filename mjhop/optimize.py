@@ -1,0 +1,346 @@
+"""Multi-start, smoothing-continuation optimisation of hop problems with CasADi + IPOPT.
+
+One start: a guess is packed onto the coarse grid and solved through a geometric continuation of the
+smoothing (sigma from `sigma_start` to the paper's 0.001, alpha from `alpha_start` to 100), each stage
+warm-started from the previous one's primal and dual solution. Only the last stage's IPOPT status
+counts. A problem's best converged start is then re-solved ("polished") on the fine grid, which is
+what gets reported; a problem whose polish does not converge is marked unconverged, never an optimum.
+
+`solve_many` runs rounds over many problems in parallel (local processes): cold starts, warm starts from
+the best coarse optima of neighbouring problems (same actuator; other cost function or transmission),
+then the polish. The library stays quiet: progress goes to a callback.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import platform
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from mjhop import guesses
+from mjhop.collocation import Grid, Trajectory, Transcription
+from mjhop.dynamics import PAPER_ALPHA, PAPER_SIGMA
+from mjhop.problem import Problem
+from mjhop.solution import Solution, StartRecord
+
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How hard and how finely to search.
+
+    grid / fine_grid: multistart and reporting meshes; stages: continuation steps from
+    (sigma_start, alpha_start) to (sigma, alpha), geometric; max_iter: IPOPT iterations per stage;
+    max_wall_s: wall-clock limit of one IPOPT call [s]; starts: cold starts per problem.
+    """
+
+    grid: Grid = Grid((20, 16, 20))
+    fine_grid: Grid = Grid((40, 32, 40))
+    stages: int = 10
+    sigma_start: float = 0.05
+    alpha_start: float = 10.0
+    sigma: float = PAPER_SIGMA
+    alpha: float = PAPER_ALPHA
+    max_iter: int = 600
+    max_wall_s: float = 40.0
+    tol: float = 1e-8
+    starts: int = 8
+    polish_candidates: int = 3
+
+    def __post_init__(self) -> None:
+        if self.starts < 1 or self.stages < 1:
+            raise ValueError("SolverOptions: starts and stages must be at least 1")
+
+    def schedule(self) -> list[tuple[float, float]]:
+        """(sigma, alpha) of each continuation stage, ending at the final values."""
+        sig = np.geomspace(self.sigma_start, self.sigma, self.stages) if self.stages > 1 else [self.sigma]
+        alp = np.geomspace(self.alpha_start, self.alpha, self.stages) if self.stages > 1 else [self.alpha]
+        return [(float(s), float(a)) for s, a in zip(sig, alp, strict=True)]
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """A start's record and, if IPOPT returned one, its final trajectory (on the grid it ran on)."""
+
+    problem: str
+    record: StartRecord
+    trajectory: Trajectory | None
+
+
+# --------------------------------------------------------------------------------------------------
+# IPOPT solvers, built once per process for each (actuator, grid, warm).
+
+_TRANSCRIPTIONS: dict[tuple, Transcription] = {}
+_SOLVERS: dict[tuple, ca.Function] = {}
+
+
+def transcription(actuator: str, grid: Grid) -> Transcription:
+    key = (actuator, grid)
+    if key not in _TRANSCRIPTIONS:
+        _TRANSCRIPTIONS[key] = Transcription(actuator, grid)
+    return _TRANSCRIPTIONS[key]
+
+
+def _solver(actuator: str, grid: Grid, warm: bool, options: SolverOptions) -> ca.Function:
+    key = (actuator, grid, warm, options.max_iter, options.tol, options.max_wall_s)
+    if key not in _SOLVERS:
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": options.max_iter,
+            "ipopt.tol": options.tol,
+            "ipopt.max_wall_time": options.max_wall_s,
+            "ipopt.mu_strategy": "monotone" if warm else "adaptive",
+        }
+        if warm:
+            opts.update({
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+            })  # fmt: skip
+        _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
+    return _SOLVERS[key]
+
+
+# --------------------------------------------------------------------------------------------------
+# One start.
+
+
+def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, grid: Grid | None = None,
+                schedule: list[tuple[float, float]] | None = None) -> StartOutcome:  # fmt: skip
+    """Run the continuation from `guess` on `grid` (default: the coarse grid)."""
+    grid = grid or options.grid
+    tc = transcription(problem.actuator, grid)
+    nlp = tc.nlp
+    params = problem.params
+    lbx, ubx = tc.bounds(params, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
+    w = np.clip(tc.pack(guess, params.T_mmax), lbx, ubx)
+    lam = None
+    t0 = time.perf_counter()
+    iterations, status = 0, "not run"
+    f = float("nan")
+    for sigma, alpha in schedule or options.schedule():
+        solver = _solver(problem.actuator, grid, lam is not None, options)
+        warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if lam is not None else {}
+        par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
+        res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        status = str(stats.get("return_status", "unknown"))
+        w = np.asarray(res["x"]).ravel()
+        f = float(res["f"])
+        lam = (res["lam_x"], res["lam_g"])
+        if not np.all(np.isfinite(w)):
+            status = "non-finite iterate"
+            break
+    converged = status in CONVERGED
+    record = StartRecord(
+        guess.label, status, converged, f if converged else float("nan"), iterations,
+        round(time.perf_counter() - t0, 3), grid.intervals,
+    )  # fmt: skip
+    traj = tc.unpack_numeric(w, params.T_mmax, guess.label) if np.all(np.isfinite(w)) else None
+    return StartOutcome(problem.name, record, traj)
+
+
+def adapt(traj: Trajectory, source_nl: float, problem: Problem, label: str) -> Trajectory:
+    """A trajectory of another problem as a guess for `problem`: same overall ratio n where the
+    n_r bounds allow, and the torque rescaled so the motor's output force is unchanged."""
+    bd = problem.params.bounds
+    n = traj.n_r * source_nl
+    n_r = float(np.clip(n / problem.params.transmission.n_l, *bd.n_r))
+    n_new = n_r * problem.params.transmission.n_l
+    k = float(np.clip(traj.k, *bd.k))
+    return replace(traj, k=k, n_r=n_r, control_T=traj.control_T * n / n_new, label=label)
+
+
+def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
+    """The strategy-covering cold starts of a problem (fixed designs override the spec's)."""
+    specs = guesses.default_specs(problem.actuator, problem.params.transmission.n_l, count)
+    out = []
+    for spec in specs:
+        if problem.fix_k is not None or problem.fix_nr is not None:
+            spec = guesses.GuessSpec(spec.strategy, problem.fix_k or spec.k, problem.fix_nr or spec.n_r,
+                                     spec.l_touchdown)  # fmt: skip
+        out.append(guesses.build(problem.actuator, problem.params, spec))
+    return out
+
+
+def polish(problem: Problem, coarse: Trajectory, options: SolverOptions) -> StartOutcome:
+    """Re-solve a coarse optimum on the fine grid through the tail of the continuation."""
+    tail = options.schedule()[-3:]
+    return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options,
+                       grid=options.fine_grid, schedule=tail)  # fmt: skip
+
+
+def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
+           starts: Iterable[StartRecord], solve_s: float) -> Solution:  # fmt: skip
+    """The Solution of a polished outcome: costs and books evaluated on its own grid."""
+    grid = options.fine_grid if outcome.record.grid == options.fine_grid.intervals else options.grid
+    tc = transcription(problem.actuator, grid)
+    traj = outcome.trajectory
+    params = problem.params.with_design(traj.k, traj.n_r)
+    smoothed, exact, books = tc.evaluate(traj, params, alpha=options.alpha, sigma=options.sigma)
+    return Solution(
+        problem, traj, grid, smoothed, exact, books, outcome.record.converged, outcome.record.status,
+        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(),
+    )  # fmt: skip
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version(), "casadi": ca.__version__, "numpy": np.__version__}
+    try:
+        out["mjhop"] = version("mjhop")
+    except PackageNotFoundError:
+        out["mjhop"] = "unknown"
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Many problems, in rounds, in parallel.
+
+Progress = Callable[[str, int, int], None]
+"""progress(stage, done, total)."""
+
+
+@dataclass(frozen=True)
+class _Task:
+    kind: str  # "start" or "polish"
+    problem: Problem
+    guess: Trajectory
+    options: SolverOptions
+
+
+def _run(task: _Task) -> StartOutcome:
+    if task.kind == "polish":
+        return polish(task.problem, task.guess, task.options)
+    return solve_start(task.problem, task.guess, task.options)
+
+
+def _map(tasks: list[_Task], pool: cf.Executor | None, stage: str, progress: Progress | None) -> list[StartOutcome]:
+    """Run tasks in this process (pool None) or on a process pool; results in task order."""
+    total = len(tasks)
+    if progress:
+        progress(stage, 0, total)
+    if pool is None:
+        out = []
+        for i, t in enumerate(tasks):
+            out.append(_run(t))
+            if progress:
+                progress(stage, i + 1, total)
+        return out
+    results: list[StartOutcome | None] = [None] * total
+    futures = {pool.submit(_run, t): i for i, t in enumerate(tasks)}
+    for done, fut in enumerate(cf.as_completed(futures), 1):
+        results[futures[fut]] = fut.result()
+        if progress:
+            progress(stage, done, total)
+    return results  # type: ignore[return-value]
+
+
+def local_pool(jobs: int) -> cf.Executor | None:
+    """A pool of `jobs` local worker processes (None for jobs <= 1: run in this process).
+
+    Workers are spawned (not forked) so no CasADi state is shared; each builds its solvers once.
+    """
+    if jobs <= 1:
+        return None
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+
+
+def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
+    """Same actuator and design freedom; differing in exactly one of cost function or transmission."""
+    out = []
+    for o in others:
+        if o.actuator != problem.actuator or o.name == problem.name or o.is_fixed != problem.is_fixed:
+            continue
+        if (o.cost_fn == problem.cost_fn) != (o.transmission == problem.transmission):
+            out.append(o)
+    return out
+
+
+def solve_many(problems: list[Problem], options: SolverOptions = SolverOptions(), *, jobs: int = 1,
+               progress: Progress | None = None,
+               warm: dict[str, list[Trajectory]] | None = None) -> dict[str, Solution]:  # fmt: skip
+    """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
+
+    warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
+    Returns {problem name: Solution}; a Solution with converged False is the best failed attempt.
+    """
+    t0 = time.perf_counter()
+    pool = local_pool(jobs)
+    try:
+        outcomes, polished = _rounds(problems, options, pool, progress, warm or {})
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    solutions = {}
+    for p in problems:
+        starts = [o.record for o in outcomes[p.name]] + [o.record for o in polished.get(p.name, [])]
+        ranked = _ranked(polished.get(p.name, []))
+        if ranked:
+            chosen = ranked[0]
+        else:  # nothing converged: keep the best attempt, labelled unconverged
+            attempts = [o for o in polished.get(p.name, []) + outcomes[p.name] if o.trajectory is not None]
+            if not attempts:
+                continue
+            chosen = attempts[0]
+        solutions[p.name] = finish(p, chosen, options, starts, time.perf_counter() - t0)
+    return solutions
+
+
+def _rounds(problems, options, pool, progress, warm):
+    """Cold starts, neighbour warm starts, polish. Returns (coarse outcomes, polished outcomes) by name."""
+    by_name = {p.name: p for p in problems}
+    tasks = [_Task("start", p, g, options) for p in problems for g in cold_guesses(p, options.starts)]
+    tasks += [_Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
+    outcomes = {p.name: [] for p in problems}
+    for name, got in _group(_map(tasks, pool, "cold starts", progress)).items():
+        outcomes[name].extend(got)
+
+    best = {n: _ranked(o) for n, o in outcomes.items()}
+    tasks = []
+    for p in problems:
+        for nb in _neighbours(p, problems):
+            if best.get(nb.name):
+                src = best[nb.name][0].trajectory
+                guess = adapt(src, nb.params.transmission.n_l, p, f"warm[{nb.name}]")
+                tasks.append(_Task("start", p, guess, options))
+    for name, got in _group(_map(tasks, pool, "warm starts", progress)).items():
+        outcomes[name].extend(got)
+
+    tasks = [
+        _Task("polish", p, o.trajectory, options)
+        for p in problems
+        for o in _ranked(outcomes[p.name])[: options.polish_candidates]
+    ]
+    return outcomes, _group(_map(tasks, pool, "polish", progress))
+
+
+def _group(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:
+    out: dict[str, list[StartOutcome]] = {}
+    for o in outcomes:
+        out.setdefault(o.problem, []).append(o)
+    return out
+
+
+def _ranked(outcomes: list[StartOutcome]) -> list[StartOutcome]:
+    """Converged outcomes, cheapest first."""
+    ok = [o for o in outcomes if o.record.converged and o.trajectory is not None]
+    return sorted(ok, key=lambda o: o.record.cost)
+
+
+def solve(problem: Problem, options: SolverOptions = SolverOptions(), *, jobs: int = 1,
+          progress: Progress | None = None) -> Solution | None:  # fmt: skip
+    """One problem with the full multistart; None only if no start returned a trajectory at all."""
+    return solve_many([problem], options, jobs=jobs, progress=progress).get(problem.name)
