@@ -88,8 +88,11 @@ def transcription(actuator: str, grid: Grid) -> Transcription:
     return _TRANSCRIPTIONS[key]
 
 
-def _solver(actuator: str, grid: Grid, warm: bool, options: SolverOptions) -> ca.Function:
-    key = (actuator, grid, warm, options.max_iter, options.tol, options.max_wall_s)
+def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
+    """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start) or "near" (primal
+    point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier)."""
+    warm = kind == "warm"
+    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_wall_s)
     if key not in _SOLVERS:
         opts = {
             "ipopt.print_level": 0,
@@ -107,6 +110,8 @@ def _solver(actuator: str, grid: Grid, warm: bool, options: SolverOptions) -> ca
                 "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6,
             })  # fmt: skip
+        elif kind == "near":
+            opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
         _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
     return _SOLVERS[key]
 
@@ -116,8 +121,10 @@ def _solver(actuator: str, grid: Grid, warm: bool, options: SolverOptions) -> ca
 
 
 def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, grid: Grid | None = None,
-                schedule: list[tuple[float, float]] | None = None) -> StartOutcome:  # fmt: skip
-    """Run the continuation from `guess` on `grid` (default: the coarse grid)."""
+                schedule: list[tuple[float, float]] | None = None, near: bool = False) -> StartOutcome:  # fmt: skip
+    """Run the continuation from `guess` on `grid` (default: the coarse grid).
+
+    near: the guess is already close to an optimum (first stage with a small barrier)."""
     grid = grid or options.grid
     tc = transcription(problem.actuator, grid)
     nlp = tc.nlp
@@ -129,7 +136,8 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
     iterations, status = 0, "not run"
     f = float("nan")
     for sigma, alpha in schedule or options.schedule():
-        solver = _solver(problem.actuator, grid, lam is not None, options)
+        kind = "warm" if lam is not None else ("near" if near else "cold")
+        solver = _solver(problem.actuator, grid, kind, options)
         warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if lam is not None else {}
         par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
         res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
@@ -178,7 +186,7 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions) -> Star
     """Re-solve a coarse optimum on the fine grid through the tail of the continuation."""
     tail = options.schedule()[-3:]
     return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options,
-                       grid=options.fine_grid, schedule=tail)  # fmt: skip
+                       grid=options.fine_grid, schedule=tail, near=True)  # fmt: skip
 
 
 def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
@@ -269,7 +277,7 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
     return out
 
 
-def solve_many(problems: list[Problem], options: SolverOptions = SolverOptions(), *, jobs: int = 1,
+def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
                progress: Progress | None = None,
                warm: dict[str, list[Trajectory]] | None = None) -> dict[str, Solution]:  # fmt: skip
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
@@ -277,6 +285,7 @@ def solve_many(problems: list[Problem], options: SolverOptions = SolverOptions()
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
     Returns {problem name: Solution}; a Solution with converged False is the best failed attempt.
     """
+    options = options or SolverOptions()
     t0 = time.perf_counter()
     pool = local_pool(jobs)
     try:
@@ -322,9 +331,18 @@ def _rounds(problems, options, pool, progress, warm):
     tasks = [
         _Task("polish", p, o.trajectory, options)
         for p in problems
-        for o in _ranked(outcomes[p.name])[: options.polish_candidates]
+        for o in _distinct(_ranked(outcomes[p.name]))[: options.polish_candidates]
     ]
     return outcomes, _group(_map(tasks, pool, "polish", progress))
+
+
+def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutcome]:
+    """Drop outcomes whose cost repeats an earlier one's (the same optimum found twice)."""
+    out: list[StartOutcome] = []
+    for o in ranked:
+        if all(abs(o.record.cost - q.record.cost) > rtol * abs(q.record.cost) for q in out):
+            out.append(o)
+    return out
 
 
 def _group(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:
@@ -340,7 +358,8 @@ def _ranked(outcomes: list[StartOutcome]) -> list[StartOutcome]:
     return sorted(ok, key=lambda o: o.record.cost)
 
 
-def solve(problem: Problem, options: SolverOptions = SolverOptions(), *, jobs: int = 1,
+def solve(problem: Problem, options: SolverOptions | None = None, *, jobs: int = 1,
           progress: Progress | None = None) -> Solution | None:  # fmt: skip
     """One problem with the full multistart; None only if no start returned a trajectory at all."""
+    options = options or SolverOptions()
     return solve_many([problem], options, jobs=jobs, progress=progress).get(problem.name)

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +31,7 @@ import numpy as np
 
 from mjhop.collocation import Grid, PhaseArrays, Trajectory
 from mjhop.costs import Breakdown
+from mjhop.fileio import atomic_write
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.problem import Problem
 
@@ -188,10 +187,10 @@ class Solution:
         arrays["control_t"] = self.trajectory.control_t
         arrays["control_T"] = self.trajectory.control_T
         arrays.update(self.unified())
-        _atomic_write(directory / f"{self.name}.npz", lambda f: np.savez(f, **arrays))
+        atomic_write(directory / f"{self.name}.npz", lambda f: np.savez(f, **arrays))
         meta = json.dumps(_jsonable(self.metadata()), indent=1, allow_nan=False)
         path = directory / f"{self.name}.json"
-        _atomic_write(path, lambda f: f.write(meta.encode()))
+        atomic_write(path, lambda f: f.write(meta.encode()))
         return path
 
 
@@ -206,19 +205,6 @@ def _jsonable(value):
     if isinstance(value, np.integer):
         return int(value)
     return value
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def solution_path(directory: str | Path, problem: Problem) -> Path:

@@ -1,0 +1,30 @@
+# Two entry points on a fresh machine: `make reproduce` (the study) and `make test`.
+# Each creates .venv on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+OUT ?= results
+
+.PHONY: reproduce test lint bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $@
+
+reproduce: $(BIN)/.installed
+	$(BIN)/mjhop reproduce --out $(OUT)
+
+test: $(BIN)/.installed
+	$(BIN)/ruff check .
+	$(BIN)/pytest -q
+
+lint: $(BIN)/.installed
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
+
+bench: $(BIN)/.installed
+	$(BIN)/python tools/bench_reproduce.py
+
+clean:
+	rm -rf $(VENV) $(OUT)

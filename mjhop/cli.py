@@ -1,0 +1,162 @@
+"""The `mjhop` command line: composes library calls, owns progress bars and exit codes.
+
+Bad arguments exit with code 2 and a one-line message (no traceback).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, ParameterError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Energy-optimal hopping: PEA vs SEA.")
+
+DEFAULT_OUT = Path("results")
+
+
+def _fail(message: str, code: int = 2) -> None:
+    typer.echo(f"mjhop: error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+class _Progress:
+    """A rich progress bar per stage, on stderr."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._bar = Progress(
+            TextColumn("{task.description:>14}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            console=Console(stderr=True), transient=False,
+        )  # fmt: skip
+        self._tasks: dict[str, int] = {}
+
+    def __enter__(self):
+        self._bar.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self._bar.__exit__(*exc)
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage not in self._tasks:
+            self._tasks[stage] = self._bar.add_task(stage, total=total)
+        self._bar.update(self._tasks[stage], completed=done, total=total)
+
+
+def _options(starts: int):
+    from mjhop.optimize import SolverOptions
+
+    if starts < 1:
+        _fail(f"--starts {starts}: need at least 1 start")
+    return SolverOptions(starts=starts)
+
+
+def _jobs(jobs: int | None) -> int:
+    import os
+
+    if jobs is not None and jobs < 1:
+        _fail(f"--jobs {jobs}: need at least 1 job")
+    return jobs or max(1, len(os.sched_getaffinity(0)))
+
+
+@app.command()
+def optimize(
+    actuator: Annotated[str, typer.Option(help=f"one of {', '.join(ACTUATORS)}")],
+    cost: Annotated[str, typer.Option(help=f"one of {', '.join(COST_FUNCTIONS)}")],
+    transmission: Annotated[str, typer.Option(help=f"one of {', '.join(TRANSMISSIONS)}")],
+    starts: Annotated[int, typer.Option(help="cold starts")] = 8,
+    fix_k: Annotated[float | None, typer.Option(help="hold the stiffness k [m0 g / l0]")] = None,
+    fix_nr: Annotated[float | None, typer.Option(help="hold the gearbox ratio n_r [-]")] = None,
+    out: Annotated[Path, typer.Option(help="directory for the solution files")] = DEFAULT_OUT,
+    jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+) -> None:
+    """Optimise one hop; neighbouring solutions already in OUT serve as warm starts."""
+    from mjhop import optimize as opt
+    from mjhop.problem import make_problem
+    from mjhop.solution import load_dir
+
+    try:
+        problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
+    except ParameterError as exc:
+        _fail(str(exc))
+    options = _options(starts)
+    existing = load_dir(out) if out.exists() else {}
+    warm = {problem.name: [
+        opt.adapt(s.trajectory, s.problem.params.transmission.n_l, problem, f"warm[{n}]")
+        for n, s in existing.items()
+        if s.converged and s.problem.actuator == problem.actuator and n != problem.name
+    ]}  # fmt: skip
+    with _Progress() as bar:
+        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm)
+    sol = sols.get(problem.name)
+    if sol is None:
+        _fail("no start returned a trajectory", code=1)
+    path = sol.save(out)
+    state = "converged" if sol.converged else f"NOT CONVERGED ({sol.status})"
+    typer.echo(f"{problem.name}: {state}; cost {sol.cost:.4f} (exact {sol.cost_exact:.4f}) k {sol.k:.4g} "
+               f"n {sol.n:.4g} period {sol.period:.3f} -> {path}")  # fmt: skip
+    if not sol.converged:
+        raise typer.Exit(1)
+
+
+@app.command()
+def reproduce(
+    out: Annotated[Path, typer.Option(help="directory for solutions, summary and report")] = DEFAULT_OUT,
+    jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+    force: Annotated[bool, typer.Option(help="re-solve problems already solved in OUT")] = False,
+    starts: Annotated[int, typer.Option(help="cold starts per problem")] = 8,
+) -> None:
+    """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
+    from mjhop import reproduce as rep
+
+    t0 = time.perf_counter()
+    with _Progress() as bar:
+        result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar)
+    typer.echo(result.summary_markdown)
+    typer.echo(f"wrote {out / 'summary.md'} and {out / 'summary.csv'} in {time.perf_counter() - t0:.0f} s")
+    if not result.all_converged:
+        raise typer.Exit(1)
+
+
+@app.command()
+def check(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Re-integrate an optimum with an adaptive stiff integrator and compare apex and cost."""
+    from dataclasses import asdict
+
+    from mjhop.integrate import reintegrate
+    from mjhop.solution import SolutionFileError, load
+
+    try:
+        sol = load(solution)
+    except SolutionFileError as exc:
+        _fail(str(exc))
+    res = reintegrate(sol)
+    if as_json:
+        typer.echo(json.dumps(asdict(res)))
+    else:
+        cost = res.costs_smoothed[sol.problem.cost_fn]
+        typer.echo(f"{sol.name}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), "
+                   f"cost {cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e})")  # fmt: skip
+
+
+def main() -> None:  # pragma: no cover - console entry
+    try:
+        app()
+    except ParameterError as exc:
+        typer.echo(f"mjhop: error: {exc}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,277 @@
+"""The paper's study end to end: 18 optima (resumable), the fixed-design model check, the accuracy check
+by re-integration, and the summary against the published numbers (summary.csv, summary.md).
+
+Directory layout under OUT:
+    <transmission>-<actuator>-<cost>.npz/.json   free optima
+    fixed/<...>-k<k>-nr<n_r>.npz/.json          the 12 published problems at the paper's (k, n_r)
+    checks.json                                  re-integration of every optimum
+    summary.csv, summary.md
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass
+from importlib.resources import files
+from pathlib import Path
+
+from mjhop.fileio import atomic_write_text
+from mjhop.optimize import Progress, SolverOptions, adapt, local_pool, solve_many
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.problem import Problem, all_problems, make_problem
+from mjhop.solution import Solution, SolutionFileError, load, solution_path
+
+TOLERANCE = 1.10  # a free optimum should cost at most 1.10 x the paper's
+
+
+def published() -> dict:
+    """The paper's Tables 2-3 (cost, k, n per transmission, actuator and cost function)."""
+    data = json.loads(files("mjhop.data").joinpath("published.json").read_text())
+    return {k: v for k, v in data.items() if not k.startswith("_")}
+
+
+def fixed_problem(problem: Problem, paper: dict) -> Problem:
+    """The problem with k and n_r held at the paper's optimum (n_r = n / n_l)."""
+    n_r = max(1.0, paper["n"] / problem.params.transmission.n_l)
+    return make_problem(problem.actuator, problem.cost_fn, problem.transmission, fix_k=paper["k"], fix_nr=n_r,
+                        params=problem.params)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ReproduceResult:
+    solutions: dict[str, Solution]
+    fixed: dict[str, Solution]
+    checks: dict[str, dict]
+    rows: list[dict]
+    summary_markdown: str
+
+    @property
+    def all_converged(self) -> bool:
+        return len(self.solutions) == 18 and all(s.converged for s in self.solutions.values())
+
+
+def _load_existing(directory: Path, problems: list[Problem]) -> dict[str, Solution]:
+    out = {}
+    for p in problems:
+        path = solution_path(directory, p)
+        if path.exists():
+            try:
+                sol = load(path)
+            except SolutionFileError:
+                continue  # corrupt or foreign: solve again
+            if sol.converged:
+                out[p.name] = sol
+    return out
+
+
+def _solve_missing(problems, directory, existing, options, jobs, progress, warm_from=None):
+    missing = [p for p in problems if p.name not in existing]
+    if not missing:
+        return dict(existing)
+    warm = {}
+    sources = {**existing, **(warm_from or {})}
+    for p in missing:
+        warm[p.name] = [
+            adapt(s.trajectory, s.problem.params.transmission.n_l, p, f"warm[{n}]")
+            for n, s in sources.items()
+            if s.converged and s.problem.actuator == p.actuator
+            and (s.problem.cost_fn == p.cost_fn or s.problem.transmission == p.transmission)
+        ]  # fmt: skip
+    solved = solve_many(missing, options, jobs=jobs, progress=progress, warm=warm)
+    for sol in solved.values():
+        sol.save(directory)
+    return {**existing, **solved}
+
+
+def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
+        progress: Progress | None = None, problems: list[Problem] | None = None) -> ReproduceResult:  # fmt: skip
+    """Solve (or resume) everything and write the summary; see the module docstring."""
+    options = options or SolverOptions()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    problems = problems or all_problems()
+    pub = published()
+
+    existing = {} if force else _load_existing(out, problems)
+    solutions = _solve_missing(problems, out, existing, options, jobs, progress)
+
+    fixed_dir = out / "fixed"
+    fixed_problems = {
+        p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
+    }
+    existing_fixed = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()))
+    fixed_by_name = _solve_missing(
+        list(fixed_problems.values()), fixed_dir, existing_fixed, options, jobs, progress,
+        warm_from={f"free:{n}": s for n, s in solutions.items()},
+    )  # fmt: skip
+    fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
+
+    checks = _checks(out, solutions, jobs, progress, force)
+    rows = summary_rows(solutions, fixed, checks, pub)
+    md = summary_markdown(rows, solutions, pub)
+    atomic_write_text(out / "summary.md", md)
+    atomic_write_text(out / "summary.csv", _csv(rows))
+    return ReproduceResult(solutions, fixed, checks, rows, md)
+
+
+def _checks(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
+    """Re-integration of every optimum (cached in checks.json against the solution's cost)."""
+    path = out / "checks.json"
+    cached = {}
+    if path.exists() and not force:
+        try:
+            cached = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            cached = {}
+    todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
+    results = dict(cached)
+    if todo:
+        pool = local_pool(jobs)
+        try:
+            if progress:
+                progress("re-integration", 0, len(todo))
+            paths = [str(solution_path(out, solutions[n].problem)) for n in todo]
+            it = pool.map(_check_one, paths) if pool else map(_check_one, paths)
+            for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
+                results[name] = {**res, "solution_cost": solutions[name].cost}
+                if progress:
+                    progress("re-integration", i, len(todo))
+        finally:
+            if pool is not None:
+                pool.shutdown()
+    atomic_write_text(path, json.dumps(results, indent=1))
+    return results
+
+
+def _check_one(path: str) -> dict:
+    from mjhop.integrate import reintegrate
+
+    try:
+        return asdict(reintegrate(load(path)))
+    except RuntimeError as exc:
+        return {"error": str(exc)}
+
+
+# --------------------------------------------------------------------------------------------------
+# Summary.
+
+
+def summary_rows(solutions, fixed, checks, pub) -> list[dict]:
+    rows = []
+    for t in TRANSMISSIONS:
+        for a in ACTUATORS:
+            for c in COST_FUNCTIONS:
+                name = f"{t}-{a}-{c}"
+                s = solutions.get(name)
+                if s is None:
+                    rows.append({"problem": name, "converged": False, "status": "missing"})
+                    continue
+                shares = s.breakdown.losses()
+                chk = checks.get(name, {})
+                row = {
+                    "problem": name, "transmission": t, "actuator": a, "cost_fn": c,
+                    "converged": s.converged, "status": s.status,
+                    "cost": s.cost, "cost_exact": s.cost_exact, "k": s.k, "n": s.n, "n_r": s.n_r,
+                    "period": s.period,
+                    "damping_share": shares["damping"], "friction_share": shares["friction"],
+                    "impact_share": shares["impact"],
+                    "positive_work": s.breakdown.positive_work, "thermal": s.breakdown.thermal,
+                    "energy_residual_rel": s.breakdown.residual_rel,
+                    "starts_converged": sum(r.converged for r in s.starts), "starts": len(s.starts),
+                    "reint_apex_error": chk.get("apex_error"), "reint_cost_error": chk.get("cost_rel_error"),
+                }  # fmt: skip
+                paper = pub.get(t, {}).get(a, {}).get(c)
+                if paper:
+                    f = fixed.get(name)
+                    row.update({
+                        "paper_cost": paper["cost"], "paper_k": paper["k"], "paper_n": paper["n"],
+                        "cost_ratio": s.cost / paper["cost"],
+                        "cost_at_paper_design": f.cost if f and f.converged else None,
+                        "paper_design_ratio": (f.cost / paper["cost"]) if f and f.converged else None,
+                    })  # fmt: skip
+                rows.append(row)
+    return rows
+
+
+def _fmt(v, spec=".4g"):
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "**NO**"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def winners(solutions: dict[str, Solution], pub: dict) -> list[dict]:
+    """The cheaper actuator per (transmission, cost function), ours and the paper's."""
+    out = []
+    for t in TRANSMISSIONS:
+        for c in COST_FUNCTIONS:
+            pea, sea = solutions.get(f"{t}-pea-{c}"), solutions.get(f"{t}-sea-{c}")
+            if not (pea and sea and pea.converged and sea.converged):
+                ours = None
+            else:
+                ours = "PEA" if pea.cost < sea.cost else "SEA"
+            paper = None
+            if t in pub:
+                paper = "PEA" if pub[t]["pea"][c]["cost"] < pub[t]["sea"][c]["cost"] else "SEA"
+            out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper,
+                        "pea": pea.cost if pea else None, "sea": sea.cost if sea else None})  # fmt: skip
+    return out
+
+
+def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict) -> str:
+    lines = ["# mjhop reproduce: summary", ""]
+    conv = sum(1 for r in rows if r.get("converged"))
+    lines.append(f"{conv} of {len(rows)} problems converged. Costs in m0 g l0 (smoothed objective; exact = "
+                 "unsmoothed integrand on the same trajectory), k in m0 g/l0, n = n_r n_l in rad/l0.")  # fmt: skip
+    lines += ["", "## All optima", ""]
+    head = ["problem", "conv.", "cost", "exact", "k", "n", "period", "damping", "friction", "impact",
+            "residual", "starts ok", "re-int apex err", "re-int cost err"]  # fmt: skip
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "cost" not in r:
+            lines.append(f"| {r['problem']} | **NO** ({r['status']}) |" + " |" * (len(head) - 2))
+            continue
+        lines.append("| " + " | ".join([
+            r["problem"], _fmt(r["converged"]), _fmt(r["cost"]), _fmt(r["cost_exact"]), _fmt(r["k"], ".3g"),
+            _fmt(r["n"], ".4g"), _fmt(r["period"], ".3f"), _fmt(r["damping_share"], ".0%"),
+            _fmt(r["friction_share"], ".0%"), _fmt(r["impact_share"], ".0%"),
+            _fmt(r["energy_residual_rel"], ".1e"), f"{r['starts_converged']}/{r['starts']}",
+            _fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"),
+        ]) + " |")  # fmt: skip
+    lines += ["", "## Against the paper (12 published problems)", ""]
+    head = ["problem", "cost", "paper", "ratio", "k (paper)", "n (paper)", "cost at paper's k, n", "ratio", "verdict"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "paper_cost" not in r:
+            continue
+        ratio = r["cost_ratio"]
+        verdict = "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
+        lines.append("| " + " | ".join([
+            r["problem"], _fmt(r["cost"]), _fmt(r["paper_cost"]), _fmt(ratio, ".3f"),
+            f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
+            f"{_fmt(r['n'], '.4g')} ({_fmt(r['paper_n'], '.4g')})",
+            _fmt(r["cost_at_paper_design"]), _fmt(r["paper_design_ratio"], ".3f"), verdict,
+        ]) + " |")  # fmt: skip
+    lines += ["", "## Which actuator wins", ""]
+    lines += ["| transmission | cost fn | PEA | SEA | ours | paper | agree |", "|---|---|---|---|---|---|---|"]
+    for w in winners(solutions, pub):
+        agree = "–" if w["paper"] is None or w["ours"] is None else ("yes" if w["ours"] == w["paper"] else "**NO**")
+        lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
+                     f"{w['ours'] or '–'} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows: list[dict]) -> str:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()

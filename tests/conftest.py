@@ -1,0 +1,17 @@
+"""Shared fixtures: one coarse optimum solved once per test session."""
+
+from __future__ import annotations
+
+import pytest
+
+from mjhop.collocation import Grid
+from mjhop.optimize import SolverOptions, solve
+from mjhop.problem import make_problem
+
+COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=1)
+
+
+@pytest.fixture(scope="session")
+def coarse_solution():
+    """Frictionless PEA, C_el, on a coarse grid with two cold starts (in this process)."""
+    return solve(make_problem("pea", "el", "frictionless"), COARSE, jobs=1)

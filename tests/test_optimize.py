@@ -1,0 +1,85 @@
+"""One problem solved on a coarse grid inside the default test run, and its books."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from mjhop.collocation import Grid, Transcription
+from mjhop.guesses import GuessSpec, build, default_specs
+from mjhop.optimize import SolverOptions, adapt
+from mjhop.params import HopperParams
+from mjhop.problem import make_problem
+
+
+def test_coarse_solve_converges_near_the_paper(coarse_solution):
+    sol = coarse_solution
+    assert sol.converged, sol.status
+    assert sol.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    # paper: frictionless PEA C_el = 0.25; a coarse grid is allowed 15 %
+    assert sol.cost == pytest.approx(0.25, rel=0.15)
+    assert sol.cost_exact <= sol.cost + 1e-12  # softplus >= max
+    assert 0.0 < sol.cost - sol.cost_exact < 0.001 * np.log(2) * sol.period + 1e-9
+
+
+def test_optimum_is_periodic_and_at_apex(coarse_solution):
+    sol = coarse_solution
+    x = sol.trajectory.phases
+    np.testing.assert_allclose(x[2].x[-1], x[0].x[0], atol=1e-7)
+    assert x[0].x[0][0] == pytest.approx(1.3, abs=1e-8)
+    assert x[0].x[0][2] == pytest.approx(0.0, abs=1e-8)
+    assert x[0].x[-1][0] - x[0].x[-1][1] == pytest.approx(0.0, abs=1e-8)  # touchdown: foot on ground
+
+
+def test_energy_books_close_on_the_periodic_orbit(coarse_solution):
+    """Net motor work = damping + friction + impact losses over one period (stored energy returns)."""
+    b = coarse_solution.breakdown
+    assert abs(b.residual_rel) < 1e-3
+    assert b.positive_work > 0 and b.negative_work <= 0 and b.thermal > 0
+
+
+def test_bounds_hold_at_the_optimum(coarse_solution):
+    sol = coarse_solution
+    p = sol.params
+    for ph in (0, 2):
+        l = sol.trajectory.phases[ph].x[:, 1]
+        assert l.min() >= p.bounds.l[0] - 1e-8 and l.max() <= p.bounds.l[1] + 1e-8
+    assert np.max(np.abs(sol.trajectory.control_T)) <= p.T_mmax * (1 + 1e-9)
+    assert p.bounds.k[0] <= sol.k <= p.bounds.k[1]
+
+
+def test_fixed_design_is_held():
+    problem = make_problem("pea", "el", "frictionless", fix_k=7.8, fix_nr=103.0)
+    tc = Transcription("pea", Grid((6, 5, 6)))
+    lb, ub = tc.bounds(problem.params, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
+    assert np.exp(lb[:2]) == pytest.approx([7.8, 103.0]) and np.exp(ub[:2]) == pytest.approx([7.8, 103.0])
+
+
+def test_pack_unpack_round_trip():
+    tc = Transcription("sea", Grid((6, 5, 6)))
+    p = HopperParams()
+    g = build("sea", p, GuessSpec("clamp", 50.0, 300.0))
+    w = tc.pack(g, p.T_mmax)
+    traj = tc.unpack_numeric(w, p.T_mmax)
+    np.testing.assert_allclose(tc.pack(traj, p.T_mmax), w, atol=1e-12)
+
+
+def test_guesses_cover_the_paper_strategies():
+    assert {s.strategy for s in default_specs("pea", 1.0, 8)} == {"clamp", "passive", "oscillate"}
+    assert {s.strategy for s in default_specs("sea", 1.0, 8)} == {"clamp", "passive"}
+    specs = default_specs("pea", 200.0, 12)
+    assert len(set(specs)) == 12 and all(s.n_r >= 1.0 for s in specs)
+
+
+def test_adapt_keeps_the_overall_ratio():
+    g = build("pea", HopperParams(), GuessSpec("passive", 20.0, 400.0))
+    target = make_problem("pea", "el", "knee")
+    a = adapt(g, 1.0, target, "x")
+    assert a.n_r * 2.0 == pytest.approx(400.0)
+    np.testing.assert_allclose(a.control_T, g.control_T)
+
+
+def test_schedule_ends_at_the_paper_smoothing():
+    sched = SolverOptions().schedule()
+    assert sched[-1] == (0.001, 100.0) and len(sched) == 10
+    assert all(a[0] > b[0] for a, b in itertools.pairwise(sched))
