@@ -150,6 +150,38 @@ def check(
                    f"cost {cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e})")  # fmt: skip
 
 
+@app.command()
+def model(
+    solution: Annotated[Path | None, typer.Argument(help="a solution .json")] = None,
+    actuator: Annotated[str | None, typer.Option(help=f"one of {', '.join(ACTUATORS)}")] = None,
+    transmission: Annotated[str, typer.Option(help=f"one of {', '.join(TRANSMISSIONS)}")] = "frictionless",
+    k: Annotated[float | None, typer.Option(help="spring stiffness [m0 g / l0]")] = None,
+    n_r: Annotated[float | None, typer.Option(help="gearbox ratio [-]")] = None,
+    out: Annotated[Path, typer.Option(help="MJCF file to write")] = Path("hopper.xml"),
+) -> None:
+    """Write the MuJoCo model (MJCF) of a design or of an optimum."""
+    from mjhop.fileio import atomic_write_text
+    from mjhop.mjcf import build_spec
+    from mjhop.params import HopperParams
+    from mjhop.params import transmission as tr
+    from mjhop.solution import SolutionFileError, load
+
+    try:
+        if solution is not None:
+            sol = load(solution)
+            act, params = sol.problem.actuator, sol.params
+        else:
+            if actuator is None or k is None or n_r is None:
+                _fail("give a SOLUTION.json, or all of --actuator, --k and --n-r")
+            act, params = actuator, HopperParams(k=k, n_r=n_r, transmission=tr(transmission))
+        xml = build_spec(act, params).to_xml()
+    except (SolutionFileError, ParameterError) as exc:
+        _fail(str(exc))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, xml)
+    typer.echo(f"wrote {out}")
+
+
 def main() -> None:  # pragma: no cover - console entry
     try:
         app()

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from mjhop.dynamics import PARAM_NAMES, HybridModel, P
-from mjhop.params import HopperParams
+from mjhop.params import Bounds, HopperParams
 
 DEGREE = 3
 COST_WEIGHTS = {"mech": (1.0, 0.0, 0.0), "therm": (0.0, 1.0, 0.0), "el": (0.0, 0.0, 1.0)}
@@ -249,10 +249,14 @@ class Transcription:
         parts = [starts[ph] + durations[ph] * self.control_tau(ph)[:-1] for ph in range(3)]
         return np.concatenate([*parts, [starts[3]]])
 
-    def unpack_numeric(self, w: np.ndarray, T_mmax: float, label: str = "") -> Trajectory:
-        """Trajectory from a decision vector."""
+    def unpack_numeric(self, w: np.ndarray, T_mmax: float, label: str = "",
+                       bounds: Bounds | None = None) -> Trajectory:  # fmt: skip
+        """Trajectory from a decision vector; k and n_r are clipped into `bounds`, which IPOPT may
+        overstep by its bound tolerance (1e-8)."""
         s = self.slices
         k, n_r = np.exp(w[s[0]])
+        if bounds is not None:
+            k, n_r = np.clip(k, *bounds.k), np.clip(n_r, *bounds.n_r)
         durations = tuple(float(v) for v in w[s[1]])
         phases = tuple(
             PhaseArrays(self.phase_tau(ph), np.asarray(w[s[2 + ph]]).reshape(self.ncols[ph], self.nx[ph]))

@@ -36,33 +36,61 @@ CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 class SolverOptions:
     """How hard and how finely to search.
 
-    grid / fine_grid: multistart and reporting meshes; stages: continuation steps from
-    (sigma_start, alpha_start) to (sigma, alpha), geometric; max_iter: IPOPT iterations per stage;
-    max_wall_s: wall-clock limit of one IPOPT call [s]; starts: cold starts per problem.
+    grid / fine_grid: multistart and reporting meshes. The multistart runs `stages` geometric
+    continuation steps from (sigma_start, alpha_start) to (sigma, coarse_alpha); the polish on the
+    fine grid then raises alpha geometrically to the paper's `alpha` in `polish_stages` steps. The
+    coarse grid cannot resolve the alpha = 100 friction sign (it acts as a damper of order 1e4-1e5 at
+    zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_wall_s: wall-clock
+    limit of one IPOPT call [s]; starts: cold starts per problem; polish_candidates: distinct coarse
+    optima re-solved on the fine grid.
     """
 
-    grid: Grid = Grid((20, 16, 20))
-    fine_grid: Grid = Grid((40, 32, 40))
-    stages: int = 10
+    grid: Grid = Grid((24, 20, 24))
+    fine_grid: Grid = Grid((48, 40, 48))
+    stages: int = 12
     sigma_start: float = 0.05
-    alpha_start: float = 10.0
+    alpha_start: float = 0.1
+    coarse_alpha: float = 10.0
+    polish_stages: int = 5
     sigma: float = PAPER_SIGMA
     alpha: float = PAPER_ALPHA
-    max_iter: int = 600
-    max_wall_s: float = 40.0
+    max_iter: int = 500
+    max_wall_s: float = 20.0
+    polish_max_iter: int = 1500
+    polish_max_wall_s: float = 60.0
     tol: float = 1e-8
     starts: int = 8
-    polish_candidates: int = 3
+    polish_candidates: int = 2
+    sharp_alpha_start: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.starts < 1 or self.stages < 1:
-            raise ValueError("SolverOptions: starts and stages must be at least 1")
+        if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
+            raise ValueError("SolverOptions: starts, stages and polish_stages must be at least 1")
 
-    def schedule(self) -> list[tuple[float, float]]:
-        """(sigma, alpha) of each continuation stage, ending at the final values."""
-        sig = np.geomspace(self.sigma_start, self.sigma, self.stages) if self.stages > 1 else [self.sigma]
-        alp = np.geomspace(self.alpha_start, self.alpha, self.stages) if self.stages > 1 else [self.alpha]
-        return [(float(s), float(a)) for s, a in zip(sig, alp, strict=True)]
+    def schedule(self, *, sharp: bool = False) -> list[tuple[float, float]]:
+        """(sigma, alpha) of each multistart continuation stage.
+
+        sharp: start alpha at `sharp_alpha_start` instead of `alpha_start`. The path matters: a gently
+        smoothed friction sign steers some problems (ballscrew PEA C_mech) away from the clamping basin,
+        a sharp one is harder to converge with much friction (knee). Cold starts alternate the two."""
+        a0 = self.sharp_alpha_start if sharp else self.alpha_start
+        return _geometric((self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages)
+
+    def for_polish(self) -> SolverOptions:
+        """The same options with the polish's iteration and time budget per IPOPT call."""
+        return replace(self, max_iter=self.polish_max_iter, max_wall_s=self.polish_max_wall_s)
+
+    def polish_schedule(self) -> list[tuple[float, float]]:
+        """(sigma, alpha) of the fine-grid stages, ending at the paper's values."""
+        return _geometric((self.sigma, self.coarse_alpha), (self.sigma, self.alpha), self.polish_stages)
+
+
+def _geometric(start: tuple[float, float], end: tuple[float, float], n: int) -> list[tuple[float, float]]:
+    if n == 1:
+        return [end]
+    sig = np.geomspace(start[0], end[0], n)
+    alp = np.geomspace(start[1], end[1], n)
+    return [(float(a), float(b)) for a, b in zip(sig, alp, strict=True)]
 
 
 @dataclass(frozen=True)
@@ -136,26 +164,31 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
     iterations, status = 0, "not run"
     f = float("nan")
     for sigma, alpha in schedule or options.schedule():
-        kind = "warm" if lam is not None else ("near" if near else "cold")
-        solver = _solver(problem.actuator, grid, kind, options)
-        warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if lam is not None else {}
         par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
-        res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
-        stats = solver.stats()
-        iterations += int(stats.get("iter_count", 0))
-        status = str(stats.get("return_status", "unknown"))
-        w = np.asarray(res["x"]).ravel()
-        f = float(res["f"])
-        lam = (res["lam_x"], res["lam_g"])
-        if not np.all(np.isfinite(w)):
+        first = "near" if near else "cold"
+        # a primal-dual warm start first; if IPOPT fails from there, restart the stage from the primal point
+        for kind in ["warm", "near"] if lam is not None else [first]:
+            solver = _solver(problem.actuator, grid, kind, options)
+            warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
+            res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
+            stats = solver.stats()
+            iterations += int(stats.get("iter_count", 0))
+            status = str(stats.get("return_status", "unknown"))
+            if status in CONVERGED:
+                break
+        x_new = np.asarray(res["x"]).ravel()
+        if not np.all(np.isfinite(x_new)):
             status = "non-finite iterate"
             break
+        w, f, lam = x_new, float(res["f"]), (res["lam_x"], res["lam_g"])
+        if status not in CONVERGED:
+            break  # a failed stage: later, sharper stages start from a point that is not an optimum
     converged = status in CONVERGED
     record = StartRecord(
         guess.label, status, converged, f if converged else float("nan"), iterations,
         round(time.perf_counter() - t0, 3), grid.intervals,
     )  # fmt: skip
-    traj = tc.unpack_numeric(w, params.T_mmax, guess.label) if np.all(np.isfinite(w)) else None
+    traj = tc.unpack_numeric(w, params.T_mmax, guess.label, params.bounds) if np.all(np.isfinite(w)) else None
     return StartOutcome(problem.name, record, traj)
 
 
@@ -183,10 +216,12 @@ def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
 
 
 def polish(problem: Problem, coarse: Trajectory, options: SolverOptions) -> StartOutcome:
-    """Re-solve a coarse optimum on the fine grid through the tail of the continuation."""
-    tail = options.schedule()[-3:]
-    return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options,
-                       grid=options.fine_grid, schedule=tail, near=True)  # fmt: skip
+    """Re-solve a coarse optimum on the fine grid, raising alpha to the paper's value.
+
+    Without gear friction alpha plays no part, so one stage at the final values suffices."""
+    schedule = options.polish_schedule() if problem.params.transmission.friction else options.polish_schedule()[-1:]
+    return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options.for_polish(),
+                       grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
 
 
 def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
@@ -227,12 +262,13 @@ class _Task:
     problem: Problem
     guess: Trajectory
     options: SolverOptions
+    sharp: bool = False
 
 
 def _run(task: _Task) -> StartOutcome:
     if task.kind == "polish":
         return polish(task.problem, task.guess, task.options)
-    return solve_start(task.problem, task.guess, task.options)
+    return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))
 
 
 def _map(tasks: list[_Task], pool: cf.Executor | None, stage: str, progress: Progress | None) -> list[StartOutcome]:
@@ -311,7 +347,11 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
 def _rounds(problems, options, pool, progress, warm):
     """Cold starts, neighbour warm starts, polish. Returns (coarse outcomes, polished outcomes) by name."""
     by_name = {p.name: p for p in problems}
-    tasks = [_Task("start", p, g, options) for p in problems for g in cold_guesses(p, options.starts)]
+    tasks = [
+        _Task("start", p, replace(g, label=g.label + (" alpha0=sharp" if i % 2 else "")), options, sharp=i % 2 == 1)
+        for p in problems
+        for i, g in enumerate(cold_guesses(p, options.starts))
+    ]
     tasks += [_Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
     outcomes = {p.name: [] for p in problems}
     for name, got in _group(_map(tasks, pool, "cold starts", progress)).items():

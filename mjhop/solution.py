@@ -214,7 +214,8 @@ def solution_path(directory: str | Path, problem: Problem) -> Path:
 def load(path: str | Path) -> Solution:
     """Load a solution from its .json (or .npz) path; raises SolutionFileError with the reason."""
     path = Path(path)
-    json_path, npz_path = path.with_suffix(".json"), path.with_suffix(".npz")
+    stem = path.name[: -len(path.suffix)] if path.suffix in (".json", ".npz") else path.name  # names may hold dots
+    json_path, npz_path = path.parent / f"{stem}.json", path.parent / f"{stem}.npz"
     meta = _read_json(json_path)
     arrays = _read_npz(npz_path)
     try:

@@ -32,3 +32,32 @@ def test_check_rejects_a_foreign_file(tmp_path):
     bad.write_text("{}")
     res = runner.invoke(app, ["check", str(bad)])
     assert res.exit_code == 2 and "not an mjhop solution" in res.output
+
+
+def test_model_from_a_design(tmp_path):
+    out = tmp_path / "m.xml"
+    res = runner.invoke(app, ["model", "--actuator", "sea", "--k", "50", "--n-r", "300", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.tendon_stiffness[0] == 50.0 and m.nq == 3
+
+
+def test_model_from_a_solution(coarse_solution, tmp_path):
+    path = coarse_solution.save(tmp_path)
+    out = tmp_path / "opt.xml"
+    res = runner.invoke(app, ["model", str(path), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(out))
+    # MuJoCo's to_xml() writes 6 significant digits (documented in mjhop.mjcf)
+    assert m.tendon_stiffness[0] == pytest.approx(coarse_solution.k, rel=1e-5)
+    assert m.actuator_gear[0, 0] == pytest.approx(coarse_solution.n, rel=1e-5)
+
+
+@pytest.mark.parametrize("args", [["--actuator", "pea", "--k", "-5", "--n-r", "3"], ["--actuator", "pea"]])
+def test_model_bad_input(args, tmp_path):
+    res = runner.invoke(app, ["model", *args, "--out", str(tmp_path / "m.xml")])
+    assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1

@@ -1,0 +1,115 @@
+"""MuJoCo models of the hoppers, built with `mujoco.MjSpec` from the one HopperParams object.
+
+Frames and coordinates (normalised units; MuJoCo's gravity is g along -z):
+    joint "y": vertical slider of the main body (mass m1); qpos = body height y [l0]
+    joint "l": leg slider, axis -z, ref = l0, so qpos = leg length l and the foot (mass m2) is at y - l
+    joint "u": SEA only, the motor-side spring end (body of negligible mass, armature j_o)
+    tendon "spring": fixed tendon l (PEA) or l - u (SEA), stiffness k, rest length l0, damping b,
+                     so its force is k (l0 - l) - b ld (PEA) or k (u + l0 - l) + b (ud - ld) (SEA)
+    actuator "motor": on l (PEA) or u (SEA) with gear n, ctrl = T_m [m0 g l0 / rad], so the force on
+                      the joint is n T_m; the reflected rotor inertia j_o = n^2 j_rot is the joint's
+                      armature. Gear friction is added by `mjhop.actuation` (callback or native).
+The foot is a sphere whose lowest point is the foot point; contact is tuned to be nearly plastic.
+
+MJCF text (`MjSpec.to_xml()`) keeps 6 significant digits of every number: files are for looking at and
+sharing; simulations that must match an optimum build the model in memory with `build_model`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjhop.params import ACTUATORS, HopperParams, check_choice
+
+FOOT_RADIUS = 0.02  # [l0]; the sphere is offset so its lowest point is the foot point
+MOTOR_BODY_MASS = 1e-9  # [m0] MuJoCo needs a mass on a moving body; armature carries the inertia
+CONTACT_SOLREF = (0.001, 5.0)  # time constant [time], damping ratio: overdamped, so touchdown is plastic
+CONTACT_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """timestep [time], integrator name, contact solref/solimp."""
+
+    timestep: float = 1e-4
+    integrator: str = "implicitfast"
+    solref: tuple[float, float] = CONTACT_SOLREF
+    solimp: tuple[float, ...] = CONTACT_SOLIMP
+
+    def __post_init__(self) -> None:
+        if not 0 < self.timestep <= 0.01:
+            raise ValueError(f"SimOptions.timestep = {self.timestep!r} must be in (0, 0.01] time units")
+        if self.integrator not in ("euler", "implicitfast", "implicit", "rk4"):
+            raise ValueError(f"SimOptions.integrator {self.integrator!r}: use euler, implicitfast, implicit or rk4")
+
+
+def build_spec(actuator: str, params: HopperParams, options: SimOptions | None = None,
+               *, scene: bool = True) -> mujoco.MjSpec:  # fmt: skip
+    """The hopper as an MjSpec (floor and light included when `scene`)."""
+    check_choice("actuator", actuator, ACTUATORS)
+    opt = options or SimOptions()
+    spec = mujoco.MjSpec()
+    spec.modelname = f"hopper_{actuator}"
+    spec.option.timestep = opt.timestep
+    spec.option.gravity = [0.0, 0.0, -params.g]
+    spec.option.integrator = {
+        "euler": mujoco.mjtIntegrator.mjINT_EULER,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    }[opt.integrator]
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    world = spec.worldbody
+    if scene:
+        world.add_light(name="sun", pos=[0, -2, 4], dir=[0, 0.4, -1])
+        world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.05],
+                       rgba=[0.8, 0.8, 0.8, 1], solref=opt.solref, solimp=opt.solimp)  # fmt: skip
+    lo_l, hi_l = params.bounds.l
+    body = world.add_body(name="body", pos=[0, 0, 0])
+    body.add_joint(name="y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+    body.add_geom(name="body_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.12, 0.12, 0.06],
+                  mass=params.m1, rgba=[0.2, 0.4, 0.8, 1], contype=0, conaffinity=0)  # fmt: skip
+    foot = body.add_body(name="foot", pos=[0, 0, -params.l0])
+    foot.add_joint(name="l", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1], ref=params.l0,
+                   range=[lo_l, hi_l], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                   armature=params.j_o if actuator == "pea" else 0.0)  # fmt: skip
+    foot.add_geom(name="foot_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0],
+                  pos=[0, 0, FOOT_RADIUS], mass=params.m2, rgba=[0.9, 0.3, 0.2, 1],
+                  solref=opt.solref, solimp=opt.solimp, condim=1)  # fmt: skip
+    tendon = spec.add_tendon(name="spring", stiffness=params.k, damping=params.b,
+                             springlength=[params.l0, params.l0])  # fmt: skip
+    tendon.wrap_joint("l", 1.0)
+    if actuator == "sea":
+        motor = body.add_body(name="motor", pos=[0, 0, 0])
+        motor.add_joint(name="u", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1],
+                        range=list(params.bounds.u), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                        armature=params.j_o)  # fmt: skip
+        motor.add_geom(name="motor_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.03, 0],
+                       mass=MOTOR_BODY_MASS, rgba=[0.3, 0.8, 0.3, 1], contype=0, conaffinity=0)  # fmt: skip
+        tendon.wrap_joint("u", -1.0)
+    spec.add_actuator(name="motor", target="l" if actuator == "pea" else "u",
+                      trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[params.n, 0, 0, 0, 0, 0],
+                      ctrlrange=[-params.T_mmax, params.T_mmax],
+                      ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE)  # fmt: skip
+    return spec
+
+
+def build_model(actuator: str, params: HopperParams, options: SimOptions | None = None) -> mujoco.MjModel:
+    """The compiled hopper."""
+    return build_spec(actuator, params, options).compile()
+
+
+def set_state(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, x: np.ndarray) -> None:
+    """Write a flight-layout state (y, l, yd, ld) or (y, l, u, yd, ld, ud) into MuJoCo's qpos/qvel."""
+    nq = 2 if actuator == "pea" else 3
+    data.qpos[:nq] = x[:nq]
+    data.qvel[:nq] = x[nq : 2 * nq]
+    mujoco.mj_forward(model, data)
+
+
+def get_state(data: mujoco.MjData, actuator: str) -> np.ndarray:
+    nq = 2 if actuator == "pea" else 3
+    return np.concatenate([data.qpos[:nq], data.qvel[:nq]])

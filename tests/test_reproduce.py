@@ -1,0 +1,50 @@
+"""The study driver: resume, fixed-design check, summary against the paper."""
+
+import csv
+
+import pytest
+
+from mjhop import reproduce
+from mjhop.solution import load, solution_path
+
+from .conftest import COARSE
+
+
+def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tmp_path):
+    saved = coarse_solution.save(tmp_path)
+    before = saved.stat().st_mtime_ns
+    result = reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
+    assert saved.stat().st_mtime_ns == before  # resumed: not solved again
+    assert result.solutions[coarse_solution.name].cost == coarse_solution.cost
+
+    # the fixed-design check at the paper's k = 7.80, n = 103
+    fixed = result.fixed[coarse_solution.name]
+    assert fixed.converged
+    assert fixed.k == pytest.approx(7.80) and fixed.n == pytest.approx(103.0)
+    assert load(solution_path(tmp_path / "fixed", fixed.problem)).cost == fixed.cost
+    assert fixed.cost >= coarse_solution.cost - 1e-3  # the free optimum can only be better (up to the grid)
+
+    rows = {r["problem"]: r for r in csv.DictReader((tmp_path / "summary.csv").open())}
+    row = rows[coarse_solution.name]
+    assert float(row["paper_cost"]) == 0.25
+    assert float(row["cost_ratio"]) == pytest.approx(coarse_solution.cost / 0.25)
+    assert float(row["cost_at_paper_design"]) == pytest.approx(fixed.cost)
+    md = (tmp_path / "summary.md").read_text()
+    assert coarse_solution.name in md and "Which actuator wins" in md
+    assert rows["knee-sea-el"]["status"] == "missing"  # not asked for: shown, not hidden
+
+    checks = result.checks[coarse_solution.name]
+    assert abs(checks["apex_error"]) < 5e-3
+
+
+def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
+    path = coarse_solution.save(tmp_path)
+    path.write_text("{ not json")
+    existing = reproduce._load_existing(tmp_path, [coarse_solution.problem])
+    assert existing == {}
+
+
+def test_published_numbers_are_the_papers():
+    pub = reproduce.published()
+    assert pub["ballscrew"]["sea"]["mech"] == {"cost": 0.096, "k": 23.3, "n": 256.0}
+    assert "knee" not in pub
