@@ -56,8 +56,8 @@ class SolverOptions:
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
     max_wall_s: float = 20.0
-    polish_max_iter: int = 1500
-    polish_max_wall_s: float = 60.0
+    polish_max_iter: int = 800
+    polish_max_wall_s: float = 15.0
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -371,7 +371,7 @@ def _rounds(problems, options, pool, progress, warm):
     tasks = [
         _Task("polish", p, o.trajectory, options)
         for p in problems
-        for o in _distinct(_ranked(outcomes[p.name]))[: options.polish_candidates]
+        for o in _polish_candidates(_ranked(outcomes[p.name]), options.polish_candidates)
     ]
     return outcomes, _group(_map(tasks, pool, "polish", progress))
 
@@ -383,6 +383,13 @@ def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutco
         if all(abs(o.record.cost - q.record.cost) > rtol * abs(q.record.cost) for q in out):
             out.append(o)
     return out
+
+
+def _polish_candidates(ranked: list[StartOutcome], count: int) -> list[StartOutcome]:
+    """The `count` cheapest distinct optima; if there are fewer, repeats of them fill the slots (the
+    same optimum reached from another start can polish where the first one fails)."""
+    distinct = _distinct(ranked)[:count]
+    return (distinct + [o for o in ranked if o not in distinct])[:count]
 
 
 def _group(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:

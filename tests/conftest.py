@@ -8,7 +8,7 @@ from mjhop.collocation import Grid
 from mjhop.optimize import SolverOptions, solve
 from mjhop.problem import make_problem
 
-COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=1)
+COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=2)
 
 
 @pytest.fixture(scope="session")

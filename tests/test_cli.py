@@ -61,3 +61,9 @@ def test_model_from_a_solution(coarse_solution, tmp_path):
 def test_model_bad_input(args, tmp_path):
     res = runner.invoke(app, ["model", *args, "--out", str(tmp_path / "m.xml")])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("args", [["--jobs", "0"], ["--starts", "0"]])
+def test_reproduce_bad_arguments(args, tmp_path):
+    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), *args])
+    assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1

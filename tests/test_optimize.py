@@ -86,3 +86,15 @@ def test_schedule_ends_at_the_paper_smoothing():
     assert opts.schedule(sharp=True)[0][1] == 10.0
     assert all(a[0] > b[0] and a[1] <= b[1] for a, b in itertools.pairwise(coarse))
     assert fine[-1] == pytest.approx((0.001, 100.0)) and fine[0][1] == pytest.approx(coarse[-1][1])
+
+
+def test_polish_candidates_prefer_distinct_optima_then_fill():
+    from mjhop.optimize import StartOutcome, _polish_candidates
+    from mjhop.solution import StartRecord
+
+    def outcome(cost, label):
+        return StartOutcome("p", StartRecord(label, "Solve_Succeeded", True, cost, 1, 0.1, (2, 2, 2)), None)
+
+    ranked = [outcome(0.25, "a"), outcome(0.25 * (1 + 1e-9), "b"), outcome(0.30, "c")]
+    assert [o.record.label for o in _polish_candidates(ranked, 2)] == ["a", "c"]
+    assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a", "b"]
