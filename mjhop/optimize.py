@@ -52,6 +52,7 @@ class SolverOptions:
     alpha_start: float = 0.1
     coarse_alpha: float = 10.0
     polish_stages: int = 5
+    polish_sigma_stages: int = 4
     sigma: float = PAPER_SIGMA
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
@@ -80,9 +81,15 @@ class SolverOptions:
         """The same options with the polish's iteration and time budget per IPOPT call."""
         return replace(self, max_iter=self.polish_max_iter, max_wall_s=self.polish_max_wall_s)
 
-    def polish_schedule(self) -> list[tuple[float, float]]:
-        """(sigma, alpha) of the fine-grid stages, ending at the paper's values."""
-        return _geometric((self.sigma, self.coarse_alpha), (self.sigma, self.alpha), self.polish_stages)
+    def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
+        """(sigma, alpha) of the fine-grid stages: the last `polish_sigma_stages` of the multistart
+        schedule again (starting a fine grid at the sharpest sigma lets IPOPT leave the basin: ballscrew
+        PEA C_mech went 0.18 -> 0.26), then alpha raised to the paper's value. Without gear friction
+        alpha plays no part and the alpha stages are skipped."""
+        tail = self.schedule()[-self.polish_sigma_stages :]
+        if not friction:
+            return tail
+        return tail + _geometric((self.sigma, self.coarse_alpha), (self.sigma, self.alpha), self.polish_stages)[1:]
 
 
 def _geometric(start: tuple[float, float], end: tuple[float, float], n: int) -> list[tuple[float, float]]:
@@ -216,10 +223,8 @@ def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
 
 
 def polish(problem: Problem, coarse: Trajectory, options: SolverOptions) -> StartOutcome:
-    """Re-solve a coarse optimum on the fine grid, raising alpha to the paper's value.
-
-    Without gear friction alpha plays no part, so one stage at the final values suffices."""
-    schedule = options.polish_schedule() if problem.params.transmission.friction else options.polish_schedule()[-1:]
+    """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing."""
+    schedule = options.polish_schedule(friction=problem.params.transmission.friction)
     return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options.for_polish(),
                        grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
 
