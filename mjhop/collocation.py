@@ -30,7 +30,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from mjhop.dynamics import PARAM_NAMES, HybridModel, P
+from mjhop.costs import Breakdown, integrand
+from mjhop.dynamics import PARAM_NAMES, HybridModel, P, param_vector, smooth_max0
 from mjhop.params import Bounds, HopperParams
 
 DEGREE = 3
@@ -50,9 +51,6 @@ class Grid:
     def __post_init__(self) -> None:
         if len(self.intervals) != 3 or min(self.intervals) < 2:
             raise ValueError(f"Grid.intervals = {self.intervals}: need three phases of at least 2 intervals")
-
-    def scaled(self, factor: float) -> Grid:
-        return Grid(tuple(max(2, round(n * factor)) for n in self.intervals), self.degree)
 
 
 @dataclass(frozen=True)
@@ -223,8 +221,6 @@ class Transcription:
 
     def parameters(self, params: HopperParams, cost_fn: str, *, sigma: float, alpha: float) -> np.ndarray:
         """The NLP parameter vector for one problem and smoothing stage."""
-        from mjhop.dynamics import param_vector
-
         return np.concatenate(
             [param_vector(params, alpha), [sigma], COST_WEIGHTS[cost_fn], [params.apex_height, params.omega_mmax]]
         )
@@ -286,9 +282,6 @@ class Transcription:
 
     def evaluate(self, traj: Trajectory, params: HopperParams, *, alpha: float, sigma: float):
         """(smoothed costs, exact costs, Breakdown) of a trajectory on this grid; costs as {name: value}."""
-        from mjhop.costs import Breakdown, integrand
-        from mjhop.dynamics import param_vector
-
         pv = param_vector(params.with_design(traj.k, traj.n_r), alpha)
         sums = dict.fromkeys(("pos", "neg", "thermal", "damping", "friction"), 0.0)
         smoothed = dict.fromkeys(("mech", "therm", "el"), 0.0)
@@ -339,19 +332,13 @@ class _Constraints:
         return np.concatenate(self._hi)
 
 
-def _smax(x, sigma):
-    from mjhop.dynamics import smooth_max0
-
-    return smooth_max0(x, sigma)
-
-
 def _cost_integrals(powers, sigma, weights):
     """(C_mech, C_therm, C_el) smoothed quadratures of the power rows (motor, thermal, ...)."""
     mech, therm = powers[0, :], powers[1, :]
     return ca.vertcat(
-        ca.mtimes(_smax(mech, sigma), weights),
+        ca.mtimes(smooth_max0(mech, sigma), weights),
         ca.mtimes(therm, weights),
-        ca.mtimes(_smax(mech + therm, sigma), weights),
+        ca.mtimes(smooth_max0(mech + therm, sigma), weights),
     )
 
 

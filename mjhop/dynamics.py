@@ -319,11 +319,3 @@ class HybridModel:
         if isinstance(out, tuple | list):
             return tuple(np.asarray(o, dtype=float).squeeze() for o in out)
         return np.asarray(out, dtype=float).squeeze()
-
-
-def stance_state_names(actuator: str) -> tuple[str, ...]:
-    return LAYOUTS[check_choice("actuator", actuator, ACTUATORS)].stance
-
-
-def flight_state_names(actuator: str) -> tuple[str, ...]:
-    return LAYOUTS[check_choice("actuator", actuator, ACTUATORS)].flight

@@ -134,8 +134,7 @@ def _flight_states(actuator, p, y, l, yd, ld):
     if actuator == "pea":
         return np.column_stack([y, l, yd, ld])
     u = _spring_side(p, l)
-    ud = np.gradient(u, axis=0) * 0.0
-    return np.column_stack([y, l, u, yd, ld, ud])
+    return np.column_stack([y, l, u, yd, ld, np.zeros_like(u)])  # the guess holds u still
 
 
 def _stance_states(actuator, p, y, yd):
