@@ -89,11 +89,7 @@ def optimize(
         _fail(str(exc))
     options = _options(starts)
     existing = load_dir(out) if out.exists() else {}
-    warm = {problem.name: [
-        opt.adapt(s.trajectory, s.problem.params.transmission.n_l, problem, f"warm[{n}]")
-        for n, s in existing.items()
-        if s.converged and s.problem.actuator == problem.actuator and n != problem.name
-    ]}  # fmt: skip
+    warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
         sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm)
     sol = sols.get(problem.name)

@@ -124,7 +124,7 @@ def reintegrate(solution: Solution, *, rtol: float = 1e-10, atol: float = 1e-12)
     t_lo, s = run("stance", t_td, s, liftoff, horizon)
     xf = np.asarray(model.liftoff(s[: model.nx_stance])).ravel()
     s = np.concatenate([xf, s[model.nx_stance :]])
-    # nudge past the lift-off instant, where yd > 0 and the apex event is not yet armed
+    # the apex event (yd falling through 0) cannot fire at lift-off itself, where yd > 0
     t_ap, s = run("flight", t_lo, s, apex, horizon)
     z = s[nxf:]
     smoothed = dict(zip(COSTS, z[:3], strict=True))

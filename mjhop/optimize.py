@@ -210,6 +210,18 @@ def adapt(traj: Trajectory, source_nl: float, problem: Problem, label: str) -> T
     return replace(traj, k=k, n_r=n_r, control_T=traj.control_T * n / n_new, label=label)
 
 
+def warm_guesses(problem: Problem, sources: dict[str, Solution], *, related_only: bool) -> list[Trajectory]:
+    """Converged solutions of other problems of the same actuator, adapted as guesses for `problem`.
+
+    related_only: keep only those sharing the cost function or the transmission (the neighbours)."""
+    return [
+        adapt(s.trajectory, s.problem.params.transmission.n_l, problem, f"warm[{name}]")
+        for name, s in sources.items()
+        if s.converged and s.problem.actuator == problem.actuator and s.problem.name != problem.name
+        and (not related_only or s.problem.cost_fn == problem.cost_fn or s.problem.transmission == problem.transmission)
+    ]  # fmt: skip
+
+
 def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
     """The strategy-covering cold starts of a problem (fixed designs override the spec's)."""
     specs = guesses.default_specs(problem.actuator, problem.params.transmission.n_l, count)

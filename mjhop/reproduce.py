@@ -18,7 +18,7 @@ from importlib.resources import files
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text
-from mjhop.optimize import Progress, SolverOptions, adapt, local_pool, solve_many
+from mjhop.optimize import Progress, SolverOptions, local_pool, solve_many, warm_guesses
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.problem import Problem, all_problems, make_problem
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
@@ -70,15 +70,8 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
     missing = [p for p in problems if p.name not in existing]
     if not missing:
         return dict(existing)
-    warm = {}
     sources = {**existing, **(warm_from or {})}
-    for p in missing:
-        warm[p.name] = [
-            adapt(s.trajectory, s.problem.params.transmission.n_l, p, f"warm[{n}]")
-            for n, s in sources.items()
-            if s.converged and s.problem.actuator == p.actuator
-            and (s.problem.cost_fn == p.cost_fn or s.problem.transmission == p.transmission)
-        ]  # fmt: skip
+    warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing}
     solved = solve_many(missing, options, jobs=jobs, progress=progress, warm=warm)
     for sol in solved.values():
         sol.save(directory)
