@@ -8,7 +8,13 @@ Frames and coordinates (normalised units; MuJoCo's gravity is g along -z):
                      so its force is k (l0 - l) - b ld (PEA) or k (u + l0 - l) + b (ud - ld) (SEA)
     actuator "motor": on l (PEA) or u (SEA) with gear n, ctrl = T_m [m0 g l0 / rad], so the force on
                       the joint is n T_m; the reflected rotor inertia j_o = n^2 j_rot is the joint's
-                      armature. Gear friction is added by `mjhop.actuation` (callback or native).
+                      armature.
+    gear friction     n_l T_f on the motor joint, in one of FRICTION_FORMS:
+                      "native"   the joint's frictionloss, MuJoCo's implicit Coulomb constraint (the default:
+                                 a written MJCF file needs no Python to be faithful)
+                      "callback" the actuator's bias is user-defined: `mjhop.actuation` installs the
+                                 optimiser's smoothed friction as the `mjcb_act_bias` callback
+                      "none"     no gear friction (for checks of the mechanics alone)
 The foot is a sphere whose lowest point is the foot point; contact is tuned to be nearly plastic.
 
 MJCF text (`MjSpec.to_xml()`) keeps 6 significant digits of every number: files are for looking at and
@@ -28,6 +34,7 @@ FOOT_RADIUS = 0.02  # [l0]; the sphere is offset so its lowest point is the foot
 MOTOR_BODY_MASS = 1e-9  # [m0] MuJoCo needs a mass on a moving body; armature carries the inertia
 CONTACT_SOLREF = (0.001, 5.0)  # time constant [time], damping ratio: overdamped, so touchdown is plastic
 CONTACT_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
+FRICTION_FORMS = ("native", "callback", "none")
 
 
 @dataclass(frozen=True)
@@ -47,9 +54,10 @@ class SimOptions:
 
 
 def build_spec(actuator: str, params: HopperParams, options: SimOptions | None = None,
-               *, scene: bool = True) -> mujoco.MjSpec:  # fmt: skip
-    """The hopper as an MjSpec (floor and light included when `scene`)."""
+               *, scene: bool = True, friction: str = "native") -> mujoco.MjSpec:  # fmt: skip
+    """The hopper as an MjSpec (floor and light included when `scene`; gear friction in `friction`)."""
     check_choice("actuator", actuator, ACTUATORS)
+    check_choice("gear friction", friction, FRICTION_FORMS)
     opt = options or SimOptions()
     spec = mujoco.MjSpec()
     spec.modelname = f"hopper_{actuator}"
@@ -66,7 +74,7 @@ def build_spec(actuator: str, params: HopperParams, options: SimOptions | None =
     if scene:
         world.add_light(name="sun", pos=[0, -2, 4], dir=[0, 0.4, -1])
         world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.05],
-                       rgba=[0.8, 0.8, 0.8, 1], solref=opt.solref, solimp=opt.solimp)  # fmt: skip
+                       rgba=[0.8, 0.8, 0.8, 1], solref=opt.solref, solimp=opt.solimp, condim=1)  # fmt: skip
     lo_l, hi_l = params.bounds.l
     body = world.add_body(name="body", pos=[0, 0, 0])
     body.add_joint(name="y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
@@ -94,12 +102,27 @@ def build_spec(actuator: str, params: HopperParams, options: SimOptions | None =
                       trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[params.n, 0, 0, 0, 0, 0],
                       ctrlrange=[-params.T_mmax, params.T_mmax],
                       ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE)  # fmt: skip
+    _add_gear_friction(spec, actuator, params, friction)
     return spec
 
 
-def build_model(actuator: str, params: HopperParams, options: SimOptions | None = None) -> mujoco.MjModel:
-    """The compiled hopper."""
-    return build_spec(actuator, params, options).compile()
+def _add_gear_friction(spec: mujoco.MjSpec, actuator: str, params: HopperParams, form: str) -> None:
+    if form == "none" or params.T_f == 0.0:
+        return
+    if form == "callback":
+        spec.actuator("motor").biastype = mujoco.mjtBias.mjBIAS_USER
+        return
+    joint = spec.joint("l" if actuator == "pea" else "u")
+    joint.frictionloss = params.friction_force
+    # The friction constraint's default time constant (0.02) lets the joint creep under sub-threshold load;
+    # the smallest MuJoCo allows (2 time steps) makes it a near-ideal Coulomb friction.
+    joint.solref_friction = [2.0 * spec.option.timestep, 1.0]
+
+
+def build_model(actuator: str, params: HopperParams, options: SimOptions | None = None,
+                *, friction: str = "native") -> mujoco.MjModel:  # fmt: skip
+    """The compiled hopper (see `build_spec`)."""
+    return build_spec(actuator, params, options, friction=friction).compile()
 
 
 def set_state(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, x: np.ndarray) -> None:
@@ -113,3 +136,24 @@ def set_state(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, x: np.n
 def get_state(data: mujoco.MjData, actuator: str) -> np.ndarray:
     nq = 2 if actuator == "pea" else 3
     return np.concatenate([data.qpos[:nq], data.qvel[:nq]])
+
+
+def model_xml(solution) -> str:
+    """The MJCF text of an optimum's hopper (its k and n_r; floor and light included)."""
+    return build_spec(solution.problem.actuator, solution.params).to_xml()
+
+
+def write_models(solutions: dict, directory) -> list:
+    """Write <name>.xml for every solution into `directory`; returns the paths, sorted."""
+    from pathlib import Path
+
+    from mjhop.fileio import atomic_write_text
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name in sorted(solutions):
+        path = directory / f"{name}.xml"
+        atomic_write_text(path, model_xml(solutions[name]))
+        paths.append(path)
+    return paths

@@ -12,7 +12,7 @@ STATES = {"pea": np.array([1.2, 1.05, 0.0, 0.3]), "sea": np.array([1.2, 1.05, 0.
 
 
 def _model(actuator, params=P, **opt):
-    m = build_model(actuator, params, SimOptions(**opt))
+    m = build_model(actuator, params, SimOptions(**opt), friction="none")
     return m, mujoco.MjData(m)
 
 

@@ -14,7 +14,7 @@ from mjhop.params import HopperParams, transmission
 
 def drop(actuator: str, dt: float, params: HopperParams) -> float:
     """Measured loss / (0.5 m_eff v^2) for a drop from y = 1.2 with the spring unloaded."""
-    m = build_model(actuator, params, SimOptions(timestep=dt))
+    m = build_model(actuator, params, SimOptions(timestep=dt), friction="none")
     d = mujoco.MjData(m)
     x = np.zeros(4 if actuator == "pea" else 6)
     x[0], x[1] = 1.2, params.l0

@@ -1,0 +1,81 @@
+"""Open-loop replays of the optima in MuJoCo agree with the optimiser (issue 3's acceptance checks).
+
+The optima come from models/optima (written by tools/make_models.py from a `mjhop reproduce` run). The
+default run replays one optimum per transmission and actuator; `pytest -m slow` replays all 18.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjhop.integrate import reintegrate
+from mjhop.replay import ReplayOptions, replay
+from mjhop.solution import load
+
+OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
+ALL = sorted(p.stem for p in OPTIMA.glob("*.json"))
+FAST = ["frictionless-pea-el", "frictionless-sea-el", "ballscrew-pea-mech", "ballscrew-sea-therm",
+        "knee-pea-mech", "knee-sea-therm"]  # fmt: skip
+SLOW = [pytest.param(n, marks=pytest.mark.slow) for n in ALL if n not in FAST]
+
+
+def _one_hop_agrees(name: str) -> None:
+    sol = load(OPTIMA / f"{name}.json")
+    result = replay(sol, ReplayOptions(hops=1, form="callback"))
+    assert result.ok, result.failure
+    s = result.summary()
+    assert abs(s["apex_error"]) < 5e-3
+    assert abs(s["energy_residual"]) < 1e-3
+    errors = s["hops"][0]["cost_rel_errors"]
+    if sol.converged:
+        assert max(abs(e) for e in errors.values()) < 0.02, errors
+    else:
+        # Not an optimum (its discretisation error is not controlled): MuJoCo must still agree with an
+        # independent adaptive integration of the same schedule.
+        ref = reintegrate(sol).costs_exact
+        sim = s["costs_sim"]
+        assert all(abs(sim[k] - ref[k]) / ref[k] < 0.01 for k in ref), (sim, ref)
+
+
+@pytest.mark.parametrize("name", FAST + SLOW)
+def test_one_hop_replay_matches_the_optimiser(name):
+    _one_hop_agrees(name)
+
+
+def test_all_eighteen_optima_are_in_models():
+    assert len(ALL) == 18
+
+
+def test_summary_has_the_documented_keys(coarse_solution):
+    s = replay(coarse_solution, ReplayOptions(hops=2, form="native")).summary()
+    for key in ("apex_height", "apex_error", "period", "cost_sim", "cost_opt", "cost_rel_error",
+                "energy_residual", "touchdown_foot_velocity", "warnings", "growth_per_hop"):  # fmt: skip
+        assert key in s
+    assert len(s["hops"]) == 2
+    assert s["period"] == pytest.approx(coarse_solution.period, rel=1e-2)
+    json.dumps(s, allow_nan=False)
+
+
+def test_replay_is_on_the_clock_and_repeats_the_schedule(coarse_solution):
+    """The applied torque at clock time t is T_m(t mod period), hop after hop."""
+    result = replay(coarse_solution, ReplayOptions(hops=2))
+    trace = result.trace
+    t_mid = (np.arange(trace.steps) + 0.5) * trace.timestep
+    expected = np.clip(coarse_solution.torque(np.mod(t_mid, coarse_solution.period)),
+                       -coarse_solution.params.T_mmax, coarse_solution.params.T_mmax)  # fmt: skip
+    np.testing.assert_allclose(trace.ctrl, expected, rtol=0, atol=1e-15)
+
+
+def test_a_hopper_without_torque_is_reported_as_failing(coarse_solution):
+    """With the motor off the damped hopper cannot reach its apex again: reported, not hidden."""
+    traj = coarse_solution.trajectory
+    dead = replace(coarse_solution, trajectory=replace(traj, control_T=np.zeros_like(traj.control_T)))
+    result = replay(dead, ReplayOptions(hops=3))
+    assert not result.ok
+    assert "hop" in result.failure
+    assert len(result.hops) < 3
