@@ -147,6 +147,49 @@ def check(
 
 
 @app.command()
+def validate(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    hops: Annotated[int, typer.Option(help="hops to replay open loop")] = 1,
+    actuation: Annotated[str, typer.Option(help="callback (the optimiser's smoothed friction) or native")] = "callback",
+    timestep: Annotated[float, typer.Option(help="largest time step [time units]")] = 1e-4,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Replay an optimum open loop in MuJoCo and compare apex, period, costs and energy books."""
+    from mjhop.mjcf import SimOptions
+    from mjhop.replay import ReplayOptions, replay
+    from mjhop.solution import SolutionFileError, load
+
+    try:
+        sol = load(solution)
+        options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
+    except (SolutionFileError, ValueError) as exc:
+        _fail(str(exc))
+    summary = replay(sol, options).summary()
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        typer.echo(_validation_text(sol.name, summary))
+    if not summary["ok"]:
+        raise typer.Exit(1)
+
+
+def _validation_text(name: str, s: dict) -> str:
+    lines = [f"{name} ({s['actuation']} actuation, dt {s['timestep']:.3g}):"]
+    for hop in s["hops"]:
+        errs = " ".join(f"{k} {v:+.2%}" for k, v in hop["cost_rel_errors"].items())
+        lines.append(f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
+                     f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
+                     f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}")  # fmt: skip
+    if s.get("growth_per_hop") is not None:
+        lines.append(f"  open-loop growth per hop: {s['growth_per_hop']:.3g}")
+    if s["failure"]:
+        lines.append(f"  FAILED: {s['failure']}")
+    if s["warnings"]:
+        lines.append(f"  MuJoCo warnings: {', '.join(s['warnings'])}")
+    return "\n".join(lines)
+
+
+@app.command()
 def model(
     solution: Annotated[Path | None, typer.Argument(help="a solution .json")] = None,
     actuator: Annotated[str | None, typer.Option(help=f"one of {', '.join(ACTUATORS)}")] = None,

@@ -1,10 +1,11 @@
 """The paper's study end to end: 18 optima (resumable), the fixed-design model check, the accuracy check
-by re-integration, and the summary against the published numbers (summary.csv, summary.md).
+by re-integration, the MuJoCo replay, and the summary against the published numbers (summary.csv, summary.md).
 
 Directory layout under OUT:
     <transmission>-<actuator>-<cost>.npz/.json   free optima
     fixed/<...>-k<k>-nr<n_r>.npz/.json          the 12 published problems at the paper's (k, n_r)
     checks.json                                  re-integration of every optimum
+    validation.json                              one-hop MuJoCo replay of every optimum, callback and native
     summary.csv, summary.md
 """
 
@@ -102,8 +103,9 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
 
     checks = _checks(out, solutions, jobs, progress, force)
+    validation = _validations(out, solutions, jobs, progress, force)
     rows = summary_rows(solutions, fixed, checks, pub)
-    md = summary_markdown(rows, solutions, pub)
+    md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
     atomic_write_text(out / "summary.md", md)
     atomic_write_text(out / "summary.csv", _csv(rows))
     return ReproduceResult(solutions, fixed, checks, rows, md)
@@ -111,7 +113,17 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
 
 def _checks(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
     """Re-integration of every optimum (cached in checks.json against the solution's cost)."""
-    path = out / "checks.json"
+    return _cached_map(out / "checks.json", out, solutions, _check_one, "re-integration", jobs, progress, force)
+
+
+def _validations(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
+    """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
+    return _cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", jobs, progress, force)
+
+
+def _cached_map(path: Path, out: Path, solutions: dict[str, Solution], fn, stage: str, jobs: int, progress,
+                force: bool) -> dict[str, dict]:  # fmt: skip
+    """fn(solution path) for every solution whose cached result (in `path`) belongs to another cost."""
     cached = {}
     if path.exists() and not force:
         try:
@@ -119,23 +131,36 @@ def _checks(out: Path, solutions: dict[str, Solution], jobs: int, progress, forc
         except json.JSONDecodeError:
             cached = {}
     todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
-    results = dict(cached)
+    results = {n: r for n, r in cached.items() if n in solutions}
     if todo:
         pool = local_pool(jobs)
         try:
             if progress:
-                progress("re-integration", 0, len(todo))
+                progress(stage, 0, len(todo))
             paths = [str(solution_path(out, solutions[n].problem)) for n in todo]
-            it = pool.map(_check_one, paths) if pool else map(_check_one, paths)
+            it = pool.map(fn, paths) if pool else map(fn, paths)
             for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
                 results[name] = {**res, "solution_cost": solutions[name].cost}
+                atomic_write_text(path, json.dumps(results, indent=1))
                 if progress:
-                    progress("re-integration", i, len(todo))
+                    progress(stage, i, len(todo))
         finally:
             if pool is not None:
                 pool.shutdown()
     atomic_write_text(path, json.dumps(results, indent=1))
     return results
+
+
+def _validate_one(path: str) -> dict:
+    from mjhop.replay import ReplayOptions, replay
+
+    sol = load(path)
+    out = {}
+    for form in ("callback", "native"):
+        summary = replay(sol, ReplayOptions(hops=1, form=form)).summary()
+        summary.pop("hops")
+        out[form] = summary
+    return out
 
 
 def _check_one(path: str) -> dict:
@@ -257,6 +282,50 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
         lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
                      f"{w['ours'] or '–'} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+APEX_TOLERANCE, COST_TOLERANCE, RESIDUAL_TOLERANCE = 5e-3, 0.02, 1e-3  # issue 3's acceptance checks
+
+
+def validation_markdown(solutions: dict[str, Solution], validation: dict[str, dict]) -> str:
+    """The MuJoCo validation table: one open-loop hop, callback (smoothed friction) and native actuation."""
+    lines = ["", "## MuJoCo validation (one open-loop hop from the optimum's apex)", "",
+             f"Pass: apex within {APEX_TOLERANCE:.1%} of the optimiser's, every cost within {COST_TOLERANCE:.0%}, "
+             f"energy books closed to {RESIDUAL_TOLERANCE:g} of the positive motor work. Cost errors are of the "
+             "exact (unsmoothed) costs against the optimiser's exact costs of the same trajectory. An unconverged "
+             "optimum's own discretisation error is uncontrolled: see its re-integration error above. The last "
+             "column is how far the native form (MuJoCo's Coulomb frictionloss) departs from the callback form "
+             "(the optimiser's smoothed friction): its cost minus the callback's, relative.", ""]  # fmt: skip
+    head = ["problem", "conv.", "actuation", "dt", "apex err", "cost err", "worst other cost err", "energy residual",
+            "td foot v (opt)", "warnings", "pass", "native vs callback"]  # fmt: skip
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, sol in solutions.items():
+        entry = validation.get(name, {})
+        for form in ("callback", "native"):
+            v = entry.get(form)
+            if not v or "apex_error" not in v:
+                lines.append(f"| {name} | {_fmt(sol.converged)} | {form} | – | failed: {v and v.get('failure')} |"
+                             + " |" * (len(head) - 5))  # fmt: skip
+                continue
+            errs = {k: (v["costs_sim"][k] - o) / o for k, o in v["costs_opt"].items() if o}
+            own = errs[sol.problem.cost_fn]
+            other = max((abs(e) for k, e in errs.items() if k != sol.problem.cost_fn), default=0.0)
+            ok = (v["ok"] and abs(v["apex_error"]) < APEX_TOLERANCE and max(abs(e) for e in errs.values())
+                  < COST_TOLERANCE and abs(v["energy_residual"]) < RESIDUAL_TOLERANCE)  # fmt: skip
+            lines.append("| " + " | ".join([
+                name, _fmt(sol.converged), form, _fmt(v["timestep"], ".2g"), _fmt(v["apex_error"], "+.1e"),
+                _fmt(own, "+.2%"), _fmt(other, ".2%"), _fmt(v["energy_residual"], "+.1e"),
+                f"{v['touchdown_foot_velocity']:+.4f} ({v['touchdown_foot_velocity_opt']:+.4f})",
+                ", ".join(v["warnings"]) or "–", "yes" if ok else "**NO**", _departure(entry, form),
+            ]) + " |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _departure(entry: dict, form: str) -> str:
+    cb, nat = entry.get("callback", {}), entry.get("native", {})
+    if form != "native" or "cost_sim" not in cb or "cost_sim" not in nat:
+        return ""
+    return _fmt((nat["cost_sim"] - cb["cost_sim"]) / cb["cost_sim"], "+.2%")
 
 
 def _csv(rows: list[dict]) -> str:

@@ -67,3 +67,33 @@ def test_model_bad_input(args, tmp_path):
 def test_reproduce_bad_arguments(args, tmp_path):
     res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), *args])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
+
+
+OPTIMUM = "models/optima/frictionless-pea-el.json"
+
+
+def test_validate_json_reports_the_replay():
+    import json
+
+    res = runner.invoke(app, ["validate", OPTIMUM, "--json", "--hops", "2"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    for key in ("apex_height", "apex_error", "period", "cost_sim", "cost_opt", "cost_rel_error",
+                "energy_residual", "touchdown_foot_velocity", "warnings"):  # fmt: skip
+        assert key in out
+    assert abs(out["apex_error"]) < 5e-3 and len(out["hops"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["validate", OPTIMUM, "--actuation", "magic"], "form 'magic'"),
+        (["validate", OPTIMUM, "--hops", "0"], "at least 1 hop"),
+        (["validate", OPTIMUM, "--timestep", "0.5"], "timestep"),
+        (["validate", "nowhere.json"], "no such solution file"),
+    ],
+)
+def test_validate_bad_arguments(args, message):
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2
+    assert message in res.output and "Traceback" not in res.output

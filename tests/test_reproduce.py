@@ -1,6 +1,7 @@
 """The study driver: resume, fixed-design check, summary against the paper."""
 
 import csv
+import json
 
 import pytest
 
@@ -35,6 +36,11 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
 
     checks = result.checks[coarse_solution.name]
     assert abs(checks["apex_error"]) < 5e-3
+
+    validation = json.loads((tmp_path / "validation.json").read_text())[coarse_solution.name]
+    for form in ("callback", "native"):
+        assert abs(validation[form]["apex_error"]) < 5e-3
+    assert "MuJoCo validation" in md and f"| {coarse_solution.name} | yes | native |" in md
 
 
 def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
