@@ -34,6 +34,7 @@ _CONTACT_TYPES = tuple(
 )
 _LIMIT_TYPES = (int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT),)
 _FRICTION_TYPES = (int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF),)
+CHECK_EVERY = 128  # steps between checks for divergence and MuJoCo warnings
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,8 @@ def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int
     """Step `model` `steps` times from the state in `data`, ctrl = control(step index, data), and record.
 
     Stops early (and says why in `failure`) when the state is non-finite, a velocity exceeds `max_speed`
-    [l0 / time], or MuJoCo raises a warning.
+    [l0 / time], or MuJoCo raises a warning; checked every CHECK_EVERY steps, so a failed run ends at most
+    that many steps after the failure.
     """
     nq, nv = model.nq, model.nv
     dt = model.opt.timestep
@@ -104,23 +106,28 @@ def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int
     ctrl, grf = np.empty(steps), np.empty(steps)
     forces = {key: np.zeros((steps, nv)) for key in FORCE_KEYS}
     t[0], qpos[0], qvel[0] = data.time, data.qpos, data.qvel
+    f_act, f_motor, f_damper = forces["actuator"], forces["motor"], forces["damper"]
     failure = ""
     done = steps
+    step = mujoco.mj_step
     for i in range(steps):
         u = min(max(control(i, data), lo), hi)
         data.ctrl[0] = u
-        mujoco.mj_step(model, data)
+        step(model, data)
         ctrl[i] = u
         energy[i] = data.energy
-        forces["actuator"][i] = data.qfrc_actuator
-        forces["motor"][i, motor_dof] = gear * u
-        forces["damper"][i] = data.qfrc_damper
-        grf[i] = _split_constraints(data, nv, forces, i)
-        t[i + 1], qpos[i + 1], qvel[i + 1] = data.time, data.qpos, data.qvel
-        failure = _failure(data, qvel[i + 1], max_speed, check_warnings=(i % 256 == 255 or i == steps - 1))
-        if failure:
-            done = i + 1
-            break
+        f_act[i] = data.qfrc_actuator
+        f_damper[i] = data.qfrc_damper
+        grf[i] = _split_constraints(data, nv, forces, i) if data.nefc else 0.0
+        t[i + 1] = data.time
+        qpos[i + 1] = data.qpos
+        qvel[i + 1] = data.qvel
+        if i % CHECK_EVERY == CHECK_EVERY - 1 or i == steps - 1:
+            failure = _failure(data, qvel[max(0, i + 2 - CHECK_EVERY) : i + 2], max_speed)
+            if failure:
+                done = i + 1
+                break
+    f_motor[:, motor_dof] = gear * ctrl
     mujoco.mj_forward(model, data)
     energy[done] = data.energy
     cut = slice(0, done + 1)
@@ -133,8 +140,6 @@ def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int
 def _split_constraints(data: mujoco.MjData, nv: int, forces: dict[str, np.ndarray], i: int) -> float:
     """Write J^T f per constraint kind into forces[...][i]; return the ground's normal force."""
     nefc = data.nefc
-    if nefc == 0:
-        return 0.0
     jac = data.efc_J[: nefc * nv].reshape(nefc, nv)
     f = data.efc_force[:nefc]
     kinds = data.efc_type[:nefc]
@@ -151,14 +156,13 @@ def _split_constraints(data: mujoco.MjData, nv: int, forces: dict[str, np.ndarra
     return float(grf)
 
 
-def _failure(data: mujoco.MjData, qvel: np.ndarray, max_speed: float, *, check_warnings: bool) -> str:
+def _failure(data: mujoco.MjData, qvel: np.ndarray, max_speed: float) -> str:
+    """Why the run must stop ("" if it need not), given the velocities of the last steps."""
     speed = np.max(np.abs(qvel))
     if not np.isfinite(speed) or not np.all(np.isfinite(data.qpos)):
         return f"non-finite state at t = {data.time:.4f}"
     if speed > max_speed:
         return f"velocity above {max_speed:g} l0/time at t = {data.time:.4f} (diverged)"
-    if not check_warnings:
-        return ""
     names = warnings_of(data)
     if names:
         return f"MuJoCo warning at t = {data.time:.4f}: {', '.join(names)}"
