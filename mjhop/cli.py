@@ -180,6 +180,11 @@ def _validation_text(name: str, s: dict) -> str:
         lines.append(f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
                      f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
                      f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}")  # fmt: skip
+    if "books_vs_optimiser" in s:
+        terms = " ".join(f"{k} {v['sim']:.4f} ({v['opt']:.4f})" for k, v in s["books_vs_optimiser"].items())
+        lines.append(f"  energy books of hop 0, MuJoCo (optimiser): {terms}")
+        lines.append(f"  touchdown loss {s['touchdown_loss']:.4f} ({s['touchdown_loss_opt']:.4f}), "
+                     f"soft contact returns {s['stance_contact_work']:.4f} in stance")  # fmt: skip
     if s.get("growth_per_hop") is not None:
         lines.append(f"  open-loop growth per hop: {s['growth_per_hop']:.3g}")
     if s["failure"]:

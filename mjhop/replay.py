@@ -11,6 +11,11 @@ floor), touchdown foot velocity d/dt (y - l), the apex after lift-off (the body'
 zero; it may fall just after the window), the exact C_mech, C_therm, C_el of the window from the simulated
 T_m and omega_m, the energy books, and the state's distance from the optimum's apex state at the window's
 end (`clock_error`; its ratio from hop to hop is the open-loop growth). Times are from the hop's start.
+
+MuJoCo's contact is soft: under the stance load the foot sinks about 4e-4 l0 and the contact gives back
+about a tenth of the touchdown loss as the load falls. So the books split the contact's work into the
+touchdown loss (touchdown until the foot has stopped: the optimiser's impact 0.5 m_eff v^2) and the
+stance contact work (the rest); `impact` in the books is their sum.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import mujoco
 import numpy as np
 
 from mjhop import actuation
+from mjhop.costs import Breakdown
 from mjhop.dynamics import PAPER_ALPHA
 from mjhop.energy import EnergyBooks, books, compare, costs
 from mjhop.mjcf import SimOptions, set_state
@@ -63,6 +69,8 @@ class HopReport:
     books: EnergyBooks
     clock_error: float  # inf-norm distance of the state at (h + 1) T from the optimum's apex state
     max_height_error: float  # max |y_sim - y_opt| over the window [l0]
+    touchdown_loss: float  # contact loss from touchdown until the foot has stopped (the optimiser's impact)
+    stance_contact_work: float  # the soft contact's net work over the rest of the hop (it returns energy)
 
 
 @dataclass(frozen=True)
@@ -89,7 +97,7 @@ class ReplayResult:
     warnings: tuple[str, ...]
     steps: int
     wall_s: float
-    opt_books: dict[str, float]
+    opt_books: Breakdown
     trace: Trace = field(repr=False, compare=False)
 
     @property
@@ -129,6 +137,10 @@ class ReplayResult:
                 costs_opt=ref.costs,
                 energy_residual=first.books.residual_rel,
                 books=first.books.to_dict(),
+                books_vs_optimiser=compare(first.books, self.opt_books),
+                touchdown_loss=first.touchdown_loss,
+                touchdown_loss_opt=self.opt_books.impact,
+                stance_contact_work=first.stance_contact_work,
             )
         out["hops"] = [_hop_dict(h, ref) for h in self.hops]
         return _finite(out)
@@ -166,7 +178,7 @@ def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayRe
     hops, failure = _analyse(trace, solution, per_hop, opt.hops, x_apex)
     return ReplayResult(
         solution.name, solution.problem.cost_fn, opt.form, sim.timestep, reference(solution), tuple(hops),
-        failure or trace.failure, trace.warnings, trace.steps, wall, solution.breakdown.to_dict(), trace,
+        failure or trace.failure, trace.warnings, trace.steps, wall, solution.breakdown, trace,
     )  # fmt: skip
 
 
@@ -195,15 +207,25 @@ def _analyse(trace: Trace, solution: Solution, per_hop: int, n_hops: int, x_apex
         apex_t = trace.t[j - 1] + (ap - (j - 1)) * trace.timestep
         apex_y = trace.qpos[j - 1, 0] + 0.5 * yd[j - 1] * (ap - (j - 1)) * trace.timestep
         i_td = int(td)
+        settle = _settled(fv, i_td, b)
+        contact_loss = books(trace, K, i_td - 1, settle).impact
+        hop_books = books(trace, K, a, b)
         state_end = np.concatenate([trace.qpos[b], trace.qvel[b]])
         y_opt = np.interp(trace.t[a : b + 1] - h * period, unified["t"], unified["x"][:, 0])
         hops.append(HopReport(
             h, float(apex_y), float(apex_t - last_apex), _time(trace, td) - h * period,
-            _time(trace, lo) - h * period, float(fv[i_td - 1]), costs(trace, K, a, b), books(trace, K, a, b),
+            _time(trace, lo) - h * period, float(fv[i_td - 1]), costs(trace, K, a, b), hop_books,
             float(np.max(np.abs(state_end - x_apex))), float(np.max(np.abs(trace.qpos[a : b + 1, 0] - y_opt))),
+            contact_loss, contact_loss - hop_books.impact,
         ))  # fmt: skip
         last_apex = apex_t
     return hops, ""
+
+
+def _settled(foot_velocity: np.ndarray, touchdown: int, stop: int) -> int:
+    """First state after `touchdown` where the foot moves at under 2 % of its touchdown speed."""
+    slow = np.flatnonzero(np.abs(foot_velocity[touchdown:stop]) < 0.02 * abs(foot_velocity[touchdown - 1]))
+    return touchdown + (int(slow[0]) if len(slow) else stop - touchdown) + 1
 
 
 def _crossing(signal: np.ndarray, start: int, stop: int, *, downward: bool) -> float | None:
@@ -236,8 +258,3 @@ def _finite(value):
     if isinstance(value, float | np.floating):
         return float(value) if math.isfinite(value) else None
     return value
-
-
-def book_comparison(result: ReplayResult, solution: Solution) -> dict[str, dict[str, float]]:
-    """The first hop's energy books next to the optimiser's breakdown."""
-    return compare(result.hops[0].books, solution.breakdown)

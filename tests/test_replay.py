@@ -31,6 +31,16 @@ def _one_hop_agrees(name: str) -> None:
     s = result.summary()
     assert abs(s["apex_error"]) < 5e-3
     assert abs(s["energy_residual"]) < 1e-3
+    # Plastic touchdown: the loss until the foot stops is 0.5 m_eff v^2 of the simulated touchdown speed.
+    # The law is for an impulsive impact; a PEA with gear friction keeps the Coulomb force on the impacting
+    # leg through the contact's few-step transient (2 % more loss on knee-pea-mech), so it is left out.
+    p, v = sol.params, s["touchdown_foot_velocity"]
+    impulsive = sol.problem.actuator == "sea" or p.T_f == 0.0
+    if impulsive and abs(v) > 0.05:  # below 0.05, the loss is too small to resolve
+        assert s["touchdown_loss"] == pytest.approx(
+            0.5 * p.m2 * v**2 if sol.problem.actuator == "sea" else 0.5 * (p.m2 + p.m1 * p.j_o / (p.m1 + p.j_o)) * v**2,
+            rel=0.02,
+        )
     errors = s["hops"][0]["cost_rel_errors"]
     if sol.converged:
         assert max(abs(e) for e in errors.values()) < 0.02, errors
