@@ -117,7 +117,13 @@ def reproduce(
     with _Progress() as bar:
         result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar)
     typer.echo(result.summary_markdown)
-    typer.echo(f"wrote {out / 'summary.md'} and {out / 'summary.csv'} in {time.perf_counter() - t0:.0f} s")
+    from mjhop.report import build
+
+    files = build(out)
+    for note in files.notes:
+        typer.echo(f"note: {note}", err=True)
+    typer.echo(f"wrote {out / 'summary.md'}, {out / 'summary.csv'} and {files.report} "
+               f"in {time.perf_counter() - t0:.0f} s")  # fmt: skip
     if not result.all_converged:
         raise typer.Exit(1)
 
@@ -192,6 +198,92 @@ def _validation_text(name: str, s: dict) -> str:
     if s["warnings"]:
         lines.append(f"  MuJoCo warnings: {', '.join(s['warnings'])}")
     return "\n".join(lines)
+
+
+def _replay_for_show(solution: Path, hops: int, mode: str, actuation: str):
+    from mjhop.replay import ReplayOptions, replay
+    from mjhop.solution import SolutionFileError, load
+
+    if mode != "open-loop":
+        _fail(f"--mode {mode!r}: only open-loop replay exists so far (tracking control is issue 4, not built)")
+    try:
+        sol = load(solution)
+        options = ReplayOptions(hops=hops, form=actuation)
+    except (SolutionFileError, ValueError) as exc:
+        _fail(str(exc))
+    return sol, replay(sol, options)
+
+
+@app.command("replay")
+def replay_cmd(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    hops: Annotated[int, typer.Option(help="hops to replay")] = 3,
+    mode: Annotated[str, typer.Option(help="open-loop")] = "open-loop",
+    actuation: Annotated[str, typer.Option(help="callback or native")] = "callback",
+    rerun: Annotated[Path | None, typer.Option(help="write a Rerun recording (.rrd) here")] = None,
+) -> None:
+    """Replay an optimum in MuJoCo and log it (3-D scene, time series, energies, costs) to Rerun."""
+    from mjhop.viz import log_replay
+
+    sol, result = _replay_for_show(solution, hops, mode, actuation)
+    path = rerun or Path(f"{sol.name}.rrd")
+    log_replay(result, sol, path)
+    state = "ok" if result.ok else f"FAILED: {result.failure}"
+    typer.echo(f"{sol.name}: {len(result.hops)} hops ({state}) -> {path} (open with `rerun {path}`)")
+    if not result.ok:
+        raise typer.Exit(1)
+
+
+@app.command()
+def video(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    out: Annotated[Path, typer.Option(help="mp4 file to write")] = Path("hop.mp4"),
+    hops: Annotated[int, typer.Option(help="hops to show")] = 2,
+    width: Annotated[int, typer.Option(help="pixels")] = 640,
+    height: Annotated[int, typer.Option(help="pixels")] = 480,
+    fps: Annotated[int, typer.Option(help="frames per second")] = 30,
+    speed: Annotated[float, typer.Option(help="simulated time units per second of video")] = 1.0,
+    gl: Annotated[str, typer.Option(help="MuJoCo's off-screen OpenGL backend: egl or osmesa")] = "egl",
+) -> None:
+    """Render an open-loop replay of an optimum off-screen to an mp4."""
+    import os
+
+    if gl not in ("egl", "osmesa"):
+        _fail(f"--gl {gl!r}: use egl or osmesa")
+    if "mujoco" not in sys.modules:
+        os.environ["MUJOCO_GL"] = gl  # read by MuJoCo when it is first imported, just below
+    from mjhop import video as vid
+
+    try:
+        options = vid.VideoOptions(width=width, height=height, fps=fps, speed=speed)
+    except ValueError as exc:
+        _fail(str(exc))
+    sol, result = _replay_for_show(solution, hops, "open-loop", "native")
+    try:
+        path = vid.write(result, sol, out, options)
+    except vid.RenderingError as exc:
+        _fail(str(exc), code=1)
+    typer.echo(f"{sol.name}: {len(result.hops)} hops -> {path}")
+
+
+@app.command()
+def report(
+    directory: Annotated[Path, typer.Argument(help="the output folder of `mjhop reproduce`")] = DEFAULT_OUT,
+    media: Annotated[bool, typer.Option(help="render videos and a Rerun recording")] = True,
+) -> None:
+    """Rebuild DIR/report.md (figures, tables, videos) from saved results, without re-solving."""
+    from mjhop.report import build
+
+    if not directory.is_dir():
+        _fail(f"{directory}: no such folder (run `mjhop reproduce --out {directory}` first)")
+    try:
+        files = build(directory, media=media)
+    except FileNotFoundError as exc:
+        _fail(str(exc))
+    typer.echo(f"wrote {files.report} with {len(files.figures)} figures, {len(files.videos)} videos, "
+               f"{len(files.recordings)} recordings")  # fmt: skip
+    for note in files.notes:
+        typer.echo(f"note: {note}", err=True)
 
 
 @app.command()

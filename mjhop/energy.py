@@ -47,29 +47,40 @@ class EnergyBooks:
         return asdict(self)
 
 
+def flows(trace: Trace, K: float) -> dict[str, np.ndarray]:
+    """Per-step energies [m0 g l0] (S values each): motor work, thermal loss, and the work done on the hopper
+    by damping, gear friction, contact and joint limits (negative where they dissipate)."""
+    dt = trace.timestep
+    v = trace.mid_velocity()
+    f = trace.forces
+
+    def work(force: np.ndarray) -> np.ndarray:
+        return np.sum(force * v, axis=1) * dt
+
+    return {
+        "motor": work(f["motor"]),
+        "thermal": trace.ctrl**2 / K * dt,
+        "damping": work(f["damper"]),
+        "friction": work((f["actuator"] - f["motor"]) + f["friction"]),
+        "contact": work(f["contact"]),
+        "limit": work(f["limit"]),
+    }
+
+
 def books(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> EnergyBooks:
     """Books over steps [start, stop) of `trace`; K the motor constant [m0 g l0 time / rad^2]."""
     stop = trace.steps if stop is None else stop
-    window = slice(start, stop)
-    dt = trace.timestep
-    v = trace.mid_velocity()[window]
-    f = {key: value[window] for key, value in trace.forces.items()}
-
-    def work(force: np.ndarray) -> float:
-        return float(np.sum(force * v) * dt)
-
-    power = np.sum(f["motor"] * v, axis=1)
-    friction_force = (f["actuator"] - f["motor"]) + f["friction"]
-    positive = float(np.sum(np.maximum(power, 0.0)) * dt)
-    negative = float(np.sum(np.minimum(power, 0.0)) * dt)
-    thermal = float(np.sum(trace.ctrl[window] ** 2) / K * dt)
-    damping, friction, impact = -work(f["damper"]), -work(friction_force), -work(f["contact"])
-    limit = work(f["limit"])
+    w = {key: value[start:stop] for key, value in flows(trace, K).items()}
+    positive = float(np.sum(np.maximum(w["motor"], 0.0)))
+    negative = float(np.sum(np.minimum(w["motor"], 0.0)))
+    damping, friction, impact = (-float(np.sum(w[key])) for key in ("damping", "friction", "contact"))
+    limit = float(np.sum(w["limit"]))
     energy = trace.energy.sum(axis=1)
     delta = float(energy[stop] - energy[start])
     residual = positive + negative + limit - damping - friction - impact - delta
     rel = residual / positive if positive > 0 else float("nan")
-    return EnergyBooks(positive, negative, thermal, damping, friction, impact, limit, delta, residual, rel)
+    return EnergyBooks(positive, negative, float(np.sum(w["thermal"])), damping, friction, impact, limit, delta,
+                       residual, rel)  # fmt: skip
 
 
 def costs(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> dict[str, float]:

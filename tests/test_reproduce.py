@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from mjhop import reproduce
+from mjhop import reproduce, summary
 from mjhop.solution import load, solution_path
 
 from .conftest import COARSE
@@ -51,6 +51,6 @@ def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
 
 
 def test_published_numbers_are_the_papers():
-    pub = reproduce.published()
+    pub = summary.published()
     assert pub["ballscrew"]["sea"]["mech"] == {"cost": 0.096, "k": 23.3, "n": 256.0}
     assert "knee" not in pub

@@ -1,0 +1,171 @@
+"""The paper's figures, regenerated from saved results (matplotlib; one function per panel, each drawing
+on a given axes from result objects), and the MuJoCo-vs-optimiser overlay.
+
+    cost_bars       Fig. 3: the cost of PEA and SEA per transmission (paper's values as markers)
+    loss_breakdown  Figs. 4/6/8: damping, gear friction and impact loss per transmission and actuator
+    motion          Figs. 5/7/9: y, l, u or T_m over one hop, PEA and SEA, one transmission
+    overlay         MuJoCo replay against the optimiser's trajectory
+`save` writes PNGs with fixed metadata, so regenerated figures are byte-identical and diff cleanly.
+Unconverged problems are drawn hatched / dashed and labelled, never as optima.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mjhop.params import ACTUATORS, TRANSMISSIONS
+from mjhop.solution import Solution
+
+COLORS = {"pea": "#1f77b4", "sea": "#d62728"}
+COST_LABELS = {"mech": "C_mech", "therm": "C_therm", "el": "C_el"}
+LOSS_COLORS = {"damping": "#4c72b0", "friction": "#dd8452", "impact": "#55a868"}
+
+
+def cost_bars(ax, solutions: dict[str, Solution], cost_fn: str, published: dict | None = None) -> None:
+    """Optimal cost per transmission, PEA and SEA side by side [m0 g l0]."""
+    x = np.arange(len(TRANSMISSIONS))
+    labelled: set[str] = set()
+    for i, act in enumerate(ACTUATORS):
+        for j, tr in enumerate(TRANSMISSIONS):
+            sol = solutions.get(f"{tr}-{act}-{cost_fn}")
+            if sol is None:
+                continue
+            ax.bar(x[j] + (i - 0.5) * 0.38, sol.cost, 0.36, color=COLORS[act], alpha=1.0 if sol.converged else 0.45,
+                   hatch=None if sol.converged else "//", label=_once(labelled, act.upper()))  # fmt: skip
+            paper = (published or {}).get(tr, {}).get(act, {}).get(cost_fn)
+            if paper:
+                ax.plot(x[j] + (i - 0.5) * 0.38, paper["cost"], "k_", markersize=18, markeredgewidth=2,
+                        label=_once(labelled, "paper"))  # fmt: skip
+    ax.set_xticks(x, TRANSMISSIONS)
+    ax.set_ylabel(f"{COST_LABELS[cost_fn]} [m0 g l0]")
+    _legend(ax)
+
+
+def _once(labelled: set[str], label: str) -> str | None:
+    """`label` the first time it is asked for, None after (one legend entry per kind)."""
+    if label in labelled:
+        return None
+    labelled.add(label)
+    return label
+
+
+def _legend(ax, **kwargs) -> None:
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(frameon=False, **kwargs)
+
+
+def loss_breakdown(ax, solutions: dict[str, Solution], cost_fn: str) -> None:
+    """Stacked mechanical losses of each optimum of `cost_fn` [m0 g l0]."""
+    labels, x = [], 0
+    labelled: set[str] = set()
+    for tr in TRANSMISSIONS:
+        for act in ACTUATORS:
+            sol = solutions.get(f"{tr}-{act}-{cost_fn}")
+            if sol is None:
+                continue
+            bottom = 0.0
+            for term, color in LOSS_COLORS.items():
+                value = getattr(sol.breakdown, term)
+                ax.bar(x, value, 0.7, bottom=bottom, color=color, hatch=None if sol.converged else "//",
+                       label=_once(labelled, term))  # fmt: skip
+                bottom += value
+            labels.append(f"{tr}\n{act.upper()}" + ("" if sol.converged else "\n(unconv.)"))
+            x += 1
+    ax.set_xticks(range(len(labels)), labels, fontsize=7)
+    ax.set_ylabel(f"losses at the {COST_LABELS[cost_fn]} optimum [m0 g l0]")
+    _legend(ax, fontsize=8)
+
+
+def motion(ax, solutions: dict[str, Solution], cost_fn: str, transmission: str, quantity: str) -> None:
+    """One quantity (y, l, u or T_m) over one hop against time from apex, PEA and SEA."""
+    index = {"y": 0, "l": 1, "u": 2}
+    for act in ACTUATORS:
+        sol = solutions.get(f"{transmission}-{act}-{cost_fn}")
+        if sol is None or (quantity == "u" and act == "pea"):
+            continue
+        u = sol.unified()
+        values = u["T_m"] if quantity == "T_m" else u["x"][:, index[quantity]]
+        ax.plot(u["t"], values, color=COLORS[act], linestyle="-" if sol.converged else "--",
+                label=act.upper() + ("" if sol.converged else " (unconverged)"))  # fmt: skip
+        for tb in u["phase_bounds"][1:3]:
+            ax.axvline(tb, color=COLORS[act], linewidth=0.5, alpha=0.5)
+    ax.set_ylabel({"y": "y [l0]", "l": "l [l0]", "u": "u [l0]", "T_m": "T_m [m0 g l0/rad]"}[quantity])
+
+
+def overlay(ax, result, solution: Solution, quantity: str = "y") -> None:
+    """MuJoCo's replay against the optimiser's trajectory (repeated with its period)."""
+    trace, u = result.trace, solution.unified()
+    col = {"y": 0, "l": 1, "u": 2}[quantity]
+    hops = max(len(result.hops), 1)
+    shown = trace.t <= hops * solution.period  # the replayed hops, not the margin simulated after them
+    stride = max(1, int(shown.sum()) // 4000)
+    ax.plot(trace.t[shown][::stride], trace.qpos[shown][::stride, col], color="k", linewidth=1.2,
+            label=f"MuJoCo ({result.form})")  # fmt: skip
+    for h in range(hops):
+        ax.plot(u["t"] + h * solution.period, u["x"][:, col], color="#ff7f0e", linestyle="--", linewidth=1.0,
+                label="optimiser" if h == 0 else None)  # fmt: skip
+    ax.set_ylabel(f"{quantity} [l0]")
+    _legend(ax, fontsize=8)
+
+
+# --- whole figures ------------------------------------------------------------------------------------
+def figure_costs(solutions, published):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for ax, c in zip(axes, COST_LABELS, strict=True):
+        cost_bars(ax, solutions, c, published)
+        ax.set_title(f"optimal {COST_LABELS[c]}")
+    fig.tight_layout()
+    return fig
+
+
+def figure_losses(solutions, cost_fn):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    loss_breakdown(ax, solutions, cost_fn)
+    ax.set_title(f"where the energy goes at the {COST_LABELS[cost_fn]} optima")
+    fig.tight_layout()
+    return fig
+
+
+def figure_motions(solutions, cost_fn):
+    import matplotlib.pyplot as plt
+
+    quantities = ("y", "l", "u", "T_m")
+    fig, axes = plt.subplots(len(quantities), len(TRANSMISSIONS), figsize=(12, 9), sharex="col")
+    for j, tr in enumerate(TRANSMISSIONS):
+        for i, q in enumerate(quantities):
+            motion(axes[i, j], solutions, cost_fn, tr, q)
+        axes[0, j].set_title(f"{tr}, {COST_LABELS[cost_fn]}")
+        axes[-1, j].set_xlabel("time from apex [sqrt(l0/g)]")
+    _legend(axes[0, 0], fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def figure_overlay(result, solution):
+    import matplotlib.pyplot as plt
+
+    quantities = ("y", "l", "u") if solution.problem.actuator == "sea" else ("y", "l")
+    fig, axes = plt.subplots(len(quantities), 1, figsize=(8, 2.4 * len(quantities)), sharex=True)
+    for ax, q in zip(axes, quantities, strict=True):
+        overlay(ax, result, solution, q)
+    axes[0].set_title(f"{solution.name}: MuJoCo open loop vs optimiser")
+    axes[-1].set_xlabel("time [sqrt(l0/g)]")
+    fig.tight_layout()
+    return fig
+
+
+def save(fig, path: str | Path) -> Path:
+    """PNG with fixed metadata (byte-stable); closes the figure."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return path

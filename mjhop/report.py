@@ -1,0 +1,220 @@
+"""The study's report, rebuilt from saved results alone (`mjhop report DIR`; `mjhop reproduce` ends with it).
+
+Writes into DIR:
+    report.md                   the verdict in plain words with its numbers, the figures, the videos' first
+                                frames, and the tables of summary.md (optimum vs paper, winners, MuJoCo)
+    report.html                 the same, if the `markdown` package is installed
+    figures/*.png               Fig. 3 (costs), Figs. 4/6/8 (losses), Figs. 5/7/9 (motions), MuJoCo overlays
+    media/<name>.mp4, .png      off-screen video of a few optima and its first frame
+    media/<name>.rrd            a Rerun recording of one replay
+Nothing is re-optimised; videos and recordings come from fresh MuJoCo replays of the saved optima.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mjhop import figures
+from mjhop.fileio import atomic_write_text
+from mjhop.params import COST_FUNCTIONS
+from mjhop.problem import all_problems
+from mjhop.solution import Solution, load_dir
+from mjhop.summary import (
+    TOLERANCE,
+    cost_errors,
+    published,
+    summary_markdown,
+    summary_rows,
+    validation_markdown,
+    validation_passes,
+    winners,
+)
+
+MEDIA = ("frictionless-pea-el", "frictionless-sea-el")  # optima shown as video (the paper's headline case)
+RECORDING = "frictionless-sea-el"
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    report: Path
+    figures: tuple[Path, ...]
+    videos: tuple[Path, ...]
+    recordings: tuple[Path, ...]
+    notes: tuple[str, ...] = field(default=())  # what could not be made, and why
+
+
+def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> ReportFiles:
+    """Rebuild the report of the study saved in `directory` (see module doc)."""
+    directory = Path(directory)
+    names = {p.name for p in all_problems()}
+    solutions = {n: s for n, s in load_dir(directory).items() if n in names}
+    if not solutions:
+        raise FileNotFoundError(f"{directory}: no solutions; run `mjhop reproduce --out {directory}` first")
+    fixed = _fixed_by_free_name(directory / "fixed", solutions)
+    checks = _read_json(directory / "checks.json")
+    validation = _read_json(directory / "validation.json")
+    pub = published()
+    rows = summary_rows(solutions, fixed, checks, pub)
+
+    figs = _figures(directory / "figures", solutions, pub)
+    videos, recordings, notes = [], [], []
+    if media:
+        v, r, n, overlays = _media(directory, solutions, hops)
+        videos, recordings, notes = v, r, n
+        figs += overlays
+    text = "\n".join([
+        "# mjhop report: energy-optimal hopping with PEA and SEA", "",
+        f"Rebuilt from the saved results in `{directory}` by `mjhop report {directory}`; nothing here was typed "
+        "by hand. Costs in m0 g l0, k in m0 g/l0, n in rad/l0.", "",
+        "## Where we agree with the paper and where not", "",
+        *_verdict(rows, solutions, validation, pub), "",
+        "## Figures", "",
+        *[f"![{p.stem}](figures/{p.name})" for p in figs], "",
+        "## Videos and recordings", "",
+        *_media_lines(videos, recordings, notes), "",
+        summary_markdown(rows, solutions, pub).replace("# mjhop reproduce: summary", "## Tables", 1),
+        validation_markdown(solutions, validation),
+    ])  # fmt: skip
+    report = directory / "report.md"
+    atomic_write_text(report, text)
+    _html(report, text)
+    return ReportFiles(report, tuple(figs), tuple(videos), tuple(recordings), tuple(notes))
+
+
+def _read_json(path: Path) -> dict:
+    import json
+
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return {}
+
+
+def _fixed_by_free_name(directory: Path, solutions: dict[str, Solution]) -> dict[str, Solution]:
+    if not directory.exists():
+        return {}
+    fixed = load_dir(directory)
+    out = {}
+    for name in solutions:
+        matches = [s for n, s in fixed.items() if n.startswith(f"{name}-k")]
+        if matches:
+            out[name] = matches[0]
+    return out
+
+
+def _verdict(rows: list[dict], solutions: dict[str, Solution], validation: dict, pub: dict) -> list[str]:
+    lines = []
+    unconverged = [r["problem"] for r in rows if not r.get("converged")]
+    lines.append(f"- **Optima**: {len(rows) - len(unconverged)} of {len(rows)} converged"
+                 + (f"; not converged (shown, never reported as optima): {', '.join(unconverged)}." if unconverged
+                    else "."))  # fmt: skip
+    compared = [r for r in rows if "paper_cost" in r and r.get("converged")]
+    above = [r for r in compared if r["cost_ratio"] > TOLERANCE]
+    lower = [r for r in compared if r["cost_ratio"] < 1.0]
+    lines.append(f"- **Costs against the paper** ({len(compared)} converged published problems): "
+                 f"{len(compared) - len(above)} within 10 % or below the paper's, {len(lower)} of them below"
+                 + ("; above 1.10x: " + ", ".join(f"{r['problem']} {r['cost']:.4g} vs {r['paper_cost']}"
+                                                   for r in above) if above else "")
+                 + ". Lower costs are better optima of the same model: at the paper's own k and n our cost is "
+                 + _design_range(rows) + " (the paper's)." )  # fmt: skip
+    decided = [w for w in winners(solutions, pub) if w["ours"] and w["paper"]]
+    disagree = [w for w in decided if w["ours"] != w["paper"]]
+    lines.append(f"- **Which actuator wins**: we agree with the paper on {len(decided) - len(disagree)} of "
+                 f"{len(decided)} decidable comparisons" + (": we differ on " + ", ".join(
+                     f"{w['transmission']} {w['cost_fn']}" for w in disagree) if disagree else "") + ".")  # fmt: skip
+    knee = [w for w in winners(solutions, pub) if w["transmission"] == "knee"]
+    lines.append("- **Knee (n_l = 2), not published**: " + "; ".join(
+        f"{w['cost_fn']}: " + (f"{w['ours']} ({w['pea']:.4g} PEA vs {w['sea']:.4g} SEA)" if w["ours"] else
+                               "undecided (an optimum did not converge)") for w in knee) + ".")  # fmt: skip
+    passed = [(n, f) for n in solutions for f in ("callback", "native")
+              if validation_passes(validation.get(n, {}).get(f))]  # fmt: skip
+    total = 2 * len(solutions)
+    misses = []
+    for n in solutions:
+        for f in ("callback", "native"):
+            v = validation.get(n, {}).get(f)
+            if v and "apex_error" in v and not validation_passes(v):
+                worst = max(cost_errors(v).items(), key=lambda kv: abs(kv[1]))
+                misses.append(f"{n} ({f}: apex {v['apex_error']:+.1e}, C_{worst[0]} {worst[1]:+.1%})")
+    lines.append(f"- **MuJoCo**: {len(passed)} of {total} one-hop open-loop replays pass (apex within 0.5 %, "
+                 "every cost within 2 %, energy books closed to 1e-3)"
+                 + (": misses " + "; ".join(misses) if misses else "")
+                 + ". See the validation table for every number.")  # fmt: skip
+    return lines
+
+
+def _design_range(rows: list[dict]) -> str:
+    ratios = {r["problem"]: r["paper_design_ratio"] for r in rows if r.get("paper_design_ratio")}
+    if not ratios:
+        return "(no fixed-design check saved)"
+    inside = [v for v in ratios.values() if v <= TOLERANCE]
+    outside = {k: v for k, v in ratios.items() if v > TOLERANCE}
+    text = f"{min(inside):.3f}-{max(inside):.3f}x on {len(inside)} of {len(ratios)} problems" if inside else ""
+    if outside:
+        text += "; above 1.10x on " + ", ".join(f"{k} ({v:.3f}x)" for k, v in outside.items())
+    return text
+
+
+def _figures(directory: Path, solutions: dict[str, Solution], pub: dict) -> list[Path]:
+    out = [figures.save(figures.figure_costs(solutions, pub), directory / "fig3_costs.png")]
+    for i, c in enumerate(COST_FUNCTIONS):
+        out.append(figures.save(figures.figure_losses(solutions, c), directory / f"fig{4 + 2 * i}_losses_{c}.png"))
+        out.append(figures.save(figures.figure_motions(solutions, c), directory / f"fig{5 + 2 * i}_motions_{c}.png"))
+    return out
+
+
+def _media(directory: Path, solutions: dict[str, Solution], hops: int):
+    from mjhop import video
+    from mjhop.replay import ReplayOptions, replay
+    from mjhop.viz import log_replay
+
+    videos, recordings, notes, overlays = [], [], [], []
+    for name in MEDIA:
+        sol = solutions.get(name)
+        if sol is None:
+            notes.append(f"{name}: no solution saved")
+            continue
+        result = replay(sol, ReplayOptions(hops=hops, form="native"))
+        overlays.append(
+            figures.save(figures.figure_overlay(result, sol), directory / "figures" / f"overlay_{name}.png")
+        )
+        if name == RECORDING:
+            recordings.append(log_replay(result, sol, directory / "media" / f"{name}.rrd"))
+        try:
+            videos.append(video.write(result, sol, directory / "media" / f"{name}.mp4"))
+            _first_frame(result, sol, directory / "media" / f"{name}.png")
+        except video.RenderingError as exc:
+            notes.append(f"videos skipped: {exc}")
+            break
+    return videos, recordings, notes, overlays
+
+
+def _first_frame(result, solution, path: Path) -> None:
+    import mediapy
+
+    from mjhop.video import frames
+
+    gen = frames(result, solution)
+    mediapy.write_image(path, next(gen))
+    gen.close()
+
+
+def _media_lines(videos, recordings, notes) -> list[str]:
+    lines = [f"- [{p.name}](media/{p.name}): ![{p.stem}](media/{p.stem}.png)" for p in videos]
+    lines += [f"- Rerun recording [{p.name}](media/{p.name}) (`rerun {p.name}`)" for p in recordings]
+    lines += [f"- {n}" for n in notes]
+    return lines or ["- (no media: run `mjhop report DIR` with media)"]
+
+
+def _html(report: Path, text: str) -> None:
+    try:
+        import markdown
+    except ImportError:
+        return
+    body = markdown.markdown(text, extensions=["tables"])
+    atomic_write_text(report.with_suffix(".html"), f"<!doctype html><meta charset='utf-8'><title>mjhop report</title>"
+                                                   f"<body style='max-width:70em;margin:auto;font-family:sans-serif'>"
+                                                   f"{body}</body>")  # fmt: skip

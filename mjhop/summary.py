@@ -1,0 +1,199 @@
+"""Tables of a study's saved results: every optimum against the paper, the winners, the MuJoCo validation.
+
+Pure functions of solutions and of the check/validation records that `mjhop.reproduce` caches, so that
+`mjhop.reproduce` and `mjhop.report` draw the same tables from the same files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from importlib.resources import files
+
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.solution import Solution
+
+TOLERANCE = 1.10  # a free optimum should cost at most 1.10 x the paper's
+
+
+def published() -> dict:
+    """The paper's Tables 2-3 (cost, k, n per transmission, actuator and cost function)."""
+    data = json.loads(files("mjhop.data").joinpath("published.json").read_text())
+    return {k: v for k, v in data.items() if not k.startswith("_")}
+
+
+def summary_rows(solutions, fixed, checks, pub) -> list[dict]:
+    rows = []
+    for t in TRANSMISSIONS:
+        for a in ACTUATORS:
+            for c in COST_FUNCTIONS:
+                name = f"{t}-{a}-{c}"
+                s = solutions.get(name)
+                if s is None:
+                    rows.append({"problem": name, "converged": False, "status": "missing"})
+                    continue
+                shares = s.breakdown.losses()
+                chk = checks.get(name, {})
+                row = {
+                    "problem": name, "transmission": t, "actuator": a, "cost_fn": c,
+                    "converged": s.converged, "status": s.status,
+                    "cost": s.cost, "cost_exact": s.cost_exact, "k": s.k, "n": s.n, "n_r": s.n_r,
+                    "period": s.period,
+                    "damping_share": shares["damping"], "friction_share": shares["friction"],
+                    "impact_share": shares["impact"],
+                    "positive_work": s.breakdown.positive_work, "thermal": s.breakdown.thermal,
+                    "energy_residual_rel": s.breakdown.residual_rel,
+                    "starts_converged": sum(r.converged for r in s.starts), "starts": len(s.starts),
+                    "reint_apex_error": chk.get("apex_error"), "reint_cost_error": chk.get("cost_rel_error"),
+                }  # fmt: skip
+                paper = pub.get(t, {}).get(a, {}).get(c)
+                if paper:
+                    f = fixed.get(name)
+                    row.update({
+                        "paper_cost": paper["cost"], "paper_k": paper["k"], "paper_n": paper["n"],
+                        "cost_ratio": s.cost / paper["cost"],
+                        "cost_at_paper_design": f.cost if f and f.converged else None,
+                        "paper_design_ratio": (f.cost / paper["cost"]) if f and f.converged else None,
+                    })  # fmt: skip
+                rows.append(row)
+    return rows
+
+
+def _fmt(v, spec=".4g"):
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "**NO**"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def winners(solutions: dict[str, Solution], pub: dict) -> list[dict]:
+    """The cheaper actuator per (transmission, cost function), ours and the paper's."""
+    out = []
+    for t in TRANSMISSIONS:
+        for c in COST_FUNCTIONS:
+            pea, sea = solutions.get(f"{t}-pea-{c}"), solutions.get(f"{t}-sea-{c}")
+            if not (pea and sea and pea.converged and sea.converged):
+                ours = None
+            else:
+                ours = "PEA" if pea.cost < sea.cost else "SEA"
+            paper = None
+            if t in pub:
+                paper = "PEA" if pub[t]["pea"][c]["cost"] < pub[t]["sea"][c]["cost"] else "SEA"
+            out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper,
+                        "pea": pea.cost if pea else None, "sea": sea.cost if sea else None})  # fmt: skip
+    return out
+
+
+def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict) -> str:
+    lines = ["# mjhop reproduce: summary", ""]
+    conv = sum(1 for r in rows if r.get("converged"))
+    lines.append(f"{conv} of {len(rows)} problems converged. Costs in m0 g l0 (smoothed objective; exact = "
+                 "unsmoothed integrand on the same trajectory), k in m0 g/l0, n = n_r n_l in rad/l0.")  # fmt: skip
+    lines += ["", "## All optima", ""]
+    head = ["problem", "conv.", "cost", "exact", "k", "n", "period", "damping", "friction", "impact",
+            "residual", "starts ok", "re-int apex err", "re-int cost err"]  # fmt: skip
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "cost" not in r:
+            lines.append(f"| {r['problem']} | **NO** ({r['status']}) |" + " |" * (len(head) - 2))
+            continue
+        lines.append("| " + " | ".join([
+            r["problem"], _fmt(r["converged"]), _fmt(r["cost"]), _fmt(r["cost_exact"]), _fmt(r["k"], ".3g"),
+            _fmt(r["n"], ".4g"), _fmt(r["period"], ".3f"), _fmt(r["damping_share"], ".0%"),
+            _fmt(r["friction_share"], ".0%"), _fmt(r["impact_share"], ".0%"),
+            _fmt(r["energy_residual_rel"], ".1e"), f"{r['starts_converged']}/{r['starts']}",
+            _fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"),
+        ]) + " |")  # fmt: skip
+    lines += ["", "## Against the paper (12 published problems)", ""]
+    head = ["problem", "cost", "paper", "ratio", "k (paper)", "n (paper)", "cost at paper's k, n", "ratio", "verdict"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "paper_cost" not in r:
+            continue
+        ratio = r["cost_ratio"]
+        verdict = "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
+        lines.append("| " + " | ".join([
+            r["problem"], _fmt(r["cost"]), _fmt(r["paper_cost"]), _fmt(ratio, ".3f"),
+            f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
+            f"{_fmt(r['n'], '.4g')} ({_fmt(r['paper_n'], '.4g')})",
+            _fmt(r["cost_at_paper_design"]), _fmt(r["paper_design_ratio"], ".3f"), verdict,
+        ]) + " |")  # fmt: skip
+    lines += ["", "## Which actuator wins", ""]
+    lines += ["| transmission | cost fn | PEA | SEA | ours | paper | agree |", "|---|---|---|---|---|---|---|"]
+    for w in winners(solutions, pub):
+        agree = "–" if w["paper"] is None or w["ours"] is None else ("yes" if w["ours"] == w["paper"] else "**NO**")
+        lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
+                     f"{w['ours'] or '–'} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+APEX_TOLERANCE, COST_TOLERANCE, RESIDUAL_TOLERANCE = 5e-3, 0.02, 1e-3  # issue 3's acceptance checks
+
+
+def validation_markdown(solutions: dict[str, Solution], validation: dict[str, dict]) -> str:
+    """The MuJoCo validation table: one open-loop hop, callback (smoothed friction) and native actuation."""
+    lines = ["", "## MuJoCo validation (one open-loop hop from the optimum's apex)", "",
+             f"Pass: apex within {APEX_TOLERANCE:.1%} of the optimiser's, every cost within {COST_TOLERANCE:.0%}, "
+             f"energy books closed to {RESIDUAL_TOLERANCE:g} of the positive motor work. Cost errors are of the "
+             "exact (unsmoothed) costs against the optimiser's exact costs of the same trajectory. An unconverged "
+             "optimum's own discretisation error is uncontrolled: see its re-integration error above. The last "
+             "column is how far the native form (MuJoCo's Coulomb frictionloss) departs from the callback form "
+             "(the optimiser's smoothed friction): its cost minus the callback's, relative.", ""]  # fmt: skip
+    head = ["problem", "conv.", "actuation", "dt", "apex err", "cost err", "worst other cost err", "energy residual",
+            "td foot v (opt)", "warnings", "pass", "native vs callback"]  # fmt: skip
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, sol in solutions.items():
+        entry = validation.get(name, {})
+        for form in ("callback", "native"):
+            v = entry.get(form)
+            if not v or "apex_error" not in v:
+                lines.append(f"| {name} | {_fmt(sol.converged)} | {form} | – | failed: {v and v.get('failure')} |"
+                             + " |" * (len(head) - 5))  # fmt: skip
+                continue
+            errs = cost_errors(v)
+            own = errs[sol.problem.cost_fn]
+            other = max((abs(e) for k, e in errs.items() if k != sol.problem.cost_fn), default=0.0)
+            ok = validation_passes(v)
+            lines.append("| " + " | ".join([
+                name, _fmt(sol.converged), form, _fmt(v["timestep"], ".2g"), _fmt(v["apex_error"], "+.1e"),
+                _fmt(own, "+.2%"), _fmt(other, ".2%"), _fmt(v["energy_residual"], "+.1e"),
+                f"{v['touchdown_foot_velocity']:+.4f} ({v['touchdown_foot_velocity_opt']:+.4f})",
+                ", ".join(v["warnings"]) or "–", "yes" if ok else "**NO**", _departure(entry, form),
+            ]) + " |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def cost_errors(v: dict) -> dict[str, float]:
+    """Relative error of each simulated cost against the optimiser's, from one validation record."""
+    return {k: (v["costs_sim"][k] - o) / o for k, o in v["costs_opt"].items() if o}
+
+
+def validation_passes(v: dict | None) -> bool:
+    """Issue 3's checks on one validation record (apex, every cost, energy residual)."""
+    if not v or "apex_error" not in v:
+        return False
+    return bool(v["ok"] and abs(v["apex_error"]) < APEX_TOLERANCE
+                and max(abs(e) for e in cost_errors(v).values()) < COST_TOLERANCE
+                and abs(v["energy_residual"]) < RESIDUAL_TOLERANCE)  # fmt: skip
+
+
+def _departure(entry: dict, form: str) -> str:
+    cb, nat = entry.get("callback", {}), entry.get("native", {})
+    if form != "native" or "cost_sim" not in cb or "cost_sim" not in nat:
+        return ""
+    return _fmt((nat["cost_sim"] - cb["cost_sim"]) / cb["cost_sim"], "+.2%")
+
+
+def to_csv(rows: list[dict]) -> str:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()

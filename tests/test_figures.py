@@ -1,0 +1,56 @@
+"""Figures: drawn from result objects, unconverged problems marked, output byte-stable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from mjhop import figures
+from mjhop.solution import load_dir
+from mjhop.summary import published
+
+OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
+SOLUTIONS = load_dir(OPTIMA)
+
+
+def test_cost_bars_draw_every_optimum_and_hatch_the_unconverged():
+    fig, ax = plt.subplots()
+    figures.cost_bars(ax, SOLUTIONS, "el", published())
+    bars = ax.patches
+    assert len(bars) == sum(1 for n in SOLUTIONS if n.endswith("-el"))
+    heights = sorted(round(b.get_height(), 9) for b in bars)
+    assert heights == sorted(round(s.cost, 9) for n, s in SOLUTIONS.items() if n.endswith("-el"))
+    unconverged = sum(1 for n, s in SOLUTIONS.items() if n.endswith("-el") and not s.converged)
+    assert sum(1 for b in bars if b.get_hatch()) == unconverged
+    plt.close(fig)
+
+
+def test_loss_breakdown_stacks_to_the_total_loss():
+    """Per optimum, three stacked bars (damping, friction, impact) whose top is the total loss."""
+    fig, ax = plt.subplots()
+    figures.loss_breakdown(ax, SOLUTIONS, "mech")
+    bars = ax.patches
+    shown = [s for n, s in sorted(SOLUTIONS.items(), key=lambda kv: _order(kv[0])) if n.endswith("-mech")]
+    assert len(bars) == 3 * len(shown)
+    for k, sol in enumerate(shown):
+        top = bars[3 * k + 2]
+        b = sol.breakdown
+        assert abs(top.get_y() + top.get_height() - (b.damping + b.friction + b.impact)) < 1e-12
+    plt.close(fig)
+
+
+def _order(name: str) -> tuple[int, int]:
+    from mjhop.params import ACTUATORS, TRANSMISSIONS
+
+    t, a, _ = name.split("-")
+    return list(TRANSMISSIONS).index(t), ACTUATORS.index(a)
+
+
+def test_saved_figures_are_byte_stable(tmp_path):
+    a = figures.save(figures.figure_motions(SOLUTIONS, "therm"), tmp_path / "a.png")
+    b = figures.save(figures.figure_motions(SOLUTIONS, "therm"), tmp_path / "b.png")
+    assert a.read_bytes() == b.read_bytes()
