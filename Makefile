@@ -10,7 +10,7 @@ OUT ?= results
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[viz,dev]'
+	$(BIN)/pip install -q -e '.[all]'
 	touch $@
 
 reproduce: $(BIN)/.installed

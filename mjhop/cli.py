@@ -287,6 +287,60 @@ def report(
 
 
 @app.command()
+def robustness(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    mode: Annotated[str, typer.Option(help="open-loop or tracking")] = "tracking",
+    param: Annotated[list[str] | None, typer.Option(help="one-at-a-time grid NAME=FROM:TO:COUNT (relative)")] = None,
+    samples: Annotated[
+        int, typer.Option(help="Monte Carlo samples (5 % normal errors on k, zeta, m1, m2, j_rot, T_f, K)")
+    ] = 0,
+    hops: Annotated[int, typer.Option(help="hops per run")] = 20,
+    seed: Annotated[int, typer.Option(help="Monte Carlo seed")] = 0,
+    timestep: Annotated[float, typer.Option(help="time step [time units]")] = 1e-3,
+    executor: Annotated[str, typer.Option(help="local or dask")] = "local",
+    address: Annotated[str | None, typer.Option(help="Dask scheduler, e.g. tcp://host:8786")] = None,
+    out: Annotated[Path | None, typer.Option(help="folder for resumable chunks and the table")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Robustness of an optimum to parameter errors, open loop or under tracking control."""
+    import numpy as np
+
+    from mjhop import robustness as rb
+    from mjhop.solution import SolutionFileError, load
+
+    if executor not in ("local", "dask") or (executor == "dask" and not address):
+        _fail("--executor: local, or dask with --address tcp://HOST:PORT")
+    try:
+        sol = load(solution)
+        options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
+        grids = dict(rb.parse_grid(p) for p in (param or []))
+        parts = [rb.one_at_a_time(grids)] if grids else []
+        if samples:
+            parts.append(rb.monte_carlo(samples, seed, rb.DEFAULT_SPREAD))
+    except (SolutionFileError, ValueError) as exc:
+        _fail(str(exc))
+    errors = np.vstack(parts) if parts else rb.errors_matrix([{}])
+    with _Progress() as bar:
+        runs = rb.run_study(solution, errors, options, out, executor=executor, address=address, progress=bar)
+    summary = {"name": sol.name, "mode": mode, "hops": hops, **rb.summary(runs, sol, hops)}
+    rows = rb.table(runs, sol, hops)
+    if out is not None:
+        from mjhop.fileio import atomic_write_text
+
+        atomic_write_text(out / "summary.json", json.dumps({**summary, "runs_table": rows}, indent=1))
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    typer.echo(f"{sol.name} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex error p95 "
+               f"{summary['apex_error_p95']:.2%}, median cost increase {summary['cost_increase_median']:+.2%}, "
+               f"{summary['steps_per_s']:.3g} steps/s")  # fmt: skip
+    if len(rows) <= 60:
+        for r in rows:
+            typer.echo(f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max {r['apex_error_max']:.2%}, "
+                       f"cost {r['cost_increase']:+.2%}, at torque limit {r['saturated']:.0%}")  # fmt: skip
+
+
+@app.command()
 def model(
     solution: Annotated[Path | None, typer.Argument(help="a solution .json")] = None,
     actuator: Annotated[str | None, typer.Option(help=f"one of {', '.join(ACTUATORS)}")] = None,

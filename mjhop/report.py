@@ -119,7 +119,7 @@ def _verdict(rows: list[dict], solutions: dict[str, Solution], validation: dict,
                  + ("; above 1.10x: " + ", ".join(f"{r['problem']} {r['cost']:.4g} vs {r['paper_cost']}"
                                                    for r in above) if above else "")
                  + ". Lower costs are better optima of the same model: at the paper's own k and n our cost is "
-                 + _design_range(rows) + " (the paper's)." )  # fmt: skip
+                 + _design_range(rows) + " the paper's.")  # fmt: skip
     decided = [w for w in winners(solutions, pub) if w["ours"] and w["paper"]]
     disagree = [w for w in decided if w["ours"] != w["paper"]]
     lines.append(f"- **Which actuator wins**: we agree with the paper on {len(decided) - len(disagree)} of "
@@ -154,8 +154,8 @@ def _design_range(rows: list[dict]) -> str:
     outside = {k: v for k, v in ratios.items() if v > TOLERANCE}
     text = f"{min(inside):.3f}-{max(inside):.3f}x on {len(inside)} of {len(ratios)} problems" if inside else ""
     if outside:
-        text += "; above 1.10x on " + ", ".join(f"{k} ({v:.3f}x)" for k, v in outside.items())
-    return text
+        text += " (above 1.10x on " + ", ".join(f"{k}: {v:.3f}x" for k, v in outside.items()) + ")"
+    return text + " of"
 
 
 def _figures(directory: Path, solutions: dict[str, Solution], pub: dict) -> list[Path]:

@@ -1,0 +1,409 @@
+"""Robustness of an optimum to the errors a designer makes: many MuJoCo hoppers at once, open loop or tracking.
+
+A run is the optimum's hopper with relative parameter errors e (value x (1 + e)), started from its apex state
+and driven by `mjhop.control` for H hops. Parameters (PARAMETERS): k (spring stiffness), zeta (spring damping,
+b), m1, m2, j_rot (reflected inertia j_o), T_f (gear friction), K (motor constant: the thermal cost only),
+contact (the floor's time constant; MuJoCo clamps it to at least 2 time steps, so only softer has an effect),
+timestep, and apex (initial apex height). Per run: hops sustained out of H, apex height per hop, C_mech,
+C_therm and C_el per hop, fraction of time at the torque limit. A study is a list of runs:
+`one_at_a_time` (a grid per parameter) or `monte_carlo` (seeded, relative normal or uniform errors).
+
+Runs go in chunks through `mujoco.batch` (threads, no Python per simulation per step); each chunk is written
+atomically to DIR/chunk-NNNNN.npz with its errors, so an interrupted study resumes without recomputing
+finished chunks. The executor is local (chunks in turn, batch threads on every core) or Dask
+(`dask.distributed.Client(address)`: one task per chunk); the errors are drawn up front from the seed, so both
+give identical results.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjhop import control
+from mjhop.fileio import atomic_write
+from mjhop.mjcf import SimOptions
+from mjhop.params import COST_FUNCTIONS
+from mjhop.solution import Solution, load
+
+PARAMETERS = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
+FALL_HEIGHT = 0.3  # [l0]: a body this low has fallen
+TIME = mujoco.mjtState.mjSTATE_TIME
+CHUNK_STEPS = 10  # substeps per batch call; events re-index the reference at this resolution at worst
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    mode: str = "tracking"
+    hops: int = 20
+    timestep: float = 1e-3
+    gains: control.TrackingGains = field(default_factory=control.TrackingGains)
+    chunk_runs: int = 250
+    threads: int = 0  # 0: one per core
+
+    def __post_init__(self) -> None:
+        if self.mode not in control.MODES:
+            raise ValueError(f"mode {self.mode!r}: use one of {', '.join(control.MODES)}")
+        if self.hops < 1:
+            raise ValueError(f"hops = {self.hops}: need at least 1")
+        if not 0 < self.timestep <= 0.005:
+            raise ValueError(f"timestep = {self.timestep}: use (0, 0.005] time units")
+        if self.chunk_runs < 1:
+            raise ValueError(f"chunk_runs = {self.chunk_runs}: need at least 1")
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Results of n runs (arrays, first axis the run)."""
+
+    errors: np.ndarray  # (n, len(PARAMETERS)) relative errors
+    hops: np.ndarray  # (n,) hops sustained
+    apex: np.ndarray  # (n, H) apex height per hop [l0], nan after a failure
+    costs: np.ndarray  # (n, H, 3) C_mech, C_therm, C_el per hop [m0 g l0]
+    saturated: np.ndarray  # (n,) fraction of the simulated time at |T_m| >= T_mmax
+    steps: int
+    wall_s: float
+
+    @classmethod
+    def concat(cls, parts: list[Runs]) -> Runs:
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("errors", "hops", "apex", "costs",
+                                                                              "saturated")),
+                   sum(p.steps for p in parts), sum(p.wall_s for p in parts))  # fmt: skip
+
+
+# --- studies -------------------------------------------------------------------------------------------
+def errors_matrix(rows: list[dict[str, float]]) -> np.ndarray:
+    """Relative errors as an (n, len(PARAMETERS)) matrix; unknown names are refused."""
+    out = np.zeros((len(rows), len(PARAMETERS)))
+    for i, row in enumerate(rows):
+        for name, value in row.items():
+            if name not in PARAMETERS:
+                raise ValueError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+            if not value > -1.0:
+                raise ValueError(f"{name} error {value}: must be above -1 (the value x (1 + error) > 0)")
+            out[i, PARAMETERS.index(name)] = value
+    return out
+
+
+def one_at_a_time(grids: dict[str, np.ndarray]) -> np.ndarray:
+    """One run per value of each parameter's grid, the others nominal."""
+    return errors_matrix([{name: float(v)} for name, values in grids.items() for v in values])
+
+
+def monte_carlo(samples: int, seed: int, spread: dict[str, tuple[str, float]]) -> np.ndarray:
+    """`samples` runs with joint errors: spread[name] = ("normal", sd) or ("uniform", half-width), relative."""
+    if samples < 1:
+        raise ValueError(f"samples = {samples}: need at least 1")
+    rng = np.random.default_rng(seed)
+    out = np.zeros((samples, len(PARAMETERS)))
+    for name, (kind, width) in sorted(spread.items()):
+        if name not in PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+        draw = {"normal": rng.normal, "uniform": None}.get(kind, "bad")
+        if draw == "bad":
+            raise ValueError(f"{name}: distribution {kind!r}; use normal or uniform")
+        col = rng.normal(0.0, width, samples) if kind == "normal" else rng.uniform(-width, width, samples)
+        out[:, PARAMETERS.index(name)] = np.clip(col, -0.9, None)
+    return out
+
+
+DEFAULT_SPREAD = {name: ("normal", 0.05) for name in ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K")}
+
+
+# --- running ---------------------------------------------------------------------------------------------
+def run_study(solution_path: str | Path, errors: np.ndarray, options: StudyOptions, out: str | Path | None = None,
+              *, executor: str = "local", address: str | None = None,
+              progress: Callable[[str, int, int], None] | None = None) -> Runs:  # fmt: skip
+    """Simulate every row of `errors`, in chunks (resumed from `out` when given).
+
+    executor "dask": `address` is a scheduler address ("tcp://host:8786") or a `dask.distributed.Client`.
+    """
+    chunks = [errors[i : i + options.chunk_runs] for i in range(0, len(errors), options.chunk_runs)]
+    results: list[Runs | None] = [None] * len(chunks)
+    out = Path(out) if out is not None else None
+    todo = []
+    for i, chunk in enumerate(chunks):
+        saved = _load_chunk(out, i, chunk) if out else None
+        if saved is None:
+            todo.append(i)
+        results[i] = saved
+    done = len(chunks) - len(todo)
+    if progress:
+        progress("runs", done * options.chunk_runs, len(errors))
+    for i, runs in _execute(str(solution_path), [(i, chunks[i]) for i in todo], options, executor, address):
+        results[i] = runs
+        if out is not None:
+            _save_chunk(out, i, runs)
+        done += 1
+        if progress:
+            progress("runs", min(done * options.chunk_runs, len(errors)), len(errors))
+    return Runs.concat([r for r in results if r is not None])
+
+
+def _execute(path: str, chunks: list[tuple[int, np.ndarray]], options: StudyOptions, executor: str, address):
+    if executor == "local":
+        for i, chunk in chunks:
+            yield i, simulate(load(path), chunk, options)
+        return
+    if executor != "dask":
+        raise ValueError(f"executor {executor!r}: use local or dask")
+    from dask.distributed import Client, as_completed
+
+    client = Client(address) if isinstance(address, str) else address
+    try:
+        futures = {client.submit(_simulate_file, path, chunk, options, pure=False): i for i, chunk in chunks}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        if isinstance(address, str):
+            client.close()
+
+
+def _simulate_file(path: str, errors: np.ndarray, options: StudyOptions) -> Runs:
+    return simulate(load(path), errors, options)
+
+
+def _chunk_path(out: Path, i: int) -> Path:
+    return out / f"chunk-{i:05d}.npz"
+
+
+def _save_chunk(out: Path, i: int, runs: Runs) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {f: getattr(runs, f) for f in ("errors", "hops", "apex", "costs", "saturated")}
+    arrays.update(steps=np.array(runs.steps), wall_s=np.array(runs.wall_s))
+    atomic_write(_chunk_path(out, i), lambda f: np.savez(f, **arrays))
+
+
+def _load_chunk(out: Path, i: int, errors: np.ndarray) -> Runs | None:
+    path = _chunk_path(out, i)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if z["errors"].shape != errors.shape or not np.array_equal(z["errors"], errors):
+                return None  # another study's chunk: recompute
+            return Runs(z["errors"], z["hops"], z["apex"], z["costs"], z["saturated"], int(z["steps"]),
+                        float(z["wall_s"]))  # fmt: skip
+    except (OSError, KeyError, ValueError):
+        return None  # damaged: recompute
+
+
+# --- the batch simulation ------------------------------------------------------------------------------
+def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions) -> Runs:
+    """Run every row of `errors` (see module doc) in one `mujoco.batch`."""
+    from mujoco import batch
+
+    actuator, params = solution.problem.actuator, solution.params
+    gains = options.gains if options.mode == "tracking" else control.OPEN_LOOP
+    model = control.batch_model(actuator, params, gains, SimOptions(timestep=options.timestep))
+    ref = control.reference(solution)
+    n, H = len(errors), options.hops
+    threads = options.threads or max(1, len(os.sched_getaffinity(0)))
+    b = batch.Batch(model, nsim=n, nthread=min(threads, n))
+    col = {name: errors[:, i] for i, name in enumerate(PARAMETERS)}
+    _perturb(b, model, actuator, col)
+    dof = 1 if actuator == "pea" else 2
+    nq = model.nq
+    qpos, qvel = b.bind("qpos"), b.bind("qvel")
+    x0 = ref.x0
+    qpos[:, :nq], qvel[:, :nq] = x0[:nq], x0[nq:]
+    qpos[:, 0] *= 1.0 + col["apex"]
+    b.forward()
+    kp, kd = gains.pd(actuator, params)
+    stance_fb = gains.feedback_in_stance(actuator)
+    bias = b.expand("actuator_biasprm")
+    gear, tmax = params.n, params.T_mmax
+    K = params.K * (1.0 + col["K"])
+    dt = model.opt.timestep * (1.0 + col["timestep"])
+    state = _RunState.start(n, H)
+    t0 = time.perf_counter()
+    steps, max_time = 0, 3.0 * H * ref.period
+    control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+    while state.alive.any():
+        ids = np.flatnonzero(state.alive)
+        sim_t = b.bind("time")[ids][:, None] + dt[ids, None] * np.arange(CHUNK_STEPS)[None, :]
+        tau = state.clock(ids, sim_t, ref.events, options.mode == "open-loop" or not gains.reindexes(actuator))
+        rq, rqd, ff = ref.at(tau)
+        stance = state.phase[ids] == 1
+        on = np.ones(len(ids)) if stance_fb else (~stance).astype(float)
+        bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
+        ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
+        rec = b.rollout(CHUNK_STEPS, control=ctrl, control_spec=control_spec,
+                        record=("qpos", "qvel", "actuator_force", TIME), ids=ids)  # fmt: skip
+        steps += len(ids) * CHUNK_STEPS
+        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, gains.apex_gain)
+        state.stop_failed(ids, rec, b.warning[ids], max_time)
+    wall = time.perf_counter() - t0
+    return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
+                steps, wall)  # fmt: skip
+
+
+def _perturb(b, model: mujoco.MjModel, actuator: str, col: dict[str, np.ndarray]) -> None:
+    scale = {name: 1.0 + col[name] for name in col}
+    if np.any(col["k"]):
+        b.expand("tendon_stiffness")[:, 0] = model.tendon_stiffness[0] * scale["k"]
+    if np.any(col["zeta"]):
+        b.expand("tendon_damping")[:, 0] = model.tendon_damping[0] * scale["zeta"]
+    if np.any(col["m1"]) or np.any(col["m2"]):
+        mass = b.expand("body_mass")
+        mass[:, model.body("body").id] = model.body_mass[model.body("body").id] * scale["m1"]
+        mass[:, model.body("foot").id] = model.body_mass[model.body("foot").id] * scale["m2"]
+    dof = 1 if actuator == "pea" else 2
+    if np.any(col["j_rot"]):
+        b.expand("dof_armature")[:, dof] = model.dof_armature[dof] * scale["j_rot"]
+    if np.any(col["T_f"]):
+        b.expand("dof_frictionloss")[:, dof] = model.dof_frictionloss[dof] * scale["T_f"]
+    if np.any(col["contact"]):
+        solref = b.expand("geom_solref")
+        solref[:, :, 0] = model.geom_solref[None, :, 0] * scale["contact"][:, None]
+    if np.any(col["timestep"]):
+        b.expand("opt.timestep")[:] = model.opt.timestep * scale["timestep"]
+        sol = b.expand("dof_solref")  # the friction constraint's time constant follows the step (2 dt)
+        sol[:, :, 0] = model.dof_solref[None, :, 0] * scale["timestep"][:, None]
+    b.set_const()
+
+
+@dataclass
+class _RunState:
+    """Per-run bookkeeping of the event-driven reference clock and the per-hop books."""
+
+    alive: np.ndarray
+    phase: np.ndarray  # 0 flight down, 1 stance, 2 flight up
+    t_event: np.ndarray
+    t_apex: np.ndarray
+    hops: np.ndarray
+    pump: np.ndarray  # stance velocity gain c_h [T_m per rad / time]
+    apex: np.ndarray
+    costs: np.ndarray
+    hop_cost: np.ndarray
+    sat_time: np.ndarray
+    sim_time: np.ndarray
+    prev_v: np.ndarray | None = None
+
+    @classmethod
+    def start(cls, n: int, H: int) -> _RunState:
+        z = np.zeros(n)
+        return cls(
+            np.ones(n, bool),
+            np.zeros(n, int),
+            z.copy(),
+            z.copy(),
+            np.zeros(n, int),
+            z.copy(),
+            np.full((n, H), np.nan),
+            np.full((n, H, 3), np.nan),
+            np.zeros((n, 3)),
+            z.copy(),
+            z.copy(),
+        )
+
+    def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
+        """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
+        loop), or restarted at the run's own events and held at a phase's end (tracking)."""
+        if on_clock:
+            return np.mod(sim_t, events[-1])
+        ph = self.phase[ids]
+        start, end = events[ph], events[ph + 1]
+        return np.clip(start[:, None] + (sim_t - self.t_event[ids, None]), start[:, None], end[:, None])
+
+    def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, apex_gain) -> None:
+        q, v, force, t = rec["qpos"], rec["qvel"], rec["actuator_force"][..., 0], rec[TIME][..., 0]
+        H = self.apex.shape[1]
+        for j in range(q.shape[1]):
+            torque = force[:, j]
+            omega = gear * v[:, j, dof]
+            mech, therm = torque * omega, torque**2 / K
+            self.hop_cost[ids] += np.stack([np.maximum(mech, 0), therm, np.maximum(mech + therm, 0)], 1) * dt[:, None]
+            self.sat_time[ids] += (np.abs(torque) >= tmax * (1 - 1e-9)) * dt
+            self.sim_time[ids] += dt
+            foot = q[:, j, 0] - q[:, j, 1]
+            ph = self.phase[ids]
+            touchdown = (ph == 0) & (foot <= 0)
+            rising = (v[:, j, 0] > 0) & (v[:, j, 0] - v[:, j, 1] > 0)  # body and foot moving up: not a contact flicker
+            liftoff = (ph == 1) & (foot > 0) & rising & (t[:, j] - self.t_event[ids] > 5 * dt)
+            apex = (ph == 2) & (v[:, j, 0] <= 0) & (foot > 0)
+            for mask, new in ((touchdown, 1), (liftoff, 2)):
+                self.phase[ids[mask]] = new
+                self.t_event[ids[mask]] = t[mask, j]
+            if apex.any():
+                a = ids[apex]
+                h = self.hops[a]
+                self.apex[a, h] = q[apex, j, 0]
+                self.costs[a, h] = self.hop_cost[a]
+                self.hop_cost[a] = 0.0
+                self.hops[a] += 1
+                self.phase[a] = 0
+                # Flight down is indexed to end at the predicted touchdown: a ballistic fall from this apex to
+                # the optimum's touchdown height, so a low hop meets the ground with the leg where it should be.
+                fall = ref.events[1] * np.sqrt(np.maximum(q[apex, j, 0] - ref.touchdown_height, 0.0)
+                                               / (ref.apex_height - ref.touchdown_height))  # fmt: skip
+                self.t_event[a] = t[apex, j] + fall - ref.events[1]
+                self.pump[a] += control.pump_step(ref, q[apex, j, 0], apex_gain)
+                self.alive[a[self.hops[a] >= H]] = False
+
+    def stop_failed(self, ids, rec, warnings, max_time) -> None:
+        y = rec["qpos"][:, -1, 0]
+        t = rec[TIME][:, -1, 0]
+        bad = (~np.isfinite(y)) | (y < FALL_HEIGHT) | (t > max_time) | (warnings[:, :, 1].sum(axis=1) > 0)
+        self.alive[ids[bad]] = False
+
+
+# --- summaries -------------------------------------------------------------------------------------------
+def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
+    """survival, apex_error_p95, cost_increase_median (of the optimum's cost function), steps_per_s."""
+    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
+    nominal = solution.costs_exact[solution.problem.cost_fn]
+    apex_err = np.abs(runs.apex - solution.problem.params.apex_height) / solution.problem.params.apex_height
+    per_run = np.nanmean(runs.costs[:, :, c], axis=1) / nominal - 1.0
+    finite = apex_err[np.isfinite(apex_err)]
+    return {
+        "runs": len(runs.hops),
+        "survival": float(np.mean(runs.hops >= hops)),
+        "apex_error_p95": float(np.percentile(finite, 95)) if len(finite) else math.nan,
+        "cost_increase_median": float(np.nanmedian(per_run)) if np.isfinite(per_run).any() else math.nan,
+        "saturation_median": float(np.median(runs.saturated)),
+        "steps_per_s": runs.steps / max(runs.wall_s, 1e-12),
+        "steps": int(runs.steps),
+        "wall_s": float(runs.wall_s),
+    }
+
+
+def parse_grid(text: str) -> tuple[str, np.ndarray]:
+    """'k=-0.2:0.2:9' -> ("k", 9 values from -0.2 to 0.2); clear errors for anything else."""
+    name, _, spec = text.partition("=")
+    parts = spec.split(":")
+    if name not in PARAMETERS or len(parts) != 3:
+        raise ValueError(f"--param {text!r}: write NAME=FROM:TO:COUNT with NAME one of {', '.join(PARAMETERS)}")
+    try:
+        lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError as exc:
+        raise ValueError(f"--param {text!r}: FROM and TO are numbers, COUNT an integer") from exc
+    if count < 1 or lo <= -1 or hi <= -1:
+        raise ValueError(f"--param {text!r}: COUNT >= 1 and errors above -1")
+    return name, np.linspace(lo, hi, count)
+
+
+def table(runs: Runs, solution: Solution, hops: int) -> list[dict[str, float | str]]:
+    """One row per run: its non-zero errors, hops sustained, worst apex error, cost increase, saturation."""
+    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
+    nominal = solution.costs_exact[solution.problem.cost_fn]
+    y_star = solution.problem.params.apex_height
+    rows = []
+    for i in range(len(runs.hops)):
+        errs = ", ".join(f"{p} {runs.errors[i, j]:+.3g}" for j, p in enumerate(PARAMETERS) if runs.errors[i, j])
+        apex = runs.apex[i][np.isfinite(runs.apex[i])]
+        cost = runs.costs[i, :, c][np.isfinite(runs.costs[i, :, c])]
+        rows.append({
+            "errors": errs or "nominal", "hops": int(runs.hops[i]), "of": hops,
+            "apex_error_max": float(np.max(np.abs(apex - y_star)) / y_star) if len(apex) else math.nan,
+            "cost_increase": float(np.mean(cost) / nominal - 1.0) if len(cost) else math.nan,
+            "saturated": float(runs.saturated[i]),
+        })  # fmt: skip
+    return rows

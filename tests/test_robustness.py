@@ -1,0 +1,72 @@
+"""Robustness studies: nominal tracking keeps hopping, studies resume, and Dask gives the local result exactly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjhop import robustness as rb
+from mjhop.solution import load
+
+OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
+SMALL = rb.StudyOptions(mode="tracking", hops=3, chunk_runs=2, threads=1)
+
+
+@pytest.mark.parametrize("name", ["frictionless-sea-el", "ballscrew-sea-therm", "knee-pea-mech"])
+def test_nominal_tracking_keeps_hopping_at_the_apex(name):
+    sol = load(OPTIMA / f"{name}.json")
+    runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode="tracking", hops=20))
+    assert runs.hops[0] == 20
+    assert np.max(np.abs(runs.apex[0] - 1.3)) / 1.3 < 0.01
+
+
+def test_a_hopper_without_spring_stiffness_is_seen_to_fail():
+    """k x 0.2: the spring cannot carry the hop; the study reports fewer hops instead of garbage."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    runs = rb.simulate(sol, rb.errors_matrix([{"k": -0.8}]), rb.StudyOptions(mode="open-loop", hops=5))
+    assert runs.hops[0] < 5
+    assert np.isnan(runs.apex[0, runs.hops[0] :]).all()
+
+
+def _errors():
+    return np.vstack(
+        [rb.one_at_a_time({"k": np.array([-0.1, 0.1])}), rb.monte_carlo(3, seed=7, spread=rb.DEFAULT_SPREAD)]
+    )
+
+
+def test_study_resumes_without_recomputing_finished_chunks(tmp_path):
+    path = OPTIMA / "frictionless-pea-el.json"
+    first = rb.run_study(path, _errors(), SMALL, tmp_path)
+    chunks = sorted(tmp_path.glob("chunk-*.npz"))
+    assert len(chunks) == 3
+    kept = chunks[0].stat().st_mtime_ns
+    chunks[1].unlink()
+    again = rb.run_study(path, _errors(), SMALL, tmp_path)
+    assert chunks[0].stat().st_mtime_ns == kept
+    np.testing.assert_array_equal(first.apex, again.apex)
+    np.testing.assert_array_equal(first.costs, again.costs)
+
+
+def test_dask_local_cluster_gives_the_local_result_exactly():
+    distributed = pytest.importorskip("dask.distributed")
+    path = OPTIMA / "frictionless-pea-el.json"
+    local = rb.run_study(path, _errors(), SMALL)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False)
+    with cluster, distributed.Client(cluster) as client:
+        remote = rb.run_study(path, _errors(), SMALL, executor="dask", address=client)
+    for field in ("errors", "hops", "apex", "costs", "saturated"):
+        np.testing.assert_array_equal(getattr(local, field), getattr(remote, field))
+
+
+def test_monte_carlo_is_seeded_and_bad_input_is_refused():
+    a = rb.monte_carlo(5, 1, rb.DEFAULT_SPREAD)
+    np.testing.assert_array_equal(a, rb.monte_carlo(5, 1, rb.DEFAULT_SPREAD))
+    assert not np.array_equal(a, rb.monte_carlo(5, 2, rb.DEFAULT_SPREAD))
+    with pytest.raises(ValueError, match="unknown parameter 'stiffness'"):
+        rb.errors_matrix([{"stiffness": 0.1}])
+    with pytest.raises(ValueError, match="NAME=FROM:TO:COUNT"):
+        rb.parse_grid("k=0.1")
+    with pytest.raises(ValueError, match="above -1"):
+        rb.errors_matrix([{"k": -1.5}])
