@@ -70,6 +70,7 @@ class Runs:
     saturated: np.ndarray  # (n,) fraction of the simulated time at |T_m| >= T_mmax
     steps: int
     wall_s: float
+    apex_state: np.ndarray | None = field(default=None, repr=False)  # (n, H, 2 nq) state at each apex
 
     @classmethod
     def concat(cls, parts: list[Runs]) -> Runs:
@@ -196,8 +197,10 @@ def _load_chunk(out: Path, i: int, errors: np.ndarray) -> Runs | None:
 
 
 # --- the batch simulation ------------------------------------------------------------------------------
-def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions) -> Runs:
-    """Run every row of `errors` (see module doc) in one `mujoco.batch`."""
+def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
+             state_offsets: np.ndarray | None = None) -> Runs:  # fmt: skip
+    """Run every row of `errors` (see module doc) in one `mujoco.batch`; `state_offsets` (n, 2 nq), if given,
+    are added to each run's initial apex state (flight layout)."""
     from mujoco import batch
 
     actuator, params = solution.problem.actuator, solution.params
@@ -215,6 +218,9 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions) -> R
     x0 = ref.x0
     qpos[:, :nq], qvel[:, :nq] = x0[:nq], x0[nq:]
     qpos[:, 0] *= 1.0 + col["apex"]
+    if state_offsets is not None:
+        qpos[:, :nq] += state_offsets[:, :nq]
+        qvel[:, :nq] += state_offsets[:, nq:]
     b.forward()
     kp, kd = gains.pd(actuator, params)
     stance_fb = gains.feedback_in_stance(actuator)
@@ -222,7 +228,7 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions) -> R
     gear, tmax = params.n, params.T_mmax
     K = params.K * (1.0 + col["K"])
     dt = model.opt.timestep * (1.0 + col["timestep"])
-    state = _RunState.start(n, H)
+    state = _RunState.start(n, H, 2 * nq)
     t0 = time.perf_counter()
     steps, max_time = 0, 3.0 * H * ref.period
     control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -242,7 +248,7 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions) -> R
         state.stop_failed(ids, rec, b.warning[ids], max_time)
     wall = time.perf_counter() - t0
     return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
-                steps, wall)  # fmt: skip
+                steps, wall, state.apex_state)  # fmt: skip
 
 
 def _perturb(b, model: mujoco.MjModel, actuator: str, col: dict[str, np.ndarray]) -> None:
@@ -285,24 +291,15 @@ class _RunState:
     hop_cost: np.ndarray
     sat_time: np.ndarray
     sim_time: np.ndarray
-    prev_v: np.ndarray | None = None
+    apex_state: np.ndarray  # (n, H, 2 nq)
 
     @classmethod
-    def start(cls, n: int, H: int) -> _RunState:
-        z = np.zeros(n)
-        return cls(
-            np.ones(n, bool),
-            np.zeros(n, int),
-            z.copy(),
-            z.copy(),
-            np.zeros(n, int),
-            z.copy(),
-            np.full((n, H), np.nan),
-            np.full((n, H, 3), np.nan),
-            np.zeros((n, 3)),
-            z.copy(),
-            z.copy(),
-        )
+    def start(cls, n: int, H: int, nstate: int) -> _RunState:
+        z, zi = np.zeros(n), np.zeros(n, int)
+        nan = np.nan
+        return cls(np.ones(n, bool), zi.copy(), z.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
+                   np.full((n, H, 3), nan), np.zeros((n, 3)), z.copy(), z.copy(),
+                   np.full((n, H, nstate), nan))  # fmt: skip
 
     def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
         """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
@@ -336,6 +333,8 @@ class _RunState:
                 a = ids[apex]
                 h = self.hops[a]
                 self.apex[a, h] = q[apex, j, 0]
+                nq = self.apex_state.shape[2] // 2
+                self.apex_state[a, h] = np.concatenate([q[apex, j, :nq], v[apex, j, :nq]], axis=1)
                 self.costs[a, h] = self.hop_cost[a]
                 self.hop_cost[a] = 0.0
                 self.hops[a] += 1
@@ -353,6 +352,29 @@ class _RunState:
         t = rec[TIME][:, -1, 0]
         bad = (~np.isfinite(y)) | (y < FALL_HEIGHT) | (t > max_time) | (warnings[:, :, 1].sum(axis=1) > 0)
         self.alive[ids[bad]] = False
+
+
+# --- stability ---------------------------------------------------------------------------------------------
+def return_map_multipliers(solution: Solution, options: StudyOptions, step: float = 1e-3) -> np.ndarray:
+    """Eigenvalues of the apex-to-apex return map, by central differences in MuJoCo (largest modulus first).
+
+    The section is the apex (body velocity 0): the map acts on the other coordinates of the apex state, each
+    perturbed by +-`step` [l0 or l0/time]; a map with every |multiplier| < 1 is self-stabilising.
+    """
+    nq = 2 if solution.problem.actuator == "pea" else 3
+    coords = [i for i in range(2 * nq) if i != nq]  # all but yd
+    offsets = np.zeros((2 * len(coords), 2 * nq))
+    for k, i in enumerate(coords):
+        offsets[2 * k, i], offsets[2 * k + 1, i] = step, -step
+    one_hop = StudyOptions(mode=options.mode, hops=1, timestep=options.timestep, gains=options.gains,
+                           threads=options.threads)  # fmt: skip
+    runs = simulate(solution, errors_matrix([{}] * len(offsets)), one_hop, offsets)
+    if np.any(runs.hops < 1):
+        return np.full(len(coords), np.nan)
+    after = runs.apex_state[:, 0, coords]
+    jac = np.column_stack([(after[2 * k] - after[2 * k + 1]) / (2 * step) for k in range(len(coords))])
+    eig = np.linalg.eigvals(jac)
+    return eig[np.argsort(-np.abs(eig))]
 
 
 # --- summaries -------------------------------------------------------------------------------------------

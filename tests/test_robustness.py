@@ -70,3 +70,17 @@ def test_monte_carlo_is_seeded_and_bad_input_is_refused():
         rb.parse_grid("k=0.1")
     with pytest.raises(ValueError, match="above -1"):
         rb.errors_matrix([{"k": -1.5}])
+
+
+@pytest.mark.parametrize("name", ["frictionless-pea-el", "frictionless-pea-therm"])
+def test_return_map_multiplier_predicts_open_loop_error_growth(name):
+    """|lambda_max| < 1: a perturbed apex state returns to the orbit; > 1: it leaves it (hops 5 to 10)."""
+    sol = load(OPTIMA / f"{name}.json")
+    lam = abs(rb.return_map_multipliers(sol, rb.StudyOptions(mode="open-loop"))[0])
+    opts = rb.StudyOptions(mode="open-loop", hops=10)
+    nominal = rb.simulate(sol, rb.errors_matrix([{}]), opts)
+    offset = np.zeros((1, 4))
+    offset[0, 0] = 1e-3
+    shifted = rb.simulate(sol, rb.errors_matrix([{}]), opts, offset)
+    deviation = np.linalg.norm(shifted.apex_state[0] - nominal.apex_state[0], axis=1)
+    assert (lam > 1) == (deviation[9] > deviation[4]), (lam, deviation)

@@ -1,0 +1,112 @@
+"""Issue 4's study over the 18 optima: nominal tracking, +-10 % errors, Monte Carlo, return-map multipliers.
+
+python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200]
+
+Per optimum: (1) nominal tracking for 100 hops: worst apex error and worst per-hop cost / optimiser's cost;
+(2) every single-parameter error of +-10 % under tracking, 20 hops: which runs fail; (3) Monte Carlo of
+SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f, K), 20 hops, open loop and tracking:
+survival, apex error p95, median cost increase; (4) the largest return-map multiplier, open loop and
+tracking. Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjhop import robustness as rb
+from mjhop.fileio import atomic_write_text
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.solution import load_dir
+
+SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
+
+
+def study(sol, samples: int) -> dict:
+    out: dict = {"converged": sol.converged}
+    c = COST_FUNCTIONS.index(sol.problem.cost_fn)
+    nominal_cost = sol.costs_exact[sol.problem.cost_fn]
+    runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode="tracking", hops=100))
+    out["nominal"] = {
+        "hops": int(runs.hops[0]),
+        "apex_error_max": float(np.nanmax(np.abs(runs.apex[0] - 1.3)) / 1.3),
+        "cost_ratio_max": float(np.nanmax(runs.costs[0, :, c]) / nominal_cost),
+    }
+    grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
+    runs = rb.simulate(sol, grid, rb.StudyOptions(mode="tracking", hops=20))
+    rows = rb.table(runs, sol, 20)
+    out["single_failures"] = [r["errors"] for r in rows if r["hops"] < 20]
+    for mode in ("open-loop", "tracking"):
+        errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
+        mc = rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=20))
+        out[f"mc_{mode}"] = rb.summary(mc, sol, 20)
+        mult = rb.return_map_multipliers(sol, rb.StudyOptions(mode=mode))
+        out[f"multiplier_{mode}"] = float(np.abs(mult[0])) if np.all(np.isfinite(mult)) else None
+    return out
+
+
+def markdown(results: dict) -> str:
+    lines = ["# Robustness of the 18 optima (MuJoCo, dt 1e-3)", "",
+             "| optimum | conv. | nominal 100 hops: hops / apex err / cost ratio | +-10 % failures | "
+             "MC open loop: survival / apex p95 / cost | MC tracking: survival / apex p95 / cost | "
+             "multiplier open / tracking |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, r in results.items():
+        n, o, t = r["nominal"], r["mc_open-loop"], r["mc_tracking"]
+        mo, mt = r["multiplier_open-loop"], r["multiplier_tracking"]
+        lines.append(
+            f"| {name} | {'yes' if r['converged'] else 'NO'} | {n['hops']} / {n['apex_error_max']:.2%} / "
+            f"{n['cost_ratio_max']:.3f} | {', '.join(r['single_failures']) or 'none'} | "
+            f"{o['survival']:.0%} / {o['apex_error_p95']:.1%} / {o['cost_increase_median']:+.1%} | "
+            f"{t['survival']:.0%} / {t['apex_error_p95']:.1%} / {t['cost_increase_median']:+.1%} | "
+            f"{_m(mo)} / {_m(mt)} |"
+        )
+    lines += ["", "## PEA vs SEA: is PEA the more fragile? (Monte Carlo survival, open loop)", "",
+              "| transmission | cost | PEA survival / multiplier | SEA survival / multiplier | more robust |",
+              "|---|---|---|---|---|"]  # fmt: skip
+    for t in TRANSMISSIONS:
+        for c in COST_FUNCTIONS:
+            pea, sea = results.get(f"{t}-pea-{c}"), results.get(f"{t}-sea-{c}")
+            if not (pea and sea):
+                continue
+            ps, ss = pea["mc_open-loop"]["survival"], sea["mc_open-loop"]["survival"]
+            verdict = "PEA" if ps > ss else ("SEA" if ss > ps else "equal")
+            lines.append(f"| {t} | {c} | {ps:.0%} / {_m(pea['multiplier_open-loop'])} | {ss:.0%} / "
+                         f"{_m(sea['multiplier_open-loop'])} | {verdict} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _m(v) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
+    ap.add_argument("--out", type=Path, default=Path("results/robustness"))
+    ap.add_argument("--samples", type=int, default=200)
+    args = ap.parse_args()
+    sols = load_dir(args.optima)
+    results = {}
+    path = args.out / "robustness.json"
+    if path.exists():
+        results = json.loads(path.read_text())
+    order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
+    for name in [n for n in order if n in sols]:
+        if name in results:
+            continue
+        t0 = time.perf_counter()
+        results[name] = study(sols[name], args.samples)
+        results[name]["wall_s"] = time.perf_counter() - t0
+        print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
+        args.out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(results, indent=1))
+    atomic_write_text(args.out / "robustness.md", markdown({n: results[n] for n in order if n in results}))
+    print(args.out / "robustness.md")
+
+
+if __name__ == "__main__":
+    main()
