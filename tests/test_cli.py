@@ -97,3 +97,23 @@ def test_validate_bad_arguments(args, message):
     res = runner.invoke(app, args)
     assert res.exit_code == 2
     assert message in res.output and "Traceback" not in res.output
+
+
+def test_robustness_json_reports_the_study(tmp_path):
+    import json
+
+    res = runner.invoke(app, ["robustness", "models/optima/frictionless-sea-el.json", "--param", "k=-0.1:0.1:2",
+                              "--hops", "2", "--json", "--out", str(tmp_path)])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output.strip().splitlines()[-1])
+    for key in ("survival", "apex_error_p95", "cost_increase_median", "steps_per_s"):
+        assert key in out
+    assert out["runs"] == 2 and out["survival"] == 1.0
+    assert (tmp_path / "summary.json").exists() and list(tmp_path.glob("chunk-*.npz"))
+
+
+def test_robustness_bad_arguments():
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--param", "q=0:1:2"])
+    assert res.exit_code == 2 and "NAME=FROM:TO:COUNT" in res.output
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--executor", "dask"])
+    assert res.exit_code == 2 and "--address" in res.output
