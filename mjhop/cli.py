@@ -340,6 +340,48 @@ def robustness(
                        f"cost {r['cost_increase']:+.2%}, at torque limit {r['saturated']:.0%}")  # fmt: skip
 
 
+@app.command("sweep")
+def sweep_cmd(
+    quantity: Annotated[str, typer.Argument(help="n_l, apex or motor_mass")],
+    start: Annotated[float, typer.Option("--from", help="first value")] = 1.0,
+    stop: Annotated[float, typer.Option("--to", help="last value")] = 1000.0,
+    points: Annotated[int, typer.Option(help="log-spaced points")] = 15,
+    cost: Annotated[list[str] | None, typer.Option(help="cost functions (default: all three)")] = None,
+    out: Annotated[Path, typer.Option(help="folder for the solutions (resumable)")] = Path("results/sweep"),
+    starts: Annotated[int, typer.Option(help="cold starts at the rechecked points")] = 8,
+    jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+) -> None:
+    """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
+    from mjhop import figures, sweep
+    from mjhop.fileio import atomic_write_text
+
+    try:
+        opts = sweep.SweepOptions(quantity, sweep.log_points(start, stop, points),
+                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=_options(starts))  # fmt: skip
+    except ValueError as exc:
+        _fail(str(exc))
+    with _Progress() as bar:
+        pts = sweep.run(out, opts, jobs=_jobs(jobs), progress=bar)
+    found = sweep.crossovers(out, opts, pts, jobs=_jobs(jobs))
+    lines = [f"| {quantity} | " + " | ".join(f"PEA {c} | SEA {c}" for c in opts.cost_fns) + " |",
+             "|---|" + "---|---|" * len(opts.cost_fns)]  # fmt: skip
+    for p in pts:
+        lines.append(f"| {p.value:.4g} | " + " | ".join(f"{p.cost('pea', c):.4g} | {p.cost('sea', c):.4g}"
+                                                         for c in opts.cost_fns) + " |")  # fmt: skip
+    lines += ["", "| cost | crossover | bracket | note |", "|---|---|---|---|"]
+    for x in found:
+        lines.append(f"| {x.cost_fn} | {x.value if x.value is None else f'{x.value:.4g}'} | {x.bracket} | {x.note} |")
+    atomic_write_text(out / "sweep.md", "\n".join(lines) + "\n")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(opts.cost_fns), figsize=(5 * len(opts.cost_fns), 3.6), squeeze=False)
+    for ax, c, x in zip(axes[0], opts.cost_fns, found, strict=True):
+        figures.sweep_costs(ax, pts, c, quantity, x)
+    fig.tight_layout()
+    figures.save(fig, out / "sweep.png")
+    typer.echo("\n".join(lines))
+
+
 @app.command()
 def model(
     solution: Annotated[Path | None, typer.Argument(help="a solution .json")] = None,

@@ -169,3 +169,21 @@ def save(fig, path: str | Path) -> Path:
     fig.savefig(path, dpi=110, metadata={"Software": None})
     plt.close(fig)
     return path
+
+
+def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, cases: dict | None = None) -> None:
+    """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked, and the paper's
+    cases as points (`cases`: {label: (value, {actuator: cost})})."""
+    x = [p.value for p in points]
+    for act in ACTUATORS:
+        ax.plot(x, [p.cost(act, cost_fn) for p in points], "o-", color=COLORS[act], label=act.upper(), markersize=3)
+    if crossover is not None and crossover.value is not None:
+        ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
+    for label, (value, costs) in (cases or {}).items():
+        for act, cost in costs.items():
+            ax.plot(value, cost, "s", color=COLORS[act], markerfacecolor="none", markersize=8)
+        ax.annotate(label, (value, max(costs.values())), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel(quantity)
+    ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
+    _legend(ax, fontsize=8)
