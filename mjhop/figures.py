@@ -187,3 +187,26 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, cases: 
     ax.set_xlabel(quantity)
     ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
     _legend(ax, fontsize=8)
+
+
+def robustness_bars(ax, results: dict[str, dict]) -> None:
+    """Monte Carlo survival per optimum, open loop and tracking (from tools/robustness_study.py's json)."""
+    names = list(results)
+    x = np.arange(len(names))
+    for i, (mode, color) in enumerate((("open-loop", "#8c8c8c"), ("tracking", "#2ca02c"))):
+        values = [results[n][f"mc_{mode}"]["survival"] for n in names]
+        ax.bar(x + (i - 0.5) * 0.4, values, 0.38, color=color, label=mode)
+    ax.set_xticks(x, names, rotation=70, fontsize=7, ha="right")
+    ax.set_ylabel("Monte Carlo survival (all hops)")
+    ax.set_ylim(0, 1.05)
+    _legend(ax, fontsize=8)
+
+
+def figure_robustness(results: dict[str, dict]):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    robustness_bars(ax, results)
+    ax.set_title("robustness to 5 % parameter errors (20 hops, MuJoCo)")
+    fig.tight_layout()
+    return fig

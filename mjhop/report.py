@@ -4,7 +4,8 @@ Writes into DIR:
     report.md                   the verdict in plain words with its numbers, the figures, the videos' first
                                 frames, and the tables of summary.md (optimum vs paper, winners, MuJoCo)
     report.html                 the same, if the `markdown` package is installed
-    figures/*.png               Fig. 3 (costs), Figs. 4/6/8 (losses), Figs. 5/7/9 (motions), MuJoCo overlays
+    figures/*.png               Fig. 3 (costs), Figs. 4/6/8 (losses), Figs. 5/7/9 (motions), MuJoCo overlays,
+                                and the robustness survival plot when DIR/robustness/robustness.json exists
     media/<name>.mp4, .png      off-screen video of a few optima and its first frame
     media/<name>.rrd            a Rerun recording of one replay
 Nothing is re-optimised; videos and recordings come from fresh MuJoCo replays of the saved optima.
@@ -58,6 +59,9 @@ def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> Report
     rows = summary_rows(solutions, fixed, checks, pub)
 
     figs = _figures(directory / "figures", solutions, pub)
+    robustness = _read_json(directory / "robustness" / "robustness.json")
+    if robustness:
+        figs.append(figures.save(figures.figure_robustness(robustness), directory / "figures" / "robustness.png"))
     videos, recordings, notes = [], [], []
     if media:
         v, r, n, overlays = _media(directory, solutions, hops)
@@ -75,11 +79,19 @@ def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> Report
         *_media_lines(videos, recordings, notes), "",
         summary_markdown(rows, solutions, pub).replace("# mjhop reproduce: summary", "## Tables", 1),
         validation_markdown(solutions, validation),
+        _robustness_section(directory),
     ])  # fmt: skip
     report = directory / "report.md"
     atomic_write_text(report, text)
     _html(report, text)
     return ReportFiles(report, tuple(figs), tuple(videos), tuple(recordings), tuple(notes))
+
+
+def _robustness_section(directory: Path) -> str:
+    path = directory / "robustness" / "robustness.md"
+    if not path.exists():
+        return "\n## Robustness\n\nNot run for this folder: `python tools/robustness_study.py --out DIR/robustness`.\n"
+    return "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
 
 
 def _read_json(path: Path) -> dict:

@@ -245,7 +245,7 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
                         record=("qpos", "qvel", "actuator_force", TIME), ids=ids)  # fmt: skip
         steps += len(ids) * CHUNK_STEPS
         state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, gains.apex_gain)
-        state.stop_failed(ids, rec, b.warning[ids], max_time)
+        state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0
     return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
                 steps, wall, state.apex_state)  # fmt: skip
@@ -347,10 +347,12 @@ class _RunState:
                 self.pump[a] += control.pump_step(ref, q[apex, j, 0], apex_gain)
                 self.alive[a[self.hops[a] >= H]] = False
 
-    def stop_failed(self, ids, rec, warnings, max_time) -> None:
+    def stop_failed(self, ids, rec, warnings, max_time, period) -> None:
+        """Stop runs that fell, diverged, warned, or stayed in one phase longer than a whole hop."""
         y = rec["qpos"][:, -1, 0]
         t = rec[TIME][:, -1, 0]
-        bad = (~np.isfinite(y)) | (y < FALL_HEIGHT) | (t > max_time) | (warnings[:, :, 1].sum(axis=1) > 0)
+        stuck = t - self.t_event[ids] > 1.5 * period
+        bad = (~np.isfinite(y)) | (y < FALL_HEIGHT) | (t > max_time) | stuck | (warnings[:, :, 1].sum(axis=1) > 0)
         self.alive[ids[bad]] = False
 
 

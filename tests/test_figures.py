@@ -54,3 +54,11 @@ def test_saved_figures_are_byte_stable(tmp_path):
     a = figures.save(figures.figure_motions(SOLUTIONS, "therm"), tmp_path / "a.png")
     b = figures.save(figures.figure_motions(SOLUTIONS, "therm"), tmp_path / "b.png")
     assert a.read_bytes() == b.read_bytes()
+
+
+def test_robustness_bars_show_each_mode():
+    results = {n: {"mc_open-loop": {"survival": 0.25}, "mc_tracking": {"survival": 1.0}} for n in ("a", "b")}
+    fig, ax = plt.subplots()
+    figures.robustness_bars(ax, results)
+    assert sorted(b.get_height() for b in ax.patches) == [0.25, 0.25, 1.0, 1.0]
+    plt.close(fig)
