@@ -380,16 +380,22 @@ def return_map_multipliers(solution: Solution, options: StudyOptions, step: floa
 
 
 # --- summaries -------------------------------------------------------------------------------------------
+ON_TARGET = 0.05  # a run is on target when every apex is within 5 % of the optimum's
+
+
 def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
-    """survival, apex_error_p95, cost_increase_median (of the optimum's cost function), steps_per_s."""
+    """survival (all hops, of any height), on_target (all hops, every apex within ON_TARGET),
+    apex_error_p95, cost_increase_median (of the optimum's cost function), steps_per_s."""
     c = COST_FUNCTIONS.index(solution.problem.cost_fn)
     nominal = solution.costs_exact[solution.problem.cost_fn]
     apex_err = np.abs(runs.apex - solution.problem.params.apex_height) / solution.problem.params.apex_height
     per_run = np.nanmean(runs.costs[:, :, c], axis=1) / nominal - 1.0
     finite = apex_err[np.isfinite(apex_err)]
+    worst = np.max(np.where(np.isfinite(apex_err), apex_err, np.inf), axis=1)
     return {
         "runs": len(runs.hops),
         "survival": float(np.mean(runs.hops >= hops)),
+        "on_target": float(np.mean((runs.hops >= hops) & (worst <= ON_TARGET))),
         "apex_error_p95": float(np.percentile(finite, 95)) if len(finite) else math.nan,
         "cost_increase_median": float(np.nanmedian(per_run)) if np.isfinite(per_run).any() else math.nan,
         "saturation_median": float(np.median(runs.saturated)),

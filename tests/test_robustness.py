@@ -20,6 +20,7 @@ def test_nominal_tracking_keeps_hopping_at_the_apex(name):
     runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode="tracking", hops=20))
     assert runs.hops[0] == 20
     assert np.max(np.abs(runs.apex[0] - 1.3)) / 1.3 < 0.01
+    assert rb.summary(runs, sol, 20)["on_target"] == 1.0
 
 
 def test_a_hopper_without_spring_stiffness_is_seen_to_fail():

@@ -26,6 +26,15 @@ from mjhop.solution import load_dir
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
 
 
+def monte_carlo(sol, samples: int) -> dict:
+    out = {}
+    for mode in ("open-loop", "tracking"):
+        errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
+        mc = rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=20))
+        out[f"mc_{mode}"] = rb.summary(mc, sol, 20)
+    return out
+
+
 def study(sol, samples: int) -> dict:
     out: dict = {"converged": sol.converged}
     c = COST_FUNCTIONS.index(sol.problem.cost_fn)
@@ -40,10 +49,8 @@ def study(sol, samples: int) -> dict:
     runs = rb.simulate(sol, grid, rb.StudyOptions(mode="tracking", hops=20))
     rows = rb.table(runs, sol, 20)
     out["single_failures"] = [r["errors"] for r in rows if r["hops"] < 20]
+    out.update(monte_carlo(sol, samples))
     for mode in ("open-loop", "tracking"):
-        errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
-        mc = rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=20))
-        out[f"mc_{mode}"] = rb.summary(mc, sol, 20)
         mult = rb.return_map_multipliers(sol, rb.StudyOptions(mode=mode))
         out[f"multiplier_{mode}"] = float(np.abs(mult[0])) if np.all(np.isfinite(mult)) else None
     return out
@@ -51,8 +58,10 @@ def study(sol, samples: int) -> dict:
 
 def markdown(results: dict) -> str:
     lines = ["# Robustness of the 18 optima (MuJoCo, dt 1e-3)", "",
+             "Survival: all 20 hops, of any height; on target: all 20 hops with every apex within 5 % of 1.3.", "",
              "| optimum | conv. | nominal 100 hops: hops / apex err / cost ratio | +-10 % failures | "
-             "MC open loop: survival / apex p95 / cost | MC tracking: survival / apex p95 / cost | "
+             "MC open loop: survival / on target / apex p95 / cost | MC tracking: survival / on target / apex p95 / "
+             "cost | "
              "multiplier open / tracking |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, r in results.items():
         n, o, t = r["nominal"], r["mc_open-loop"], r["mc_tracking"]
@@ -60,23 +69,29 @@ def markdown(results: dict) -> str:
         lines.append(
             f"| {name} | {'yes' if r['converged'] else 'NO'} | {n['hops']} / {n['apex_error_max']:.2%} / "
             f"{n['cost_ratio_max']:.3f} | {', '.join(r['single_failures']) or 'none'} | "
-            f"{o['survival']:.0%} / {o['apex_error_p95']:.1%} / {o['cost_increase_median']:+.1%} | "
-            f"{t['survival']:.0%} / {t['apex_error_p95']:.1%} / {t['cost_increase_median']:+.1%} | "
+            f"{o['survival']:.0%} / {_pct(o.get('on_target'))} / {o['apex_error_p95']:.1%} / "
+            f"{o['cost_increase_median']:+.1%} | {t['survival']:.0%} / {_pct(t.get('on_target'))} / "
+            f"{t['apex_error_p95']:.1%} / {t['cost_increase_median']:+.1%} | "
             f"{_m(mo)} / {_m(mt)} |"
         )
-    lines += ["", "## PEA vs SEA: is PEA the more fragile? (Monte Carlo survival, open loop)", "",
-              "| transmission | cost | PEA survival / multiplier | SEA survival / multiplier | more robust |",
+    lines += ["", "## PEA vs SEA: is PEA the more fragile? (Monte Carlo, open loop: on target; multiplier)", "",
+              "| transmission | cost | PEA on target / multiplier | SEA on target / multiplier | more robust |",
               "|---|---|---|---|---|"]  # fmt: skip
     for t in TRANSMISSIONS:
         for c in COST_FUNCTIONS:
             pea, sea = results.get(f"{t}-pea-{c}"), results.get(f"{t}-sea-{c}")
             if not (pea and sea):
                 continue
-            ps, ss = pea["mc_open-loop"]["survival"], sea["mc_open-loop"]["survival"]
+            ps = pea["mc_open-loop"].get("on_target", pea["mc_open-loop"]["survival"])
+            ss = sea["mc_open-loop"].get("on_target", sea["mc_open-loop"]["survival"])
             verdict = "PEA" if ps > ss else ("SEA" if ss > ps else "equal")
             lines.append(f"| {t} | {c} | {ps:.0%} / {_m(pea['multiplier_open-loop'])} | {ss:.0%} / "
                          f"{_m(sea['multiplier_open-loop'])} | {verdict} |")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _pct(v) -> str:
+    return "–" if v is None else f"{v:.0%}"
 
 
 def _m(v) -> str:
@@ -88,6 +103,7 @@ def main() -> None:
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
     ap.add_argument("--out", type=Path, default=Path("results/robustness"))
     ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--redo-mc", action="store_true", help="recompute only the Monte Carlo part of saved results")
     args = ap.parse_args()
     sols = load_dir(args.optima)
     results = {}
@@ -96,6 +112,10 @@ def main() -> None:
         results = json.loads(path.read_text())
     order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
     for name in [n for n in order if n in sols]:
+        if name in results and args.redo_mc and "on_target" not in results[name]["mc_tracking"]:
+            results[name].update(monte_carlo(sols[name], args.samples))
+            print(name, "Monte Carlo redone", flush=True)
+            atomic_write_text(path, json.dumps(results, indent=1))
         if name in results:
             continue
         t0 = time.perf_counter()
