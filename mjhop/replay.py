@@ -32,6 +32,7 @@ from mjhop import actuation
 from mjhop.costs import Breakdown
 from mjhop.dynamics import PAPER_ALPHA
 from mjhop.energy import EnergyBooks, books, compare, costs
+from mjhop.fileio import jsonable
 from mjhop.mjcf import SimOptions, set_state
 from mjhop.solution import Solution
 from mjhop.trace import Trace, record
@@ -143,7 +144,7 @@ class ReplayResult:
                 stance_contact_work=first.stance_contact_work,
             )
         out["hops"] = [_hop_dict(h, ref) for h in self.hops]
-        return _finite(out)
+        return jsonable(out)
 
 
 def reference(solution: Solution) -> Reference:
@@ -248,13 +249,3 @@ def _hop_dict(hop: HopReport, ref: Reference) -> dict[str, Any]:
     d["apex_error"] = (hop.apex_height - ref.apex_height) / ref.apex_height
     d["cost_rel_errors"] = {k: (hop.costs[k] - v) / v if v else float("nan") for k, v in ref.costs.items()}
     return d
-
-
-def _finite(value):
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value

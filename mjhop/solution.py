@@ -31,7 +31,7 @@ import numpy as np
 
 from mjhop.collocation import Grid, PhaseArrays, Trajectory
 from mjhop.costs import Breakdown
-from mjhop.fileio import atomic_write
+from mjhop.fileio import atomic_write, jsonable
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.problem import Problem
 
@@ -188,23 +188,10 @@ class Solution:
         arrays["control_T"] = self.trajectory.control_T
         arrays.update(self.unified())
         atomic_write(directory / f"{self.name}.npz", lambda f: np.savez(f, **arrays))
-        meta = json.dumps(_jsonable(self.metadata()), indent=1, allow_nan=False)
+        meta = json.dumps(jsonable(self.metadata()), indent=1, allow_nan=False)
         path = directory / f"{self.name}.json"
         atomic_write(path, lambda f: f.write(meta.encode()))
         return path
-
-
-def _jsonable(value):
-    """Replace non-finite floats by None (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def solution_path(directory: str | Path, problem: Problem) -> Path:
