@@ -44,3 +44,15 @@ def jsonable(value):
     if isinstance(value, np.integer):
         return int(value)
     return value
+
+
+def read_json_record(path: Path) -> dict:
+    """A cached JSON record, or {} when it is missing or damaged (the caller recomputes it)."""
+    import json
+
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return {}

@@ -125,6 +125,11 @@ def build_model(actuator: str, params: HopperParams, options: SimOptions | None 
     return build_spec(actuator, params, options, friction=friction).compile()
 
 
+def motor_dof(model: mujoco.MjModel) -> int:
+    """The dof the motor drives (l for PEA, u for SEA), read from the compiled model."""
+    return int(model.jnt_dofadr[model.actuator_trnid[0, 0]])
+
+
 def set_state(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, x: np.ndarray) -> None:
     """Write a flight-layout state (y, l, yd, ld) or (y, l, u, yd, ld, ud) into MuJoCo's qpos/qvel."""
     nq = 2 if actuator == "pea" else 3

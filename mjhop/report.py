@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mjhop import figures
-from mjhop.fileio import atomic_write_text
+from mjhop.fileio import atomic_write_text, read_json_record
 from mjhop.params import COST_FUNCTIONS
 from mjhop.problem import all_problems
 from mjhop.solution import Solution, load_dir
@@ -53,13 +53,13 @@ def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> Report
     if not solutions:
         raise FileNotFoundError(f"{directory}: no solutions; run `mjhop reproduce --out {directory}` first")
     fixed = _fixed_by_free_name(directory / "fixed", solutions)
-    checks = _read_json(directory / "checks.json")
-    validation = _read_json(directory / "validation.json")
+    checks = read_json_record(directory / "checks.json")
+    validation = read_json_record(directory / "validation.json")
     pub = published()
     rows = summary_rows(solutions, fixed, checks, pub)
 
     figs = _figures(directory / "figures", solutions, pub)
-    robustness = _read_json(directory / "robustness" / "robustness.json")
+    robustness = read_json_record(directory / "robustness" / "robustness.json")
     if robustness:
         figs.append(figures.save(figures.figure_robustness(robustness), directory / "figures" / "robustness.png"))
     videos, recordings, notes = [], [], []
@@ -92,17 +92,6 @@ def _robustness_section(directory: Path) -> str:
     if not path.exists():
         return "\n## Robustness\n\nNot run for this folder: `python tools/robustness_study.py --out DIR/robustness`.\n"
     return "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
-
-
-def _read_json(path: Path) -> dict:
-    import json
-
-    if not path.exists():
-        return {}
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError:
-        return {}
 
 
 def _fixed_by_free_name(directory: Path, solutions: dict[str, Solution]) -> dict[str, Solution]:

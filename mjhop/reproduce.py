@@ -15,7 +15,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from mjhop.fileio import atomic_write_text
+from mjhop.fileio import atomic_write_text, read_json_record
 from mjhop.optimize import Progress, SolverOptions, local_pool, solve_many, warm_guesses
 from mjhop.problem import Problem, all_problems, make_problem
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
@@ -113,12 +113,7 @@ def _validations(out: Path, solutions: dict[str, Solution], jobs: int, progress,
 def _cached_map(path: Path, out: Path, solutions: dict[str, Solution], fn, stage: str, jobs: int, progress,
                 force: bool) -> dict[str, dict]:  # fmt: skip
     """fn(solution path) for every solution whose cached result (in `path`) belongs to another cost."""
-    cached = {}
-    if path.exists() and not force:
-        try:
-            cached = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            cached = {}
+    cached = {} if force else read_json_record(path)
     todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
     results = {n: r for n, r in cached.items() if n in solutions}
     if todo:

@@ -29,7 +29,7 @@ import numpy as np
 
 from mjhop import control
 from mjhop.fileio import atomic_write
-from mjhop.mjcf import SimOptions
+from mjhop.mjcf import SimOptions, motor_dof
 from mjhop.params import COST_FUNCTIONS
 from mjhop.solution import Solution, load
 
@@ -107,8 +107,7 @@ def monte_carlo(samples: int, seed: int, spread: dict[str, tuple[str, float]]) -
     for name, (kind, width) in sorted(spread.items()):
         if name not in PARAMETERS:
             raise ValueError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
-        draw = {"normal": rng.normal, "uniform": None}.get(kind, "bad")
-        if draw == "bad":
+        if kind not in ("normal", "uniform"):
             raise ValueError(f"{name}: distribution {kind!r}; use normal or uniform")
         col = rng.normal(0.0, width, samples) if kind == "normal" else rng.uniform(-width, width, samples)
         out[:, PARAMETERS.index(name)] = np.clip(col, -0.9, None)
@@ -150,8 +149,9 @@ def run_study(solution_path: str | Path, errors: np.ndarray, options: StudyOptio
 
 def _execute(path: str, chunks: list[tuple[int, np.ndarray]], options: StudyOptions, executor: str, address):
     if executor == "local":
+        solution = load(path)
         for i, chunk in chunks:
-            yield i, simulate(load(path), chunk, options)
+            yield i, simulate(solution, chunk, options)
         return
     if executor != "dask":
         raise ValueError(f"executor {executor!r}: use local or dask")
@@ -211,8 +211,8 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
     threads = options.threads or max(1, len(os.sched_getaffinity(0)))
     b = batch.Batch(model, nsim=n, nthread=min(threads, n))
     col = {name: errors[:, i] for i, name in enumerate(PARAMETERS)}
-    _perturb(b, model, actuator, col)
-    dof = 1 if actuator == "pea" else 2
+    _perturb(b, model, col)
+    dof = motor_dof(model)
     nq = model.nq
     qpos, qvel = b.bind("qpos"), b.bind("qvel")
     x0 = ref.x0
@@ -251,7 +251,7 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
                 steps, wall, state.apex_state)  # fmt: skip
 
 
-def _perturb(b, model: mujoco.MjModel, actuator: str, col: dict[str, np.ndarray]) -> None:
+def _perturb(b, model: mujoco.MjModel, col: dict[str, np.ndarray]) -> None:
     scale = {name: 1.0 + col[name] for name in col}
     if np.any(col["k"]):
         b.expand("tendon_stiffness")[:, 0] = model.tendon_stiffness[0] * scale["k"]
@@ -261,7 +261,7 @@ def _perturb(b, model: mujoco.MjModel, actuator: str, col: dict[str, np.ndarray]
         mass = b.expand("body_mass")
         mass[:, model.body("body").id] = model.body_mass[model.body("body").id] * scale["m1"]
         mass[:, model.body("foot").id] = model.body_mass[model.body("foot").id] * scale["m2"]
-    dof = 1 if actuator == "pea" else 2
+    dof = motor_dof(model)
     if np.any(col["j_rot"]):
         b.expand("dof_armature")[:, dof] = model.dof_armature[dof] * scale["j_rot"]
     if np.any(col["T_f"]):
@@ -283,7 +283,6 @@ class _RunState:
     alive: np.ndarray
     phase: np.ndarray  # 0 flight down, 1 stance, 2 flight up
     t_event: np.ndarray
-    t_apex: np.ndarray
     hops: np.ndarray
     pump: np.ndarray  # stance velocity gain c_h [T_m per rad / time]
     apex: np.ndarray
@@ -297,7 +296,7 @@ class _RunState:
     def start(cls, n: int, H: int, nstate: int) -> _RunState:
         z, zi = np.zeros(n), np.zeros(n, int)
         nan = np.nan
-        return cls(np.ones(n, bool), zi.copy(), z.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
+        return cls(np.ones(n, bool), zi.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
                    np.full((n, H, 3), nan), np.zeros((n, 3)), z.copy(), z.copy(),
                    np.full((n, H, nstate), nan))  # fmt: skip
 

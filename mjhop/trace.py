@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from mjhop import mjcf
+
 FORCE_KEYS = ("actuator", "motor", "damper", "contact", "limit", "friction")
 _CONTACT_TYPES = tuple(
     int(t)
@@ -97,7 +99,7 @@ def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int
     """
     nq, nv = model.nq, model.nv
     dt = model.opt.timestep
-    motor_dof = int(model.jnt_dofadr[model.actuator_trnid[0, 0]])
+    motor_dof = mjcf.motor_dof(model)
     gear = float(model.actuator_gear[0, 0])
     lo, hi = model.actuator_ctrlrange[0]
     t = np.empty(steps + 1)

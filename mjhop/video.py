@@ -54,11 +54,10 @@ def display_model(solution: Solution) -> mujoco.MjModel:
     params = solution.params
     spec = build_spec(solution.problem.actuator, params, friction="none")
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1920, 1080
-    tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
                            rgb1=[0.85, 0.85, 0.85], rgb2=[0.65, 0.65, 0.7])  # fmt: skip
     spec.add_material(name="grid", textures=["", "grid"], texrepeat=[10, 10], reflectance=0.0)
-    del tex
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      width=256, height=256, rgb1=[0.75, 0.85, 0.95], rgb2=[0.25, 0.3, 0.4])  # fmt: skip
     floor = spec.geom("floor")
