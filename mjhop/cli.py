@@ -349,37 +349,37 @@ def sweep_cmd(
     cost: Annotated[list[str] | None, typer.Option(help="cost functions (default: all three)")] = None,
     out: Annotated[Path, typer.Option(help="folder for the solutions (resumable)")] = Path("results/sweep"),
     starts: Annotated[int, typer.Option(help="cold starts at the rechecked points")] = 8,
+    cases: Annotated[bool, typer.Option(help="add the paper's cases on this line as points")] = True,
+    compare: Annotated[Path, typer.Option(help="mjhop reproduce folder to compare the cases with")] = Path("results"),
+    descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
+    executor: Annotated[str, typer.Option(help="local or dask")] = "local",
+    address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
 ) -> None:
     """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
-    from mjhop import figures, sweep
+    from mjhop import figures, summary, sweep
     from mjhop.fileio import atomic_write_text
 
     try:
-        opts = sweep.SweepOptions(quantity, sweep.log_points(start, stop, points),
-                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=_options(starts))  # fmt: skip
+        values = sweep.log_points(start, stop, points)
+        opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
+                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=_options(starts),
+                                  descending=descending)  # fmt: skip
+        if executor not in ("local", "dask") or (executor == "dask" and not address):
+            raise ValueError(f"--executor {executor}: use local, or dask with --address tcp://host:8786")
     except ValueError as exc:
         _fail(str(exc))
+    where = {"jobs": _jobs(jobs), "executor": executor, "address": address}
     with _Progress() as bar:
-        pts = sweep.run(out, opts, jobs=_jobs(jobs), progress=bar)
-    found = sweep.crossovers(out, opts, pts, jobs=_jobs(jobs))
-    lines = [f"| {quantity} | " + " | ".join(f"PEA {c} | SEA {c}" for c in opts.cost_fns) + " |",
-             "|---|" + "---|---|" * len(opts.cost_fns)]  # fmt: skip
-    for p in pts:
-        lines.append(f"| {p.value:.4g} | " + " | ".join(f"{p.cost('pea', c):.4g} | {p.cost('sea', c):.4g}"
-                                                         for c in opts.cost_fns) + " |")  # fmt: skip
-    lines += ["", "| cost | crossover | bracket | note |", "|---|---|---|---|"]
-    for x in found:
-        lines.append(f"| {x.cost_fn} | {x.value if x.value is None else f'{x.value:.4g}'} | {x.bracket} | {x.note} |")
-    atomic_write_text(out / "sweep.md", "\n".join(lines) + "\n")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(opts.cost_fns), figsize=(5 * len(opts.cost_fns), 3.6), squeeze=False)
-    for ax, c, x in zip(axes[0], opts.cost_fns, found, strict=True):
-        figures.sweep_costs(ax, pts, c, quantity, x)
-    fig.tight_layout()
+        pts = sweep.run(out, opts, progress=bar, **where)
+    found = sweep.crossovers(out, opts, pts, **where)
+    agreement = sweep.case_agreement(pts, quantity, compare)
+    text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement)
+    atomic_write_text(out / "sweep.md", text)
+    positions = {**({"frictionless": None} if quantity == "n_l" else {}), **sweep.case_values(quantity)}
+    fig = figures.figure_sweep(pts, opts.cost_fns, quantity, found, agreement, summary.published(), positions)
     figures.save(fig, out / "sweep.png")
-    typer.echo("\n".join(lines))
+    typer.echo(text)
 
 
 @app.command()

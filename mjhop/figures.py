@@ -52,8 +52,11 @@ def _once(labelled: set[str], label: str) -> str | None:
 
 
 def _legend(ax, **kwargs) -> None:
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(frameon=False, **kwargs)
+    """A legend with one entry per label (none if nothing is labelled)."""
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    if unique:
+        ax.legend(unique.values(), unique.keys(), frameon=False, **kwargs)
 
 
 def loss_breakdown(ax, solutions: dict[str, Solution], cost_fn: str) -> None:
@@ -171,22 +174,49 @@ def save(fig, path: str | Path) -> Path:
     return path
 
 
-def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, cases: dict | None = None) -> None:
-    """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked, and the paper's
-    cases as points (`cases`: {label: (value, {actuator: cost})})."""
+def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreement: list[dict] | None = None,
+                published: dict | None = None) -> None:  # fmt: skip
+    """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked; the paper's
+    cases on the line as hollow squares (`mjhop reproduce`'s optima, from `agreement` rows) and crosses
+    (`published`: {case: (value or None, {actuator: cost})}); a case off the line (value None, the
+    frictionless one on n_l) as dotted lines."""
     x = [p.value for p in points]
     for act in ACTUATORS:
         ax.plot(x, [p.cost(act, cost_fn) for p in points], "o-", color=COLORS[act], label=act.upper(), markersize=3)
     if crossover is not None and crossover.value is not None:
         ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
-    for label, (value, costs) in (cases or {}).items():
+    for r in agreement or []:
+        act, c = r["problem"].split("-")
+        if c == cost_fn and r["converged"]:
+            ax.plot(r["value"], r["reproduce"], "s", color=COLORS[act], markerfacecolor="none", markersize=8,
+                    label="reproduce")  # fmt: skip
+            ax.annotate(r["case"], (r["value"], r["reproduce"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    for case, (value, costs) in (published or {}).items():
         for act, cost in costs.items():
-            ax.plot(value, cost, "s", color=COLORS[act], markerfacecolor="none", markersize=8)
-        ax.annotate(label, (value, max(costs.values())), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            if value is None:
+                ax.axhline(cost, color=COLORS[act], linestyle=":", linewidth=0.8, label=f"paper, {case}")
+            else:
+                ax.plot(value, cost, "x", color=COLORS[act], markersize=7, label="paper")
     ax.set_xscale("log")
     ax.set_xlabel(quantity)
     ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
-    _legend(ax, fontsize=8)
+    _legend(ax, fontsize=7)
+
+
+def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[dict],
+                 published: dict | None = None, positions: dict[str, float | None] | None = None):  # fmt: skip
+    """One panel per cost function (`sweep_costs`). published: the paper's costs by case, actuator and cost
+    function (`summary.published()`); positions: each case's value on the swept line (None: off the line)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cost_fns), figsize=(5 * len(cost_fns), 3.8), squeeze=False)
+    for ax, c, x in zip(axes[0], cost_fns, crossovers, strict=True):
+        paper = {case: (positions.get(case), {a: e[a][c]["cost"] for a in ACTUATORS if c in e.get(a, {})})
+                 for case, e in (published or {}).items() if positions and case in positions}  # fmt: skip
+        sweep_costs(ax, points, c, quantity, x, agreement, paper)
+        ax.set_title(f"{COST_LABELS[c]}: PEA vs SEA along {quantity}")
+    fig.tight_layout()
+    return fig
 
 
 def robustness_bars(ax, results: dict[str, dict]) -> None:

@@ -331,20 +331,23 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
 
 
 def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
-               progress: Progress | None = None,
-               warm: dict[str, list[Trajectory]] | None = None) -> dict[str, Solution]:  # fmt: skip
+               progress: Progress | None = None, warm: dict[str, list[Trajectory]] | None = None,
+               pool: cf.Executor | None = None) -> dict[str, Solution]:  # fmt: skip
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
+    pool: an executor to run the starts on (e.g. a Dask client's `get_executor()`); it is left open.
+    Without one, `jobs` local processes are started and shut down here.
     Returns {problem name: Solution}; a Solution with converged False is the best failed attempt.
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
-    pool = local_pool(jobs)
+    own = pool is None
+    pool = local_pool(jobs) if own else pool
     try:
         outcomes, polished = _rounds(problems, options, pool, progress, warm or {})
     finally:
-        if pool is not None:
+        if own and pool is not None:
             pool.shutdown(cancel_futures=True)
     solutions = {}
     for p in problems:

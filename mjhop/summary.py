@@ -197,3 +197,39 @@ def to_csv(rows: list[dict]) -> str:
     writer.writeheader()
     writer.writerows(rows)
     return buf.getvalue()
+
+
+def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict]) -> str:
+    """The sweep's optimal costs (an unconverged optimum in parentheses), its crossovers and its agreement
+    with `mjhop reproduce` at the paper's cases."""
+    head = " | ".join(f"PEA {c} | SEA {c}" for c in cost_fns)
+    lines = [f"## Optimal cost along {quantity} [m0 g l0]", "", "(parentheses: not converged, not an optimum)", "",
+             f"| {quantity} | {head} |", "|---|" + "---|---|" * len(cost_fns)]  # fmt: skip
+    for p in points:
+        cells = [_sweep_cell(p.solutions.get(f"{a}-{c}")) for c in cost_fns for a in ACTUATORS]
+        lines.append(f"| {p.value:.4g} | " + " | ".join(cells) + " |")
+    lines += ["", "## Crossover (C_PEA = C_SEA)", "", "| cost | crossover | bracket | PEA k, n | SEA k, n | note |",
+              "|---|---|---|---|---|---|"]  # fmt: skip
+    for x in crossovers:
+        value = "none" if x.value is None else f"{x.value:.4g}"
+        bracket = "" if x.bracket is None else f"{x.bracket[0]:.4g} - {x.bracket[1]:.4g}"
+        designs = [
+            "" if d is None else f"{d['k_lo']:.3g}, {d['n_lo']:.4g} / {d['k_hi']:.3g}, {d['n_hi']:.4g}"
+            for d in (x.pea, x.sea)
+        ]
+        lines.append(f"| {x.cost_fn} | {value} | {bracket} | {designs[0]} | {designs[1]} | {x.note} |")
+    if agreement:
+        lines += ["", "## The paper's cases: sweep vs `mjhop reproduce`", "",
+                  "| case | problem | sweep | reproduce | difference | both converged |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        for r in agreement:
+            both = "yes" if r["converged"] else "no"
+            lines.append(f"| {r['case']} ({quantity} {r['value']:g}) | {r['problem']} | {r['sweep']:.4g} | "
+                         f"{r['reproduce']:.4g} | {r['relative']:+.2%} | {both} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _sweep_cell(s: Solution | None) -> str:
+    if s is None:
+        return "-"
+    return f"{s.cost:.4g}" if s.converged else f"({s.cost:.4g})"

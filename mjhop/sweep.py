@@ -13,16 +13,18 @@ refined by bisection in log(value) until the bracket is within `crossover_rtol`.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from mjhop.optimize import SolverOptions, adapt, solve_many
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, motor_params, transmission
+from mjhop.optimize import SolverOptions, adapt, local_pool, solve_many
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
 from mjhop.problem import Problem
 from mjhop.solution import Solution, SolutionFileError, load
 
@@ -38,6 +40,7 @@ class SweepOptions:
     warm_starts_only: int = 1  # cold starts at points that are not rechecked
     solver: SolverOptions = SolverOptions()
     crossover_rtol: float = 0.05
+    descending: bool = False  # solve from the largest value down (continuation from that end)
 
     def __post_init__(self) -> None:
         if self.quantity not in QUANTITIES:
@@ -76,37 +79,105 @@ class Point:
         return s.cost if s is not None and s.converged else math.nan
 
 
-def run(out: str | Path, options: SweepOptions, *, jobs: int = 1,
-        progress: Callable[[str, int, int], None] | None = None) -> list[Point]:  # fmt: skip
-    """Solve every point (resuming from `out`); returns the points in order of value."""
+def run(out: str | Path, options: SweepOptions, *, jobs: int = 1, executor: str = "local",
+        address=None, progress: Callable[[str, int, int], None] | None = None) -> list[Point]:  # fmt: skip
+    """Solve every point (resuming from `out`); returns the points in order of value.
+
+    executor "local": `jobs` worker processes on this machine; "dask": the starts run on the Dask cluster at
+    `address` ("tcp://host:8786", or a `dask.distributed.Client`).
+    """
     out = Path(out)
     points: list[Point] = []
     previous: dict[str, Solution] = {}
-    for i, value in enumerate(options.values):
-        fresh = i % options.recheck_every == 0 or i == len(options.values) - 1
-        point = solve_point(out, options, value, previous, fresh=fresh, jobs=jobs)
-        points.append(point)
-        previous = {k: s for k, s in point.solutions.items() if s.converged} or previous
-        if progress:
-            progress(f"{options.quantity} sweep", i + 1, len(options.values))
-    return points
+    values = sorted(options.values, reverse=options.descending)
+    cases = case_values(options.quantity).values()
+    with starts_pool(executor, address, jobs) as pool:
+        for i, value in enumerate(values):
+            fresh = i % options.recheck_every == 0 or i == len(values) - 1 or any(math.isclose(value, c) for c in cases)
+            point = solve_point(out, options, value, previous, fresh=fresh, pool=pool)
+            points.append(point)
+            previous = {k: s for k, s in point.solutions.items() if s.converged} or previous
+            if progress:
+                progress(f"{options.quantity} sweep", i + 1, len(values))
+    return sorted(points, key=lambda p: p.value)
+
+
+def case_values(quantity: str) -> dict[str, float]:
+    """The paper's cases that lie on the swept line, {transmission case: value}: the geared transmissions on
+    n_l, the paper's apex height (on the default transmission) on apex."""
+    if quantity == "n_l":
+        return {name: t.n_l for name, t in TRANSMISSIONS.items() if t.friction}
+    if quantity == "apex":
+        base = HopperParams()
+        return {base.transmission.name: base.apex_height}
+    return {}
+
+
+def with_cases(values: tuple[float, ...], quantity: str) -> tuple[float, ...]:
+    """`values` with the paper's cases on this line added, so the sweep passes through them."""
+    extra = [v for v in case_values(quantity).values() if not any(math.isclose(v, w, rel_tol=1e-9) for w in values)]
+    return tuple(sorted((*values, *extra)))
+
+
+def case_agreement(points: list[Point], quantity: str, reference: str | Path) -> list[dict]:
+    """The sweep against `mjhop reproduce`'s solutions in `reference` at the paper's cases on the line:
+    one row per (case, actuator, cost function) found in both, with the relative cost difference."""
+    rows = []
+    for case, value in case_values(quantity).items():
+        point = next((p for p in points if math.isclose(p.value, value, rel_tol=1e-9)), None)
+        for key, mine in sorted((point.solutions if point else {}).items()):
+            theirs = _load(Path(reference) / f"{case}-{key}.json")
+            if theirs is None:
+                continue
+            both = mine.converged and theirs.converged
+            rows.append({"case": case, "value": value, "problem": key, "sweep": mine.cost, "reproduce": theirs.cost,
+                         "relative": mine.cost / theirs.cost - 1, "converged": both})  # fmt: skip
+    return rows
+
+
+@contextmanager
+def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Executor | None]:
+    """The executor the optimiser's starts run on, open for a whole sweep (None: in this process)."""
+    if executor == "local":
+        pool = local_pool(jobs)
+        try:
+            yield pool
+        finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
+        return
+    if executor != "dask":
+        raise ValueError(f"executor {executor!r}: use local or dask")
+    if address is None:
+        raise ValueError("executor dask needs an address (tcp://host:8786) or a dask.distributed.Client")
+    from dask.distributed import Client
+
+    client = Client(address) if isinstance(address, str) else address
+    try:
+        yield client.get_executor()
+    finally:
+        if isinstance(address, str):
+            client.close()
 
 
 def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict[str, Solution], *, fresh: bool,
-                jobs: int = 1) -> Point:  # fmt: skip
-    """PEA and SEA optima at one value, warm-started from `neighbours` (keyed "<actuator>-<cost>")."""
+                pool: cf.Executor | None = None, cost_fns: tuple[str, ...] | None = None) -> Point:  # fmt: skip
+    """PEA and SEA optima at one value, warm-started from `neighbours` (keyed "<actuator>-<cost>").
+
+    cost_fns: the cost functions to solve here (default: the sweep's); a bisection needs only one.
+    """
     folder = out / f"{options.quantity}={value:.6g}"
     params = params_at(options.quantity, value)
-    problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in options.cost_fns}
+    problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns or options.cost_fns}
     saved = {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
     todo = {key: p for key, p in problems.items() if saved[key] is None}
     solutions = {k: s for k, s in saved.items() if s is not None}
     if todo:
-        warm = {p.name: [adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{key}]")
+        warm = {p.name: [adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{nk}]")
                          for nk, n in neighbours.items() if nk.split("-")[0] == p.actuator]
-                for key, p in todo.items()}  # fmt: skip
+                for p in todo.values()}  # fmt: skip
         solver = options.solver if fresh else replace(options.solver, starts=options.warm_starts_only)
-        solved = solve_many(list(todo.values()), solver, jobs=jobs, warm=warm)
+        solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool)
         for key, p in todo.items():
             if p.name in solved:
                 solved[p.name].save(folder)
@@ -134,37 +205,37 @@ class Crossover:
 
 
 def crossovers(out: str | Path, options: SweepOptions, points: list[Point], *, jobs: int = 1,
-               max_bisections: int = 6) -> list[Crossover]:  # fmt: skip
+               executor: str = "local", address=None, max_bisections: int = 6) -> list[Crossover]:  # fmt: skip
     """The PEA/SEA crossover of each cost function (bisection in log(value) between sign changes)."""
-    result = []
-    for c in options.cost_fns:
-        diff = [(p, p.cost("pea", c) - p.cost("sea", c)) for p in points]
-        valid = [(p, d) for p, d in diff if math.isfinite(d)]
-        bracket = next(((a, b) for (a, da), (b, db) in itertools.pairwise(valid) if da * db < 0), None)
-        if bracket is None:
-            sign = "PEA cheaper" if valid and valid[0][1] < 0 else "SEA cheaper"
-            note = f"no sign change over {len(valid)} converged points ({sign} throughout)"
-            result.append(Crossover(c, None, None, None, None, note))
-            continue
-        lo, hi = bracket
-        for _ in range(max_bisections):
-            if hi.value / lo.value < 1 + options.crossover_rtol:
-                break
-            mid_value = math.sqrt(lo.value * hi.value)
-            mid = solve_point(Path(out), options, mid_value, {**lo.solutions}, fresh=False, jobs=jobs)
-            d_mid = mid.cost("pea", c) - mid.cost("sea", c)
-            if not math.isfinite(d_mid):
-                break
-            if d_mid * (lo.cost("pea", c) - lo.cost("sea", c)) < 0:
-                hi = mid
-            else:
-                lo = mid
-        dl, dh = lo.cost("pea", c) - lo.cost("sea", c), hi.cost("pea", c) - hi.cost("sea", c)
-        t = dl / (dl - dh)
-        value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
-        result.append(Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c),
-                                "interpolated in log(value) between the refined bracket's ends"))  # fmt: skip
-    return result
+    with starts_pool(executor, address, jobs) as pool:
+        return [_crossover(Path(out), options, points, c, pool, max_bisections) for c in options.cost_fns]
+
+
+def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, pool, max_bisections: int) -> Crossover:
+    valid = [(p, d) for p in points if math.isfinite(d := p.cost("pea", c) - p.cost("sea", c))]
+    bracket = next(((a, b) for (a, da), (b, db) in itertools.pairwise(valid) if da * db < 0), None)
+    if bracket is None:
+        sign = "PEA cheaper" if valid and valid[0][1] < 0 else "SEA cheaper"
+        note = f"no sign change over {len(valid)} converged points ({sign} throughout)"
+        return Crossover(c, None, None, None, None, note)
+    lo, hi = bracket
+    for _ in range(max_bisections):
+        if hi.value / lo.value < 1 + options.crossover_rtol:
+            break
+        mid = solve_point(out, options, math.sqrt(lo.value * hi.value), {**lo.solutions}, fresh=False, pool=pool,
+                          cost_fns=(c,))  # fmt: skip
+        d_mid = mid.cost("pea", c) - mid.cost("sea", c)
+        if not math.isfinite(d_mid):
+            break
+        if d_mid * (lo.cost("pea", c) - lo.cost("sea", c)) < 0:
+            hi = mid
+        else:
+            lo = mid
+    dl, dh = lo.cost("pea", c) - lo.cost("sea", c), hi.cost("pea", c) - hi.cost("sea", c)
+    t = dl / (dl - dh)
+    value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
+    return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c),
+                     "interpolated in log(value) between the refined bracket's ends")  # fmt: skip
 
 
 def _design(lo: Point, hi: Point, actuator: str, cost_fn: str) -> dict[str, float]:
