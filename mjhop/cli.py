@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated
 
@@ -347,18 +348,19 @@ def sweep_cmd(
     stop: Annotated[float, typer.Option("--to", help="last value")] = 1000.0,
     points: Annotated[int, typer.Option(help="log-spaced points")] = 15,
     cost: Annotated[list[str] | None, typer.Option(help="cost functions (default: all three)")] = None,
-    out: Annotated[Path, typer.Option(help="folder for the solutions (resumable)")] = Path("results/sweep"),
+    out: Annotated[Path | None, typer.Option(help="folder (resumable); default results/sweep/QUANTITY")] = None,
     starts: Annotated[int, typer.Option(help="cold starts at the rechecked points")] = 8,
     cases: Annotated[bool, typer.Option(help="add the paper's cases on this line as points")] = True,
     compare: Annotated[Path, typer.Option(help="mjhop reproduce folder to compare the cases with")] = Path("results"),
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
+    engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
 ) -> None:
     """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
     from mjhop import figures, summary, sweep
-    from mjhop.fileio import atomic_write_text
+    from mjhop.fileio import atomic_write_text, jsonable
 
     try:
         values = sweep.log_points(start, stop, points)
@@ -369,17 +371,37 @@ def sweep_cmd(
             raise ValueError(f"--executor {executor}: use local, or dask with --address tcp://host:8786")
     except ValueError as exc:
         _fail(str(exc))
+    out = out or Path("results/sweep") / quantity
     where = {"jobs": _jobs(jobs), "executor": executor, "address": address}
     with _Progress() as bar:
         pts = sweep.run(out, opts, progress=bar, **where)
     found = sweep.crossovers(out, opts, pts, **where)
     agreement = sweep.case_agreement(pts, quantity, compare)
-    text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement)
+    checked = _confirm_crossovers(pts, found, quantity) if engine else []
+    text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
     atomic_write_text(out / "sweep.md", text)
+    record = {"quantity": quantity, "points": [{"value": p.value, **{k: {"cost": s.cost, "converged": s.converged,
+              "k": s.k, "n": s.n} for k, s in p.solutions.items()}} for p in pts],
+              "crossovers": [asdict(x) for x in found], "cases": agreement,
+              "engine": [c.to_dict() for c in checked]}  # fmt: skip
+    atomic_write_text(out / "sweep.json", json.dumps(jsonable(record), indent=1))
     positions = {**({"frictionless": None} if quantity == "n_l" else {}), **sweep.case_values(quantity)}
     fig = figures.figure_sweep(pts, opts.cost_fns, quantity, found, agreement, summary.published(), positions)
     figures.save(fig, out / "sweep.png")
     typer.echo(text)
+
+
+def _confirm_crossovers(points, crossovers, quantity: str):
+    """MuJoCo's PEA-vs-SEA order at the sweep points on either side of each crossover."""
+    from mjhop import confirm
+
+    checked = []
+    for x in crossovers:
+        for value in x.grid_bracket or ():
+            point = next(p for p in points if p.value == value)
+            pea, sea = point.solutions[f"pea-{x.cost_fn}"], point.solutions[f"sea-{x.cost_fn}"]
+            checked.append(confirm.compare(f"{x.cost_fn}, {quantity} = {value:.4g}", pea, sea))
+    return checked
 
 
 @app.command()

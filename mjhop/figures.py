@@ -232,6 +232,45 @@ def robustness_bars(ax, results: dict[str, dict]) -> None:
     _legend(ax, fontsize=8)
 
 
+def figure_sensitivity(title: str, runs_by_mode: dict, solution, hops: int):
+    """One optimum's one-at-a-time study: for each parameter, the worst apex error and the mean cost change
+    against the relative error, one column per mode (open loop, tracking). A run that did not sustain all
+    `hops` hops is drawn as a cross at the top of the apex panel. runs_by_mode: {mode: robustness.Runs}."""
+    import matplotlib.pyplot as plt
+
+    from mjhop.robustness import PARAMETERS, table
+
+    fig, axes = plt.subplots(2, len(runs_by_mode), figsize=(5.2 * len(runs_by_mode), 6.4), squeeze=False,
+                             sharex=True, sharey="row")  # fmt: skip
+    cmap = plt.get_cmap("tab10")
+    for col, (mode, runs) in enumerate(runs_by_mode.items()):
+        rows = table(runs, solution, hops)
+        single = np.count_nonzero(runs.errors, axis=1) <= 1
+        for j, name in enumerate(PARAMETERS):
+            idx = [i for i in range(len(rows)) if single[i] and runs.errors[i, j] != 0]
+            if not idx:
+                continue
+            x = np.array([runs.errors[i, j] for i in idx])
+            apex = np.maximum([rows[i]["apex_error_max"] for i in idx], 1e-6)  # log axis
+            cost = np.array([rows[i]["cost_increase"] for i in idx])
+            failed = np.array([rows[i]["hops"] < hops for i in idx])
+            order = np.argsort(x)
+            kw = {"color": cmap(j % 10), "markersize": 3}
+            axes[0, col].plot(x[order], np.where(failed, np.nan, apex)[order], "o-", label=name, **kw)
+            axes[0, col].plot(x[failed], np.full(failed.sum(), 1.0), "x", **kw)
+            axes[1, col].plot(x[order], np.where(failed, np.nan, cost)[order] * 100, "o-", **kw)
+        axes[0, col].set_title(f"{mode}: x = failed before {hops} hops", fontsize=9)
+        axes[0, col].set_yscale("log")
+        axes[0, col].axhline(0.05, color="k", linestyle=":", linewidth=0.8)
+        axes[1, col].set_xlabel("relative parameter error")
+    axes[0, 0].set_ylabel("worst apex error (relative)")
+    axes[1, 0].set_ylabel("mean cost change [%]")
+    _legend(axes[0, -1], fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def figure_robustness(results: dict[str, dict]):
     import matplotlib.pyplot as plt
 

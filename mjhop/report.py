@@ -5,7 +5,8 @@ Writes into DIR:
                                 frames, and the tables of summary.md (optimum vs paper, winners, MuJoCo)
     report.html                 the same, if the `markdown` package is installed
     figures/*.png               Fig. 3 (costs), Figs. 4/6/8 (losses), Figs. 5/7/9 (motions), MuJoCo overlays,
-                                and the robustness survival plot when DIR/robustness/robustness.json exists
+                                and the robustness survival plot when DIR/robustness/robustness.json exists;
+                                the sweeps of DIR/sweep/<quantity>/ (tables and plot) when they exist
     media/<name>.mp4, .png      off-screen video of a few optima and its first frame
     media/<name>.rrd            a Rerun recording of one replay
 Nothing is re-optimised; videos and recordings come from fresh MuJoCo replays of the saved optima.
@@ -80,6 +81,7 @@ def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> Report
         summary_markdown(rows, solutions, pub).replace("# mjhop reproduce: summary", "## Tables", 1),
         validation_markdown(solutions, validation),
         _robustness_section(directory),
+        _sweep_section(directory),
     ])  # fmt: skip
     report = directory / "report.md"
     atomic_write_text(report, text)
@@ -92,6 +94,20 @@ def _robustness_section(directory: Path) -> str:
     if not path.exists():
         return "\n## Robustness\n\nNot run for this folder: `python tools/robustness_study.py --out DIR/robustness`.\n"
     return "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
+
+
+def _sweep_section(directory: Path) -> str:
+    """Each sweep under DIR/sweep/<quantity>/ (`mjhop sweep QUANTITY --out DIR/sweep/QUANTITY`)."""
+    found = sorted((directory / "sweep").glob("*/sweep.md"))
+    if not found:
+        return ("\n## Sweeps\n\nNot run for this folder: `mjhop sweep n_l --out DIR/sweep/n_l` (optimal PEA and "
+                "SEA costs along the transmission ratio, and the crossover).\n")  # fmt: skip
+    parts = []
+    for md in found:
+        rel = md.parent.relative_to(directory)
+        body = md.read_text().replace("\n## ", "\n### ").replace("## ", "### ", 1)
+        parts.append(f"\n## Sweep along {md.parent.name}\n\n![sweep {md.parent.name}]({rel}/sweep.png)\n\n{body}")
+    return "".join(parts)
 
 
 def _fixed_by_free_name(directory: Path, solutions: dict[str, Solution]) -> dict[str, Solution]:

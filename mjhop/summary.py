@@ -199,9 +199,9 @@ def to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict]) -> str:
-    """The sweep's optimal costs (an unconverged optimum in parentheses), its crossovers and its agreement
-    with `mjhop reproduce` at the paper's cases."""
+def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict], engine=()) -> str:
+    """The sweep's optimal costs (an unconverged optimum in parentheses), its crossovers, its agreement
+    with `mjhop reproduce` at the paper's cases, and MuJoCo's confirmation (`confirm.Comparison`s)."""
     head = " | ".join(f"PEA {c} | SEA {c}" for c in cost_fns)
     lines = [f"## Optimal cost along {quantity} [m0 g l0]", "", "(parentheses: not converged, not an optimum)", "",
              f"| {quantity} | {head} |", "|---|" + "---|---|" * len(cost_fns)]  # fmt: skip
@@ -226,6 +226,16 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
             both = "yes" if r["converged"] else "no"
             lines.append(f"| {r['case']} ({quantity} {r['value']:g}) | {r['problem']} | {r['sweep']:.4g} | "
                          f"{r['reproduce']:.4g} | {r['relative']:+.2%} | {both} |")  # fmt: skip
+    if engine:
+        lines += ["", "## MuJoCo on either side of each crossover", "",
+                  "cost of each optimum's own cost function: optimiser / one open-loop MuJoCo hop / mean of the "
+                  "tracked hops (hops sustained)", "",
+                  "| where | PEA | SEA | cheaper (optimiser) | MuJoCo agrees |", "|---|---|---|---|---|"]  # fmt: skip
+        for c in engine:
+            cells = [f"{e.optimiser:.4g} / {e.open_loop:.4g} / {e.tracking:.4g} ({e.tracking_hops})"
+                     for e in (c.pea, c.sea)]  # fmt: skip
+            cheaper = {1: "SEA", -1: "PEA", 0: "?"}[c.sign("optimiser")]
+            lines.append(f"| {c.label} | {cells[0]} | {cells[1]} | {cheaper} | {'yes' if c.confirmed else '**no**'} |")
     return "\n".join(lines) + "\n"
 
 

@@ -154,7 +154,7 @@ def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Execu
 
     client = Client(address) if isinstance(address, str) else address
     try:
-        yield client.get_executor()
+        yield client.get_executor(pure=False)  # pure=True would merge tasks that dask tokenizes alike
     finally:
         if isinstance(address, str):
             client.close()
@@ -198,10 +198,11 @@ def _load(path: Path) -> Solution | None:
 class Crossover:
     cost_fn: str
     value: float | None  # None: no sign change in the range
-    bracket: tuple[float, float] | None
+    bracket: tuple[float, float] | None  # refined by bisection
     pea: dict[str, float] | None  # k, n, cost of both sides at the refined bracket's ends
     sea: dict[str, float] | None
     note: str
+    grid_bracket: tuple[float, float] | None = None  # the sweep's own points on either side
 
 
 def crossovers(out: str | Path, options: SweepOptions, points: list[Point], *, jobs: int = 1,
@@ -219,6 +220,7 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
         note = f"no sign change over {len(valid)} converged points ({sign} throughout)"
         return Crossover(c, None, None, None, None, note)
     lo, hi = bracket
+    grid_bracket = (lo.value, hi.value)
     for _ in range(max_bisections):
         if hi.value / lo.value < 1 + options.crossover_rtol:
             break
@@ -235,7 +237,7 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
     t = dl / (dl - dh)
     value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
     return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c),
-                     "interpolated in log(value) between the refined bracket's ends")  # fmt: skip
+                     "interpolated in log(value) between the refined bracket's ends", grid_bracket)  # fmt: skip
 
 
 def _design(lo: Point, hi: Point, actuator: str, cost_fn: str) -> dict[str, float]:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from mjhop.collocation import Grid
 from mjhop.optimize import SolverOptions, solve
 from mjhop.problem import make_problem
 
+OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"  # the solutions behind models/
 COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=2)
 
 

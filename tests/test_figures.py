@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -12,8 +10,8 @@ import matplotlib.pyplot as plt
 from mjhop import figures
 from mjhop.solution import load_dir
 from mjhop.summary import published
+from tests.conftest import OPTIMA
 
-OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
 SOLUTIONS = load_dir(OPTIMA)
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +15,8 @@ import pytest
 from mjhop.integrate import reintegrate
 from mjhop.replay import ReplayOptions, replay
 from mjhop.solution import load
+from tests.conftest import OPTIMA
 
-OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
 ALL = sorted(p.stem for p in OPTIMA.glob("*.json"))
 FAST = ["frictionless-pea-el", "frictionless-sea-el", "ballscrew-pea-mech", "ballscrew-sea-therm",
         "knee-pea-mech", "knee-sea-therm"]  # fmt: skip

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 
 from typer.testing import CliRunner
 
 from mjhop.cli import app
+from tests.conftest import OPTIMA
 
-OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
 NAMES = ("frictionless-pea-el", "frictionless-sea-el", "ballscrew-pea-el", "knee-sea-mech")
 
 

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from mjhop import robustness as rb
 from mjhop.solution import load
+from tests.conftest import OPTIMA
 
-OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"
 SMALL = rb.StudyOptions(mode="tracking", hops=3, chunk_runs=2, threads=1)
 
 

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
 
 import pytest
+from typer.testing import CliRunner
 
 from mjhop import sweep
+from mjhop.cli import app
+from mjhop.optimize import solve
+from mjhop.problem import make_problem
+from mjhop.report import _sweep_section
 from tests.conftest import COARSE
 
 
@@ -23,21 +30,74 @@ def test_points_and_parameters():
         sweep.log_points(10.0, 1.0, 5)
 
 
+def test_the_paper_cases_are_added_to_the_line():
+    values = sweep.with_cases(sweep.log_points(1.0, 1000.0, 15), "n_l")
+    assert len(values) == 17 and 2.0 in values and 200.0 in values
+    assert list(values) == sorted(values)
+    assert sweep.with_cases((1.0, 2.0, 200.0), "n_l") == (1.0, 2.0, 200.0)
+    assert sweep.params_at("n_l", 200.0).transmission.n_l == sweep.case_values("n_l")["ballscrew"]
+    assert sweep.case_values("apex") == {"frictionless": 1.3}
+    with pytest.raises(ValueError, match="use local or dask"), sweep.starts_pool("ray"):
+        pass
+
+
 def test_coarse_sweep_resumes_and_reports_the_crossover(tmp_path):
     """Two points of C_therm along n_l, coarse; a second run loads every optimum instead of solving."""
+    out = tmp_path / "sweep" / "n_l"
     opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=COARSE, recheck_every=1)
-    points = sweep.run(tmp_path, opts)
+    points = sweep.run(out, opts)
     assert [p.value for p in points] == [150.0, 250.0]
     assert all(set(p.solutions) == {"pea-therm", "sea-therm"} for p in points)
-    files = sorted(tmp_path.rglob("*.json"))
+    files = sorted(out.rglob("*.json"))
     stamps = [f.stat().st_mtime_ns for f in files]
-    again = sweep.run(tmp_path, opts)
+    again = sweep.run(out, opts)
     assert [f.stat().st_mtime_ns for f in files] == stamps
     assert [p.cost("pea", "therm") for p in again] == [p.cost("pea", "therm") for p in points]
-    (cross,) = sweep.crossovers(tmp_path, opts, points, max_bisections=0)
+    (cross,) = sweep.crossovers(out, opts, points, max_bisections=0)
     pea, sea = points[0].cost("pea", "therm"), points[0].cost("sea", "therm")
     if cross.value is None:
         assert "no sign change" in cross.note
     else:
         assert 150.0 <= cross.value <= 250.0
     assert math.isfinite(pea) and math.isfinite(sea)
+
+    # the CLI resumes the same folder (nothing solved), writes the table, the record and the plot
+    args = ["sweep", "n_l", "--from", "150", "--to", "250", "--points", "2", "--cost", "therm", "--no-cases",
+            "--no-engine", "--out", str(out)]  # fmt: skip
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert [f.stat().st_mtime_ns for f in files] == stamps
+    record = json.loads((out / "sweep.json").read_text())
+    assert [p["value"] for p in record["points"]] == [150.0, 250.0]
+    assert record["points"][0]["pea-therm"]["cost"] == pytest.approx(pea)
+    assert f"{pea:.4g}" in (out / "sweep.md").read_text() and (out / "sweep.png").stat().st_size > 0
+    section = _sweep_section(tmp_path)
+    assert "## Sweep along n_l" in section and (tmp_path / "sweep/n_l/sweep.png").exists()
+
+
+def test_sweep_agrees_with_a_direct_solve_at_a_paper_case(tmp_path):
+    """The sweep's point at n_l = 200 is the ballscrew problem: its optimum equals a direct solve's (1 %)."""
+    opts = sweep.SweepOptions("n_l", (120.0, 200.0), cost_fns=("therm",), solver=COARSE, descending=True)
+    points = sweep.run(tmp_path / "sweep", opts)
+    reference = tmp_path / "reproduce"
+    for actuator in ("pea", "sea"):
+        solve(make_problem(actuator, "therm", "ballscrew"), COARSE).save(reference)
+    rows = sweep.case_agreement(points, "n_l", reference)
+    assert {r["problem"] for r in rows} == {"pea-therm", "sea-therm"}
+    assert all(r["case"] == "ballscrew" and r["converged"] for r in rows)
+    assert max(abs(r["relative"]) for r in rows) < 0.01
+
+
+def test_dask_sweep_equals_the_local_sweep(tmp_path):
+    """Same starts, same optima: only iteration limits may stop IPOPT here (a wall-clock limit depends on load)."""
+    distributed = pytest.importorskip("dask.distributed")
+    solver = replace(COARSE, max_wall_s=1e4, polish_max_wall_s=1e4)
+    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("mech",), solver=solver, recheck_every=1)
+    local = sweep.run(tmp_path / "local", opts)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
+    with cluster, distributed.Client(cluster) as client:
+        remote = sweep.run(tmp_path / "dask", opts, executor="dask", address=client)
+    for a, b in zip(local, remote, strict=True):
+        for key in ("pea-mech", "sea-mech"):
+            assert b.solutions[key].converged == a.solutions[key].converged
+            assert b.cost(*key.split("-")) == pytest.approx(a.cost(*key.split("-")), rel=1e-9)

@@ -7,6 +7,10 @@ Per optimum: (1) nominal tracking for 100 hops: worst apex error and worst per-h
 SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f, K), 20 hops, open loop and tracking:
 survival, apex error p95, median cost increase; (4) the largest return-map multiplier, open loop and
 tracking. Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
+
+--sensitivity: per optimum, every single-parameter error from -20 % to +20 % (8 values), open loop and
+tracking, 20 hops: OUT/sensitivity/<name>.png (worst apex error and cost change against the error) and
+OUT/sensitivity/<name>.md (the table). Skips optima whose two files exist.
 """
 
 from __future__ import annotations
@@ -54,6 +58,27 @@ def study(sol, samples: int) -> dict:
         mult = rb.return_map_multipliers(sol, rb.StudyOptions(mode=mode))
         out[f"multiplier_{mode}"] = float(np.abs(mult[0])) if np.all(np.isfinite(mult)) else None
     return out
+
+
+SENSITIVITY = np.array([-0.2, -0.15, -0.1, -0.05, 0.05, 0.1, 0.15, 0.2])
+
+
+def sensitivity(name: str, sol, out: Path) -> None:
+    """The one-at-a-time study of one optimum, both modes: a figure and a table (see the module doc)."""
+    from mjhop import figures
+
+    grid = rb.one_at_a_time({p: SENSITIVITY for p in SINGLE})
+    runs = {mode: rb.simulate(sol, grid, rb.StudyOptions(mode=mode, hops=20)) for mode in ("open-loop", "tracking")}
+    title = f"{name}: one parameter wrong at a time (MuJoCo, 20 hops, dt 1e-3)"
+    figures.save(figures.figure_sensitivity(title, runs, sol, 20), out / f"{name}.png")
+    tables = {mode: rb.table(r, sol, 20) for mode, r in runs.items()}
+    lines = [f"# {name}: one parameter wrong at a time", "", f"![{name}]({name}.png)", "",
+             "| error | open loop: hops / worst apex error / cost change | tracking: hops / worst apex error / "
+             "cost change |", "|---|---|---|"]  # fmt: skip
+    for a, b in zip(tables["open-loop"], tables["tracking"], strict=True):
+        cells = [f"{r['hops']}/{r['of']} / {r['apex_error_max']:.2%} / {r['cost_increase']:+.2%}" for r in (a, b)]
+        lines.append(f"| {a['errors']} | {cells[0]} | {cells[1]} |")
+    atomic_write_text(out / f"{name}.md", "\n".join(lines) + "\n")
 
 
 def markdown(results: dict) -> str:
@@ -104,8 +129,18 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/robustness"))
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--redo-mc", action="store_true", help="recompute only the Monte Carlo part of saved results")
+    ap.add_argument("--sensitivity", action="store_true", help="only the -20..+20 %% plots and tables per optimum")
     args = ap.parse_args()
     sols = load_dir(args.optima)
+    if args.sensitivity:
+        folder = args.out / "sensitivity"
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in sorted(sols):
+            if not ((folder / f"{name}.png").exists() and (folder / f"{name}.md").exists()):
+                t0 = time.perf_counter()
+                sensitivity(name, sols[name], folder)
+                print(name, f"{time.perf_counter() - t0:.0f} s", flush=True)
+        return
     results = {}
     path = args.out / "robustness.json"
     if path.exists():
