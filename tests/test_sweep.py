@@ -92,12 +92,12 @@ def test_dask_sweep_equals_the_local_sweep(tmp_path):
     """Same starts, same optima: only iteration limits may stop IPOPT here (a wall-clock limit depends on load)."""
     distributed = pytest.importorskip("dask.distributed")
     solver = replace(COARSE, max_wall_s=1e4, polish_max_wall_s=1e4)
-    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("mech",), solver=solver, recheck_every=1)
+    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=solver, recheck_every=1)
     local = sweep.run(tmp_path / "local", opts)
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
     with cluster, distributed.Client(cluster) as client:
         remote = sweep.run(tmp_path / "dask", opts, executor="dask", address=client)
     for a, b in zip(local, remote, strict=True):
-        for key in ("pea-mech", "sea-mech"):
+        for key in ("pea-therm", "sea-therm"):
             assert b.solutions[key].converged == a.solutions[key].converged
             assert b.cost(*key.split("-")) == pytest.approx(a.cost(*key.split("-")), rel=1e-9)
