@@ -28,12 +28,16 @@ stance, where tracking l would need the whole body's force and saturates the mot
 time at the limit, hopping lost); so by default the PEA's feedback is off in stance (feed-forward only) and
 on in flight, switched per simulation through the batch's per-simulation actuator bias.
 
-Measured on the 18 optima, nominal model, 30 hops at dt 1e-3 (`tools/` study, BENCHMARKS.md): for SEA the PD
-at 10 rad/time with re-indexing holds every apex within 1 % and the per-hop cost within 1.07x; for PEA every
-feedback tried (PD in flight at 5-25 rad/time, re-indexing, the stance energy pump) made hopping worse than
-the plain feed-forward on the clock, which holds 7 of 9 PEA optima within 0.3 % (knee-pea-el 0.8 %,
-frictionless-pea-therm drifts 18 %: its oscillation strategy is unstable). So the defaults are: SEA
-bandwidth 10 with re-indexing, PEA bandwidth 0 on the clock (tracking = feed-forward), apex_gain 0.
+Measured (nominal model and every single-parameter error of +-10 %, dt 1e-3, BENCHMARKS.md "Robustness"):
+for SEA the PD at 10 rad/time with re-indexing holds every apex within 1 % and the per-hop cost within 1.07x
+and keeps every +-10 % error hopping. For PEA, motor-side feedback (PD in flight at 5-25 rad/time,
+re-indexing) made hopping worse than the feed-forward on the clock; the stance energy pump at apex_gain 1 is
+the one measured help: over the 9 PEA optima the +-10 % errors that stop hopping within 20 hops fell from 31
+to 8 of 180, and the two oscillation optima that drifted under the plain feed-forward (frictionless-pea-therm
+18.9 %, ballscrew-pea-therm lost at hop 71) hold every apex of 100 hops within 0.01 %. apex_gain 0.5 was
+erratic (ballscrew-pea-mech ran away to a 50 % apex error), so the default is 1 for PEA and 0 for SEA (its
+re-indexed PD already holds the apex). So the defaults are: SEA bandwidth 10 with re-indexing and no pump;
+PEA bandwidth 0 on the clock with the pump at apex_gain 1.
 """
 
 from __future__ import annotations
@@ -56,9 +60,12 @@ class TrackingGains:
 
     bandwidth: float | None = None  # None: 10 for SEA, 0 for PEA (measured; see module doc)
     damping_ratio: float = 1.0
-    apex_gain: float = 0.0
+    apex_gain: float | None = None  # None: 1 for PEA, 0 for SEA (measured; see module doc)
     stance_feedback: bool | None = None  # None: on for SEA (light motor side), off for PEA (see module doc)
     reindex: bool | None = None  # re-index the reference at events; None: for SEA only (see module doc)
+
+    def pump_gain(self, actuator: str) -> float:
+        return (1.0 if actuator == "pea" else 0.0) if self.apex_gain is None else self.apex_gain
 
     def reindexes(self, actuator: str) -> bool:
         return actuator == "sea" if self.reindex is None else self.reindex
@@ -67,7 +74,7 @@ class TrackingGains:
         return actuator == "sea" if self.stance_feedback is None else self.stance_feedback
 
     def __post_init__(self) -> None:
-        if (self.bandwidth or 0.0) < 0 or self.damping_ratio < 0 or self.apex_gain < 0:
+        if (self.bandwidth or 0.0) < 0 or self.damping_ratio < 0 or (self.apex_gain or 0.0) < 0:
             raise ValueError(f"TrackingGains {self}: gains must be >= 0")
 
     def pd(self, actuator: str, params: HopperParams) -> tuple[float, float]:

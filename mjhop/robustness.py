@@ -244,7 +244,7 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
         rec = b.rollout(CHUNK_STEPS, control=ctrl, control_spec=control_spec,
                         record=("qpos", "qvel", "actuator_force", TIME), ids=ids)  # fmt: skip
         steps += len(ids) * CHUNK_STEPS
-        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, gains.apex_gain)
+        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, gains.pump_gain(actuator))
         state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0
     return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mjhop import control
 from mjhop import robustness as rb
 from mjhop.solution import load
 from tests.conftest import OPTIMA
@@ -19,6 +20,18 @@ def test_nominal_tracking_keeps_hopping_at_the_apex(name):
     assert runs.hops[0] == 20
     assert np.max(np.abs(runs.apex[0] - 1.3)) / 1.3 < 0.01
     assert rb.summary(runs, sol, 20)["on_target"] == 1.0
+
+
+def test_the_apex_pump_holds_a_pea_oscillation_optimum_that_the_feed_forward_loses():
+    """frictionless-pea-therm at dt 1e-3: the feed-forward alone drifts > 5 % below the apex within 30 hops
+    (the time step's error acts as a model error); the default PEA tracking (stance pump, integral action on
+    the apex's energy) holds every apex within 1 %."""
+    sol = load(OPTIMA / "frictionless-pea-therm.json")
+    nominal = rb.errors_matrix([{}])
+    plain = rb.simulate(sol, nominal, rb.StudyOptions(hops=30, gains=control.TrackingGains(apex_gain=0.0)))
+    pumped = rb.simulate(sol, nominal, rb.StudyOptions(hops=30))
+    assert np.nanmax(np.abs(plain.apex[0] - 1.3)) / 1.3 > 0.05
+    assert pumped.hops[0] == 30 and np.max(np.abs(pumped.apex[0] - 1.3)) / 1.3 < 0.01
 
 
 def test_a_hopper_without_spring_stiffness_is_seen_to_fail():
