@@ -354,6 +354,7 @@ def sweep_cmd(
     compare: Annotated[Path, typer.Option(help="mjhop reproduce folder to compare the cases with")] = Path("results"),
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
     engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
+    retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
@@ -366,7 +367,7 @@ def sweep_cmd(
         values = sweep.log_points(start, stop, points)
         opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
                                   cost_fns=tuple(cost or COST_FUNCTIONS), solver=_options(starts),
-                                  descending=descending)  # fmt: skip
+                                  descending=descending, retry_unconverged=retry_unconverged)  # fmt: skip
         if executor not in ("local", "dask") or (executor == "dask" and not address):
             raise ValueError(f"--executor {executor}: use local, or dask with --address tcp://host:8786")
     except ValueError as exc:

@@ -40,9 +40,10 @@ class SolverOptions:
     continuation steps from (sigma_start, alpha_start) to (sigma, coarse_alpha); the polish on the
     fine grid then raises alpha geometrically to the paper's `alpha` in `polish_stages` steps. The
     coarse grid cannot resolve the alpha = 100 friction sign (it acts as a damper of order 1e4-1e5 at
-    zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_wall_s: wall-clock
-    limit of one IPOPT call [s]; starts: cold starts per problem; polish_candidates: distinct coarse
-    optima re-solved on the fine grid.
+    zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_cpu_s: CPU-time
+    limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
+    same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
+    distinct coarse optima re-solved on the fine grid.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -56,9 +57,9 @@ class SolverOptions:
     sigma: float = PAPER_SIGMA
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
-    max_wall_s: float = 20.0
+    max_cpu_s: float = 20.0
     polish_max_iter: int = 800
-    polish_max_wall_s: float = 15.0
+    polish_max_cpu_s: float = 15.0
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -79,7 +80,7 @@ class SolverOptions:
 
     def for_polish(self) -> SolverOptions:
         """The same options with the polish's iteration and time budget per IPOPT call."""
-        return replace(self, max_iter=self.polish_max_iter, max_wall_s=self.polish_max_wall_s)
+        return replace(self, max_iter=self.polish_max_iter, max_cpu_s=self.polish_max_cpu_s)
 
     def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
         """(sigma, alpha) of the fine-grid stages: the last `polish_sigma_stages` of the multistart
@@ -127,7 +128,7 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
     """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start) or "near" (primal
     point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier)."""
     warm = kind == "warm"
-    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_wall_s)
+    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s)
     if key not in _SOLVERS:
         opts = {
             "ipopt.print_level": 0,
@@ -135,7 +136,7 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
             "ipopt.sb": "yes",
             "ipopt.max_iter": options.max_iter,
             "ipopt.tol": options.tol,
-            "ipopt.max_wall_time": options.max_wall_s,
+            "ipopt.max_cpu_time": options.max_cpu_s,
             "ipopt.mu_strategy": "monotone" if warm else "adaptive",
         }
         if warm:

@@ -93,7 +93,12 @@ def _robustness_section(directory: Path) -> str:
     path = directory / "robustness" / "robustness.md"
     if not path.exists():
         return "\n## Robustness\n\nNot run for this folder: `python tools/robustness_study.py --out DIR/robustness`.\n"
-    return "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
+    text = "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
+    pages = sorted((directory / "robustness" / "sensitivity").glob("*.md"))
+    if pages:
+        links = ", ".join(f"[{p.stem}](robustness/sensitivity/{p.name})" for p in pages)
+        text += f"\nOne parameter wrong at a time, -20 % to +20 %, open loop and tracking, per optimum: {links}.\n"
+    return text
 
 
 def _sweep_section(directory: Path) -> str:

@@ -41,6 +41,7 @@ class SweepOptions:
     solver: SolverOptions = SolverOptions()
     crossover_rtol: float = 0.05
     descending: bool = False  # solve from the largest value down (continuation from that end)
+    retry_unconverged: bool = False  # solve saved unconverged problems again (their attempt as one more guess)
 
     def __post_init__(self) -> None:
         if self.quantity not in QUANTITIES:
@@ -170,12 +171,16 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
     params = params_at(options.quantity, value)
     problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns or options.cost_fns}
     saved = {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
-    todo = {key: p for key, p in problems.items() if saved[key] is None}
+    redo = {key for key, s in saved.items() if s is not None and not s.converged and options.retry_unconverged}
+    todo = {key: p for key, p in problems.items() if saved[key] is None or key in redo}
     solutions = {k: s for k, s in saved.items() if s is not None}
     if todo:
         warm = {p.name: [adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{nk}]")
                          for nk, n in neighbours.items() if nk.split("-")[0] == p.actuator]
                 for p in todo.values()}  # fmt: skip
+        for key in redo:
+            previous = saved[key].trajectory
+            warm[problems[key].name].append(replace(previous, label=f"retry[{previous.label}]"))
         solver = options.solver if fresh else replace(options.solver, starts=options.warm_starts_only)
         solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool)
         for key, p in todo.items():

@@ -89,9 +89,9 @@ def test_sweep_agrees_with_a_direct_solve_at_a_paper_case(tmp_path):
 
 
 def test_dask_sweep_equals_the_local_sweep(tmp_path):
-    """Same starts, same optima: only iteration limits may stop IPOPT here (a wall-clock limit depends on load)."""
+    """Same starts, same optima: only iteration limits may stop IPOPT here (a time limit depends on the machine)."""
     distributed = pytest.importorskip("dask.distributed")
-    solver = replace(COARSE, max_wall_s=1e4, polish_max_wall_s=1e4)
+    solver = replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4)
     opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=solver, recheck_every=1)
     local = sweep.run(tmp_path / "local", opts)
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
@@ -101,3 +101,16 @@ def test_dask_sweep_equals_the_local_sweep(tmp_path):
         for key in ("pea-therm", "sea-therm"):
             assert b.solutions[key].converged == a.solutions[key].converged
             assert b.cost(*key.split("-")) == pytest.approx(a.cost(*key.split("-")), rel=1e-9)
+
+
+def test_unconverged_points_are_solved_again_only_when_asked(tmp_path):
+    """A CPU limit too short for IPOPT leaves the points unconverged; a plain rerun keeps them, a retry solves."""
+    starved = replace(COARSE, max_cpu_s=0.005, polish_max_cpu_s=0.005)
+    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=starved, recheck_every=1)
+    first = sweep.run(tmp_path, opts)
+    assert not any(s.converged for p in first for s in p.solutions.values())
+    again = sweep.run(tmp_path, replace(opts, solver=COARSE))
+    assert not any(s.converged for p in again for s in p.solutions.values())
+    retried = sweep.run(tmp_path, replace(opts, solver=COARSE, retry_unconverged=True))
+    assert all(s.converged for p in retried for s in p.solutions.values())
+    assert any("retry[" in r.label for r in retried[0].solutions["pea-therm"].starts)
