@@ -60,3 +60,20 @@ def test_robustness_bars_show_each_mode():
     figures.robustness_bars(ax, results)
     assert sorted(b.get_height() for b in ax.patches) == [0.25, 0.25, 1.0, 1.0]
     plt.close(fig)
+
+
+def test_sensitivity_figure_draws_one_line_per_parameter_and_marks_failures():
+    """k x 0.2 cannot carry the hop: that run is drawn as a failure cross, the others as a line per parameter."""
+    import numpy as np
+
+    from mjhop import robustness as rb
+
+    sol = SOLUTIONS["frictionless-sea-el"]
+    grid = rb.one_at_a_time({"k": np.array([-0.8, 0.05]), "m1": np.array([-0.05, 0.05])})
+    runs = rb.simulate(sol, grid, rb.StudyOptions(mode="open-loop", hops=5))
+    fig = figures.figure_sensitivity("test", {"open-loop": runs}, sol, 5)
+    apex_ax = fig.axes[0]
+    crosses = [line for line in apex_ax.lines if line.get_marker() == "x" and len(line.get_xdata())]
+    assert [list(c.get_xdata()) for c in crosses] == [[-0.8]]
+    assert {t.get_text() for t in apex_ax.get_legend().get_texts()} == {"k", "m1"}
+    plt.close(fig)
