@@ -89,7 +89,7 @@ OPEN_LOOP = TrackingGains(bandwidth=0.0, damping_ratio=0.0, apex_gain=0.0)
 
 
 @dataclass(frozen=True)
-class Reference:
+class TrackingReference:
     """An optimum as a tracking reference on a uniform grid of its own clock tau in [0, period]."""
 
     tau: np.ndarray
@@ -115,7 +115,7 @@ class Reference:
         return tuple((1 - w) * a[i] + w * a[i + 1] for a in (self.q, self.qd, self.ff))
 
 
-def reference(solution: Solution, samples: int = 4001) -> Reference:
+def reference(solution: Solution, samples: int = 4001) -> TrackingReference:
     u = solution.unified()
     t, x = u["t"], u["x"]
     nq = x.shape[1] // 2
@@ -128,8 +128,9 @@ def reference(solution: Solution, samples: int = 4001) -> Reference:
     stance = (tau >= events[1]) & (tau <= events[2])
     speed2 = float(np.sum((solution.params.n * qd[stance]) ** 2) * (tau[1] - tau[0]))
     params = solution.problem.params
-    return Reference(tau, q, qd, solution.torque(tau), events, params.apex_height, solution.trajectory.phases[0].x[0],
-                     speed2, params.m1 + params.m2, float(solution.trajectory.phases[0].x[-1, 0]))  # fmt: skip
+    first = solution.trajectory.phases[0].x
+    return TrackingReference(tau, q, qd, solution.torque(tau), events, params.apex_height, first[0], speed2,
+                             params.m1 + params.m2, float(first[-1, 0]))  # fmt: skip
 
 
 def batch_model(actuator: str, params: HopperParams, gains: TrackingGains, sim: mjcf.SimOptions) -> mujoco.MjModel:
@@ -151,6 +152,6 @@ def composite_ctrl(ref_q, ref_qd, ff, gear, kp, kd):  # kp, kd broadcast against
     return ff + kp * gear * ref_q + kd * gear * ref_qd
 
 
-def pump_step(ref: Reference, apex: np.ndarray, apex_gain: float, g: float = 1.0) -> np.ndarray:
+def pump_step(ref: TrackingReference, apex: np.ndarray, apex_gain: float, g: float = 1.0) -> np.ndarray:
     """Change of the stance velocity gain c_h after apexes at heights `apex` (see module doc)."""
     return -apex_gain * ref.total_mass * g * (apex - ref.apex_height) / max(ref.stance_speed2, 1e-12)

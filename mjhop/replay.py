@@ -75,7 +75,7 @@ class HopReport:
 
 
 @dataclass(frozen=True)
-class Reference:
+class OptimiserValues:
     """The optimiser's values the replay is compared with."""
 
     apex_height: float
@@ -92,7 +92,7 @@ class ReplayResult:
     cost_fn: str
     form: str
     timestep: float
-    reference: Reference
+    optimiser: OptimiserValues
     hops: tuple[HopReport, ...]
     failure: str  # "" when every requested hop completed
     warnings: tuple[str, ...]
@@ -114,7 +114,7 @@ class ReplayResult:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: the first hop's numbers at the top level, every hop under "hops"."""
-        ref = self.reference
+        ref = self.optimiser
         first = self.hops[0] if self.hops else None
         cost_opt = ref.costs[self.cost_fn]
         out: dict[str, Any] = {
@@ -147,11 +147,11 @@ class ReplayResult:
         return jsonable(out)
 
 
-def reference(solution: Solution) -> Reference:
+def optimiser_values(solution: Solution) -> OptimiserValues:
     bounds = solution.phase_bounds()
     x_td = solution.trajectory.phases[0].x[-1]
     nq = len(x_td) // 2
-    return Reference(
+    return OptimiserValues(
         solution.problem.params.apex_height, solution.period, float(bounds[1]), float(bounds[2]),
         float(x_td[nq] - x_td[nq + 1]), dict(solution.costs_exact),
     )  # fmt: skip
@@ -178,7 +178,7 @@ def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayRe
     wall = time.perf_counter() - t0
     hops, failure = _analyse(trace, solution, per_hop, opt.hops, x_apex)
     return ReplayResult(
-        solution.name, solution.problem.cost_fn, opt.form, sim.timestep, reference(solution), tuple(hops),
+        solution.name, solution.problem.cost_fn, opt.form, sim.timestep, optimiser_values(solution), tuple(hops),
         failure or trace.failure, trace.warnings, trace.steps, wall, solution.breakdown, trace,
     )  # fmt: skip
 
@@ -244,7 +244,7 @@ def _time(trace: Trace, index: float) -> float:
     return float(trace.t[0] + index * trace.timestep)
 
 
-def _hop_dict(hop: HopReport, ref: Reference) -> dict[str, Any]:
+def _hop_dict(hop: HopReport, ref: OptimiserValues) -> dict[str, Any]:
     d = asdict(hop)
     d["apex_error"] = (hop.apex_height - ref.apex_height) / ref.apex_height
     d["cost_rel_errors"] = {k: (hop.costs[k] - v) / v if v else float("nan") for k, v in ref.costs.items()}
