@@ -355,6 +355,7 @@ def sweep_cmd(
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
     engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
+    solve: Annotated[bool, typer.Option(help="--no-solve: tables and plot from the saved points only")] = True,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
@@ -374,11 +375,14 @@ def sweep_cmd(
         _fail(str(exc))
     out = out or Path("results/sweep") / quantity
     where = {"jobs": _jobs(jobs), "executor": executor, "address": address}
-    with _Progress() as bar:
-        pts = sweep.run(out, opts, progress=bar, **where)
-    found = sweep.crossovers(out, opts, pts, **where)
+    if solve:
+        with _Progress() as bar:
+            pts = sweep.run(out, opts, progress=bar, **where)
+    else:
+        pts = sweep.load_points(out, opts)
+    found = sweep.crossovers(out, opts, pts, **where, max_bisections=6 if solve else 0)
     agreement = sweep.case_agreement(pts, quantity, compare)
-    checked = _confirm_crossovers(pts, found, quantity) if engine else []
+    checked = _confirm_crossovers(pts, found, quantity) if engine and solve else []
     text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
     atomic_write_text(out / "sweep.md", text)
     record = {"quantity": quantity, "points": [{"value": p.value, **{k: {"cost": s.cost, "converged": s.converged,

@@ -136,6 +136,18 @@ def case_agreement(points: list[Point], quantity: str, reference: str | Path) ->
     return rows
 
 
+def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
+    """The points saved so far under `out` (nothing is solved; a point not yet solved has no solutions)."""
+    points = []
+    for value in sorted(options.values):
+        folder = Path(out) / f"{options.quantity}={value:.6g}"
+        params = params_at(options.quantity, value)
+        found = {f"{a}-{c}": _load(folder / f"{Problem(a, c, params).name}.json")
+                 for a in ACTUATORS for c in options.cost_fns}  # fmt: skip
+        points.append(Point(value, {k: s for k, s in found.items() if s is not None}))
+    return points
+
+
 @contextmanager
 def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Executor | None]:
     """The executor the optimiser's starts run on, open for a whole sweep (None: in this process)."""

@@ -71,6 +71,10 @@ def test_coarse_sweep_resumes_and_reports_the_crossover(tmp_path):
     assert [p["value"] for p in record["points"]] == [150.0, 250.0]
     assert record["points"][0]["pea-therm"]["cost"] == pytest.approx(pea)
     assert f"{pea:.4g}" in (out / "sweep.md").read_text() and (out / "sweep.png").stat().st_size > 0
+    # --no-solve reports the saved points only: the unsolved middle point shows as missing
+    res = CliRunner().invoke(app, [*args[:7], "3", *args[8:], "--no-solve"])
+    assert res.exit_code == 0, res.output
+    assert "| 193.6 | - | - |" in (out / "sweep.md").read_text()
     section = _sweep_section(tmp_path)
     assert "## Sweep along n_l" in section and (tmp_path / "sweep/n_l/sweep.png").exists()
 
