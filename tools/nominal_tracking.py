@@ -1,6 +1,7 @@
 """Issue 4's nominal check: every optimum under tracking control, no parameter error, for many hops.
 
-python tools/nominal_tracking.py [--optima models/optima] [--hops 100] [--timestep 2e-4] [--out FILE.md]
+python tools/nominal_tracking.py [--optima models/optima] [--hops 100] [--timestep 2e-4] [--only NAME ...]
+    [--out FILE.md]
 
 Per optimum: hops sustained, the worst apex error relative to the optimum's apex height, and the worst and
 the mean per-hop cost of its own cost function relative to the optimiser's. The check passes with every
@@ -38,6 +39,7 @@ def main() -> None:
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
     ap.add_argument("--hops", type=int, default=100)
     ap.add_argument("--timestep", type=float, default=2e-4)
+    ap.add_argument("--only", nargs="*", default=None, help="optima by name (default: all)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     sols = load_dir(args.optima)
@@ -45,7 +47,7 @@ def main() -> None:
              "| optimum | converged | hops | worst apex error | worst / mean per-hop cost ratio | passes |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for name in [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]:
-        if name not in sols:
+        if name not in sols or (args.only and name not in args.only):
             continue
         t0 = time.perf_counter()
         r = check(sols[name], args.hops, args.timestep)
