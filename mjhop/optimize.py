@@ -60,6 +60,8 @@ class SolverOptions:
     max_cpu_s: float = 20.0
     polish_max_iter: int = 800
     polish_max_cpu_s: float = 15.0
+    long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
+    long_polish_max_cpu_s: float = 120.0  # (0: none)
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -78,8 +80,10 @@ class SolverOptions:
         a0 = self.sharp_alpha_start if sharp else self.alpha_start
         return _geometric((self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages)
 
-    def for_polish(self) -> SolverOptions:
-        """The same options with the polish's iteration and time budget per IPOPT call."""
+    def for_polish(self, *, long: bool = False) -> SolverOptions:
+        """The same options with the polish's (or the long polish's) iteration and time budget per IPOPT call."""
+        if long:
+            return replace(self, max_iter=self.long_polish_max_iter, max_cpu_s=self.long_polish_max_cpu_s)
         return replace(self, max_iter=self.polish_max_iter, max_cpu_s=self.polish_max_cpu_s)
 
     def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
@@ -235,10 +239,16 @@ def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
     return out
 
 
-def polish(problem: Problem, coarse: Trajectory, options: SolverOptions) -> StartOutcome:
-    """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing."""
+def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long: bool = False) -> StartOutcome:
+    """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing.
+
+    long: with the long polish's budget (`long_polish_max_iter`, `long_polish_max_cpu_s`), for a problem whose
+    ordinary polishes all stopped at their limits (measured: ballscrew SEA C_mech needs about 2400 iterations
+    in all, more than the 800 per stage and 15 s per IPOPT call of the ordinary polish).
+    """
     schedule = options.polish_schedule(friction=problem.params.transmission.friction)
-    return solve_start(problem, replace(coarse, label=f"polish[{coarse.label}]"), options.for_polish(),
+    label = f"{'long-polish' if long else 'polish'}[{coarse.label}]"
+    return solve_start(problem, replace(coarse, label=label), options.for_polish(long=long),
                        grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
 
 
@@ -276,7 +286,7 @@ Progress = Callable[[str, int, int], None]
 
 @dataclass(frozen=True)
 class _Task:
-    kind: str  # "start" or "polish"
+    kind: str  # "start", "polish" or "long-polish"
     problem: Problem
     guess: Trajectory
     options: SolverOptions
@@ -284,8 +294,8 @@ class _Task:
 
 
 def _run(task: _Task) -> StartOutcome:
-    if task.kind == "polish":
-        return polish(task.problem, task.guess, task.options)
+    if task.kind in ("polish", "long-polish"):
+        return polish(task.problem, task.guess, task.options, long=task.kind == "long-polish")
     return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))
 
 
@@ -394,7 +404,13 @@ def _rounds(problems, options, pool, progress, warm):
         for p in problems
         for o in _polish_candidates(_ranked(outcomes[p.name]), options.polish_candidates)
     ]
-    return outcomes, _group(_map(tasks, pool, "polish", progress))
+    polished = _group(_map(tasks, pool, "polish", progress))
+    if options.long_polish_max_cpu_s > 0:
+        failed = [p for p in problems if _ranked(outcomes[p.name]) and not _ranked(polished.get(p.name, []))]
+        tasks = [_Task("long-polish", p, _ranked(outcomes[p.name])[0].trajectory, options) for p in failed]
+        for name, got in _group(_map(tasks, pool, "long polish", progress)).items():
+            polished.setdefault(name, []).extend(got)
+    return outcomes, polished
 
 
 def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutcome]:

@@ -99,3 +99,18 @@ def test_polish_candidates_prefer_distinct_optima_then_fill():
     ranked = [outcome(0.25, "a"), outcome(0.25 * (1 + 1e-9), "b"), outcome(0.30, "c")]
     assert [o.record.label for o in _polish_candidates(ranked, 2)] == ["a", "c"]
     assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a", "b"]
+
+
+def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
+    """Ordinary polishes starved of CPU time fail; the long polish (own budget) converges; without it, none."""
+    from dataclasses import replace
+
+    from mjhop.optimize import solve
+    from tests.conftest import COARSE
+
+    problem = make_problem("pea", "el", "frictionless")
+    starved = replace(COARSE, starts=1, polish_candidates=1, polish_max_cpu_s=0.005, long_polish_max_cpu_s=60.0)
+    rescued = solve(problem, starved)
+    assert rescued.converged
+    assert [r.label.split("[")[0] for r in rescued.starts][1:] == ["polish", "long-polish"]
+    assert not solve(problem, replace(starved, long_polish_max_cpu_s=0.0)).converged
