@@ -355,7 +355,7 @@ def sweep_cmd(
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
     engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
-    solve: Annotated[bool, typer.Option(help="--no-solve: tables and plot from the saved points only")] = True,
+    solve: Annotated[bool, typer.Option(help="--no-solve: report all saved points, solve none")] = True,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
@@ -382,7 +382,7 @@ def sweep_cmd(
         pts = sweep.load_points(out, opts)
     found = sweep.crossovers(out, opts, pts, **where, max_bisections=6 if solve else 0)
     agreement = sweep.case_agreement(pts, quantity, compare)
-    checked = _confirm_crossovers(pts, found, quantity) if engine and solve else []
+    checked = _confirm_crossovers(pts, found, quantity) if engine else []
     text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
     atomic_write_text(out / "sweep.md", text)
     record = {"quantity": quantity, "points": [{"value": p.value, **{k: {"cost": s.cost, "converged": s.converged,
