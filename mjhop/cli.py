@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Annotated
 
@@ -356,6 +356,8 @@ def sweep_cmd(
     engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
     solve: Annotated[bool, typer.Option(help="--no-solve: report all saved points, solve none")] = True,
+    bisections: Annotated[int, typer.Option(help="bisection steps per crossover")] = 6,
+    long_polish_cpu: Annotated[float, typer.Option(help="CPU s per IPOPT call of the long polish; 0: none")] = 120.0,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
@@ -367,7 +369,8 @@ def sweep_cmd(
     try:
         values = sweep.log_points(start, stop, points)
         opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
-                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=_options(starts),
+                                  cost_fns=tuple(cost or COST_FUNCTIONS),
+                                  solver=replace(_options(starts), long_polish_max_cpu_s=long_polish_cpu),
                                   descending=descending, retry_unconverged=retry_unconverged)  # fmt: skip
         if executor not in ("local", "dask") or (executor == "dask" and not address):
             raise ValueError(f"--executor {executor}: use local, or dask with --address tcp://host:8786")
@@ -380,7 +383,7 @@ def sweep_cmd(
             pts = sweep.run(out, opts, progress=bar, **where)
     else:
         pts = sweep.load_points(out, opts)
-    found = sweep.crossovers(out, opts, pts, **where, max_bisections=6 if solve else 0)
+    found = sweep.crossovers(out, opts, pts, **where, max_bisections=bisections if solve else 0)
     agreement = sweep.case_agreement(pts, quantity, compare)
     checked = _confirm_crossovers(pts, found, quantity) if engine else []
     text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
