@@ -357,7 +357,7 @@ def sweep_cmd(
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
     solve: Annotated[bool, typer.Option(help="--no-solve: report all saved points, solve none")] = True,
     bisections: Annotated[int, typer.Option(help="bisection steps per crossover")] = 6,
-    long_polish_cpu: Annotated[float, typer.Option(help="CPU s per IPOPT call of the long polish; 0: none")] = 120.0,
+    long_polish_cpu: Annotated[float, typer.Option(help="CPU s per IPOPT call of a long polish (0: none)")] = 0.0,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,

@@ -61,7 +61,7 @@ class SolverOptions:
     polish_max_iter: int = 800
     polish_max_cpu_s: float = 15.0
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
-    long_polish_max_cpu_s: float = 120.0  # (0: none)
+    long_polish_max_cpu_s: float = 0.0  # CPU s per IPOPT call of the long polish; 0: none (see polish())
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -243,8 +243,10 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
     """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing.
 
     long: with the long polish's budget (`long_polish_max_iter`, `long_polish_max_cpu_s`), for a problem whose
-    ordinary polishes all stopped at their limits (measured: ballscrew SEA C_mech needs about 2400 iterations
-    in all, more than the 800 per stage and 15 s per IPOPT call of the ordinary polish).
+    ordinary polishes all stopped at their limits. Off by default: it rescued ballscrew SEA C_mech on a loaded
+    machine (about 2400 iterations, 120 s CPU per call) but not SEA C_mech at n_l = 139, and on the knee
+    problems it can add up to 9 x 120 s CPU per problem; with CPU-time limits on an idle machine the ordinary
+    polish converged ballscrew SEA C_mech by itself.
     """
     schedule = options.polish_schedule(friction=problem.params.transmission.friction)
     label = f"{'long-polish' if long else 'polish'}[{coarse.label}]"

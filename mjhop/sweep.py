@@ -238,8 +238,10 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
     if bracket is None:
         sign = "PEA cheaper" if valid and valid[0][1] < 0 else "SEA cheaper"
         left_out = len(points) - len(valid)
-        note = (f"no sign change over the {len(valid)} points where both optima converged ({sign} there); "
-                f"{left_out} points with an unconverged or missing optimum left out")
+        note = (
+            f"no sign change over the {len(valid)} points where both optima converged ({sign} there); "
+            f"{left_out} points with an unconverged or missing optimum left out"
+        )
         return Crossover(c, None, None, None, None, note)
     lo, hi = bracket
     grid_bracket = (lo.value, hi.value)
