@@ -60,6 +60,11 @@ def _options(starts: int):
     return SolverOptions(starts=starts)
 
 
+def _check_executor(executor: str, address: str | None) -> None:
+    if executor not in ("local", "dask") or (executor == "dask" and not address):
+        _fail(f"--executor {executor}: use local, or dask with --address tcp://HOST:PORT")
+
+
 def _jobs(jobs: int | None) -> int:
     import os
 
@@ -309,8 +314,7 @@ def robustness(
     from mjhop import robustness as rb
     from mjhop.solution import SolutionFileError, load
 
-    if executor not in ("local", "dask") or (executor == "dask" and not address):
-        _fail("--executor: local, or dask with --address tcp://HOST:PORT")
+    _check_executor(executor, address)
     try:
         sol = load(solution)
         options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
@@ -372,10 +376,11 @@ def sweep_cmd(
                                   cost_fns=tuple(cost or COST_FUNCTIONS),
                                   solver=replace(_options(starts), long_polish_max_cpu_s=long_polish_cpu),
                                   descending=descending, retry_unconverged=retry_unconverged)  # fmt: skip
-        if executor not in ("local", "dask") or (executor == "dask" and not address):
-            raise ValueError(f"--executor {executor}: use local, or dask with --address tcp://host:8786")
+        if bisections < 0 or long_polish_cpu < 0:
+            raise ValueError(f"--bisections {bisections}, --long-polish-cpu {long_polish_cpu}: use 0 or more")
     except ValueError as exc:
         _fail(str(exc))
+    _check_executor(executor, address)
     out = out or Path("results/sweep") / quantity
     where = {"jobs": _jobs(jobs), "executor": executor, "address": address}
     if solve:

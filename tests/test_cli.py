@@ -117,3 +117,19 @@ def test_robustness_bad_arguments():
     assert res.exit_code == 2 and "NAME=FROM:TO:COUNT" in res.output
     res = runner.invoke(app, ["robustness", OPTIMUM, "--executor", "dask"])
     assert res.exit_code == 2 and "--address" in res.output
+
+
+def test_sweep_bad_arguments():
+    """Each refused with exit 2 and a message naming the fix, before anything is solved."""
+    cases = [
+        (["--executor", "ray"], "use local, or dask"),
+        (["--executor", "dask"], "--address"),
+        (["--bisections", "-1"], "use 0 or more"),
+        (["--cost", "energy"], "unknown cost functions"),
+        (["--from", "10", "--to", "1"], "0 < from < to"),
+    ]
+    for extra, message in cases:
+        res = runner.invoke(app, ["sweep", "n_l", *extra])
+        assert res.exit_code == 2 and message in res.output, (extra, res.output)
+    res = runner.invoke(app, ["sweep", "height"])
+    assert res.exit_code == 2 and "sweep quantity" in res.output
