@@ -143,12 +143,21 @@ def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
     extra = [v for v in saved if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]
     points = []
     for value in sorted((*options.values, *extra)):
-        folder = Path(out) / f"{options.quantity}={value:.6g}"
-        params = params_at(options.quantity, value)
-        found = {f"{a}-{c}": _load(folder / f"{Problem(a, c, params).name}.json")
-                 for a in ACTUATORS for c in options.cost_fns}  # fmt: skip
-        points.append(Point(value, {k: s for k, s in found.items() if s is not None}))
+        saved = _saved(Path(out), options, value, options.cost_fns)[1]
+        points.append(Point(value, {k: s for k, s in saved.items() if s is not None}))
     return points
+
+
+def _saved(out: Path, options: SweepOptions, value: float, cost_fns: tuple[str, ...]):
+    """(problems, saved solutions or None) of one point, keyed "<actuator>-<cost>"."""
+    params = params_at(options.quantity, value)
+    problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns}
+    folder = _folder(out, options.quantity, value)
+    return problems, {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
+
+
+def _folder(out: Path, quantity: str, value: float) -> Path:
+    return out / f"{quantity}={value:.6g}"
 
 
 @contextmanager
@@ -182,10 +191,8 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
 
     cost_fns: the cost functions to solve here (default: the sweep's); a bisection needs only one.
     """
-    folder = out / f"{options.quantity}={value:.6g}"
-    params = params_at(options.quantity, value)
-    problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns or options.cost_fns}
-    saved = {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
+    folder = _folder(out, options.quantity, value)
+    problems, saved = _saved(out, options, value, cost_fns or options.cost_fns)
     redo = {key for key, s in saved.items() if s is not None and not s.converged and options.retry_unconverged}
     todo = {key: p for key, p in problems.items() if saved[key] is None or key in redo}
     solutions = {k: s for k, s in saved.items() if s is not None}
