@@ -141,7 +141,7 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
             "ipopt.max_iter": options.max_iter,
             "ipopt.tol": options.tol,
             "ipopt.max_cpu_time": options.max_cpu_s,
-            "ipopt.mu_strategy": "monotone" if warm else "adaptive",
+            "ipopt.mu_strategy": "adaptive" if kind == "cold" else "monotone",
         }
         if warm:
             opts.update({
