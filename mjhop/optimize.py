@@ -30,6 +30,9 @@ from mjhop.problem import Problem
 from mjhop.solution import Solution, StartRecord
 
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl")
+"""IPOPT's sparse linear solvers. The casadi wheel ships mumps and spral; on the knee polish spral took about
+3x mumps's time per iteration, so mumps is the default."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,9 @@ class SolverOptions:
     zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_cpu_s: CPU-time
     limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
     same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
-    distinct coarse optima re-solved on the fine grid.
+    distinct coarse optima re-solved on the fine grid. lbfgs_fallback, max_splits: what a failed stage
+    tries next (an L-BFGS restart, then halving the continuation step from the last solved stage, at most
+    max_splits times per start); the polish uses polish_lbfgs_fallback and polish_max_splits.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -66,10 +71,23 @@ class SolverOptions:
     starts: int = 8
     polish_candidates: int = 2
     sharp_alpha_start: float = 10.0
+    lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
+    max_splits: int = 0  # a failed continuation step is halved at most this often per start
+    polish_lbfgs_fallback: bool = True
+    polish_max_splits: int = 4
+    linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
+    step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
 
     def __post_init__(self) -> None:
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
             raise ValueError("SolverOptions: starts, stages and polish_stages must be at least 1")
+        if self.linear_solver not in LINEAR_SOLVERS:
+            raise ValueError(
+                f"SolverOptions.linear_solver = {self.linear_solver!r}: use one of {', '.join(LINEAR_SOLVERS)}"
+                " (all but mumps and spral need the HSL or Pardiso libraries installed)"
+            )
+        if self.max_splits < 0 or self.polish_max_splits < 0:
+            raise ValueError("SolverOptions: max_splits and polish_max_splits must be at least 0")
 
     def schedule(self, *, sharp: bool = False) -> list[tuple[float, float]]:
         """(sigma, alpha) of each multistart continuation stage.
@@ -81,10 +99,16 @@ class SolverOptions:
         return _geometric((self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages)
 
     def for_polish(self, *, long: bool = False) -> SolverOptions:
-        """The same options with the polish's (or the long polish's) iteration and time budget per IPOPT call."""
-        if long:
-            return replace(self, max_iter=self.long_polish_max_iter, max_cpu_s=self.long_polish_max_cpu_s)
-        return replace(self, max_iter=self.polish_max_iter, max_cpu_s=self.polish_max_cpu_s)
+        """The same options with the polish's (or the long polish's) iteration and time budget per IPOPT call,
+        and the polish's fallbacks for a failed stage (L-BFGS, step halving). The multistart goes without
+        them: a start that fails is one of many, and each fallback can cost up to max_cpu_s again."""
+        budget = (
+            (self.long_polish_max_iter, self.long_polish_max_cpu_s)
+            if long
+            else (self.polish_max_iter, self.polish_max_cpu_s)
+        )
+        return replace(self, max_iter=budget[0], max_cpu_s=budget[1], lbfgs_fallback=self.polish_lbfgs_fallback,
+                       max_splits=self.polish_max_splits)  # fmt: skip
 
     def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
         """(sigma, alpha) of the fine-grid stages: the last `polish_sigma_stages` of the multistart
@@ -128,11 +152,32 @@ def transcription(actuator: str, grid: Grid) -> Transcription:
     return _TRANSCRIPTIONS[key]
 
 
+def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOptions) -> list[tuple[str, SolverOptions]]:
+    """The (solver kind, options) one continuation stage tries, in order, until one converges.
+
+    A primal-dual warm start from the previous stage first. While the step may still be halved
+    (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and warm-starting
+    again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's
+    polish: 6 failed attempts of 15-22 s each, every success under 2 s). Otherwise the stage is restarted
+    from the primal point, then with a quasi-Newton (L-BFGS) Hessian. The L-BFGS restart exists for the
+    sharp friction sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the
+    motor creeps) is so indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56:
+    unconverged after 16 s CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no
+    substitute: from the first fine stage on it needs hundreds of iterations per stage."""
+    if warm and splittable:
+        return [("warm", replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s)))]
+    kinds = ["warm", "near"] if warm else [first]
+    if options.lbfgs_fallback:
+        kinds.append("near-lbfgs")
+    return [(kind, options) for kind in kinds]
+
+
 def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
-    """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start) or "near" (primal
-    point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier)."""
+    """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal
+    point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier) or
+    "near-lbfgs" (the same with a limited-memory Hessian approximation)."""
     warm = kind == "warm"
-    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s)
+    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s, options.linear_solver)
     if key not in _SOLVERS:
         opts = {
             "ipopt.print_level": 0,
@@ -141,7 +186,11 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
             "ipopt.max_iter": options.max_iter,
             "ipopt.tol": options.tol,
             "ipopt.max_cpu_time": options.max_cpu_s,
-            "ipopt.mu_strategy": "adaptive" if kind == "cold" else "monotone",
+            "ipopt.linear_solver": options.linear_solver,
+            # near an optimum with the exact Hessian, the adaptive barrier raises mu and leaves the basin (knee
+            # PEA C_el: 1 s per iteration, unconverged after 30 s; monotone: 0.27 s); with L-BFGS it is the
+            # other way round (12 s unconverged vs 1.7 s)
+            "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
         }
         if warm:
             opts.update({
@@ -150,8 +199,10 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
                 "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6,
             })  # fmt: skip
-        elif kind == "near":
+        elif kind.startswith("near"):
             opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+        if kind == "near-lbfgs":
+            opts["ipopt.hessian_approximation"] = "limited-memory"
         _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
     return _SOLVERS[key]
 
@@ -175,12 +226,17 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
     t0 = time.perf_counter()
     iterations, status = 0, "not run"
     f = float("nan")
-    for sigma, alpha in schedule or options.schedule():
+    pending = list(schedule or options.schedule())
+    done: tuple[float, float] | None = None  # the last (sigma, alpha) solved
+    splits = 0
+    while pending:
+        sigma, alpha = pending.pop(0)
         par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
-        first = "near" if near else "cold"
-        # a primal-dual warm start first; if IPOPT fails from there, restart the stage from the primal point
-        for kind in ["warm", "near"] if lam is not None else [first]:
-            solver = _solver(problem.actuator, grid, kind, options)
+        splittable = done is not None and splits < options.max_splits
+        attempts = _attempts(first="near" if near else "cold", warm=lam is not None, splittable=splittable,
+                             options=options)  # fmt: skip
+        for kind, call_options in attempts:
+            solver = _solver(problem.actuator, grid, kind, call_options)
             warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
             res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
             stats = solver.stats()
@@ -189,12 +245,19 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
             if status in CONVERGED:
                 break
         x_new = np.asarray(res["x"]).ravel()
-        if not np.all(np.isfinite(x_new)):
+        if status in CONVERGED and np.all(np.isfinite(x_new)):
+            w, f, lam, done = x_new, float(res["f"]), (res["lam_x"], res["lam_g"]), (sigma, alpha)
+            continue
+        if splittable:
+            # a step too long for the continuation: halve it (geometrically) from the last solved stage
+            splits += 1
+            pending[:0] = [_geometric(done, (sigma, alpha), 3)[1], (sigma, alpha)]
+            continue
+        if np.all(np.isfinite(x_new)):
+            w = x_new  # the failed stage's last iterate (reported as unconverged); later stages are not run
+        else:
             status = "non-finite iterate"
-            break
-        w, f, lam = x_new, float(res["f"]), (res["lam_x"], res["lam_g"])
-        if status not in CONVERGED:
-            break  # a failed stage: later, sharper stages start from a point that is not an optimum
+        break
     converged = status in CONVERGED
     record = StartRecord(
         guess.label, status, converged, f if converged else float("nan"), iterations,

@@ -114,3 +114,81 @@ def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
     assert rescued.converged
     assert [r.label.split("[")[0] for r in rescued.starts][1:] == ["polish", "long-polish"]
     assert not solve(problem, replace(starved, long_polish_max_cpu_s=0.0)).converged
+
+
+class _StepLimitedSolver:
+    """Stands in for IPOPT: a stage converges only if alpha grew by at most `max_ratio` since the last
+    converged stage (a continuation that cannot take long steps). Records the alphas it was asked for."""
+
+    def __init__(self, log: list[float], max_ratio: float):
+        self.log, self.max_ratio, self.last = log, max_ratio, None
+        self._stats = {}
+
+    def __call__(self, *, x0, p, **_):
+        import numpy as np
+
+        from mjhop.dynamics import PARAM_NAMES
+
+        alpha = float(np.asarray(p).ravel()[PARAM_NAMES.index("alpha")])
+        self.log.append(alpha)
+        ok = self.last is None or alpha <= self.last * self.max_ratio
+        self._stats = {"return_status": "Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded", "iter_count": 1}
+        if ok:
+            self.last = alpha
+        x = np.asarray(x0, dtype=float)
+        return {"x": x, "f": 1.0, "lam_x": np.zeros_like(x), "lam_g": np.zeros(1)}
+
+    def stats(self):
+        return self._stats
+
+
+def _run_schedule(monkeypatch, schedule, max_ratio, **options):
+    """solve_start over `schedule` with the step-limited stand-in; (record, alphas tried)."""
+    from dataclasses import replace
+
+    import mjhop.optimize as opt
+    from tests.conftest import COARSE
+
+    log: list[float] = []
+    fake = _StepLimitedSolver(log, max_ratio)
+    monkeypatch.setattr(opt, "_solver", lambda *a, **k: fake)
+    problem = make_problem("pea", "el", "knee")
+    guess = opt.cold_guesses(problem, 1)[0]
+    out = opt.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)
+    return out.record, log
+
+
+def test_a_continuation_step_that_fails_is_halved_until_it_converges(monkeypatch):
+    """alpha 10 -> 100 in one step is too long for a solver that takes at most x4: halved (geometrically)
+    into 10 -> 31.6 -> 100, both within reach, and the start ends converged at alpha 100."""
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3)
+    assert record.converged
+    # cold 10; the warm step to 100 fails and is halved at once; its midpoint and then 100 converge
+    assert [round(a, 1) for a in tried] == [10.0, 100.0, 31.6, 100.0]
+
+
+def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
+    """A step no halving within max_splits can bridge ends unconverged, after the restarts (primal point,
+    then L-BFGS) of the last, unsplittable step. A failing first stage has nothing to halve from."""
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0), (1e-3, 100.0)], max_ratio=1.01, max_splits=2,
+                                  lbfgs_fallback=True)  # fmt: skip
+    assert not record.converged
+    # first stage; warm 100 fails, split; warm 10 fails, split; 3.16 no longer splittable: warm, near, L-BFGS
+    assert [round(a, 2) for a in tried] == [1.0, 100.0, 10.0, 3.16, 3.16, 3.16]
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0)], max_ratio=1.01, max_splits=2)
+    assert record.converged and tried == [1.0]
+
+
+def test_the_polish_has_the_fallbacks_and_the_multistart_not():
+    from mjhop.optimize import _attempts
+
+    opts = SolverOptions()
+    kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
+    assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
+    polish = opts.for_polish()
+    assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
+    [(kind, short)] = _attempts(first="near", warm=True, splittable=True, options=polish)
+    assert kind == "warm" and short.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s
+    assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
+    with pytest.raises(ValueError, match="max_splits"):
+        SolverOptions(polish_max_splits=-1)
