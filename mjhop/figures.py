@@ -179,10 +179,15 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked; the paper's
     cases on the line as hollow squares (`mjhop reproduce`'s optima, from `agreement` rows) and crosses
     (`published`: {case: (value or None, {actuator: cost})}); a case off the line (value None, the
-    frictionless one on n_l) as dotted lines."""
+    frictionless one on n_l) as dotted lines. A point solved but unconverged is a gap in its line and a
+    hollow triangle at the foot of the panel."""
     x = [p.value for p in points]
     for act in ACTUATORS:
         ax.plot(x, [p.cost(act, cost_fn) for p in points], "o-", color=COLORS[act], label=act.upper(), markersize=3)
+        failed = [p.value for p in points if _unconverged(p, act, cost_fn)]
+        if failed:  # a gap in the line: say why, at the foot of the panel
+            ax.plot(failed, [0.03] * len(failed), "v", color=COLORS[act], markerfacecolor="none", markersize=6,
+                    transform=ax.get_xaxis_transform(), label=f"{act.upper()} unconverged (no optimum)")  # fmt: skip
     if crossover is not None and crossover.value is not None:
         ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
     for r in agreement or []:
@@ -201,6 +206,11 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     ax.set_xlabel(quantity)
     ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
     _legend(ax, fontsize=7)
+
+
+def _unconverged(point, actuator: str, cost_fn: str) -> bool:
+    solution = point.solutions.get(f"{actuator}-{cost_fn}")
+    return solution is not None and not solution.converged
 
 
 def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[dict],

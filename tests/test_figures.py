@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -76,4 +77,25 @@ def test_sensitivity_figure_draws_one_line_per_parameter_and_marks_failures():
     crosses = [line for line in apex_ax.lines if line.get_marker() == "x" and len(line.get_xdata())]
     assert [list(c.get_xdata()) for c in crosses] == [[-0.8]]
     assert {t.get_text() for t in apex_ax.get_legend().get_texts()} == {"k", "m1"}
+    plt.close(fig)
+
+
+def test_sweep_panel_marks_unconverged_points_instead_of_leaving_silent_gaps():
+    from types import SimpleNamespace
+
+    from mjhop.sweep import Point
+
+    def solution(cost, converged):
+        return SimpleNamespace(cost=cost, converged=converged)
+
+    points = [
+        Point(2.0, {"pea-el": solution(0.7, True), "sea-el": solution(1.1, False)}),
+        Point(20.0, {"pea-el": solution(0.4, True), "sea-el": solution(0.45, True)}),
+    ]
+    fig, ax = plt.subplots()
+    figures.sweep_costs(ax, points, "el", "n_l")
+    labels = ax.get_legend_handles_labels()[1]
+    assert "SEA unconverged (no optimum)" in labels and "PEA unconverged (no optimum)" not in labels
+    sea_line = next(line for line in ax.lines if line.get_label() == "SEA")
+    assert np.isnan(sea_line.get_ydata()[0])  # the unconverged attempt is no point of the line
     plt.close(fig)
