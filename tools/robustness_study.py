@@ -7,10 +7,12 @@ Per optimum: (1) nominal tracking for 100 hops: worst apex error and worst per-h
 SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f, K), 20 hops, open loop and tracking:
 survival, apex error p95, median cost increase; (4) the largest return-map multiplier, open loop and
 tracking. Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
+Resumes: an optimum whose results are saved is skipped unless it changed (cost, k, n_r) since.
 
 --sensitivity: per optimum, every single-parameter error from -20 % to +20 % (8 values), open loop and
 tracking, 20 hops: OUT/sensitivity/<name>.png (worst apex error and cost change against the error) and
-OUT/sensitivity/<name>.md (the table). Skips optima whose two files exist.
+OUT/sensitivity/<name>.md (the table). Skips optima whose two files exist and were made from the same
+optimum (OUT/sensitivity/optima.json).
 """
 
 from __future__ import annotations
@@ -39,8 +41,13 @@ def monte_carlo(sol, samples: int) -> dict:
     return out
 
 
+def fingerprint(sol) -> dict:
+    """What identifies the optimum a saved result was computed on (a re-solved optimum gets new results)."""
+    return {"cost": round(sol.cost, 12), "k": round(sol.trajectory.k, 9), "n_r": round(sol.trajectory.n_r, 9)}
+
+
 def study(sol, samples: int) -> dict:
-    out: dict = {"converged": sol.converged}
+    out: dict = {"converged": sol.converged, "optimum": fingerprint(sol)}
     c = COST_FUNCTIONS.index(sol.problem.cost_fn)
     nominal_cost = sol.costs_exact[sol.problem.cost_fn]
     runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode="tracking", hops=100))
@@ -135,10 +142,15 @@ def main() -> None:
     if args.sensitivity:
         folder = args.out / "sensitivity"
         folder.mkdir(parents=True, exist_ok=True)
+        index_path = folder / "optima.json"  # the optimum each figure and table was made from
+        index = json.loads(index_path.read_text()) if index_path.exists() else {}
         for name in sorted(sols):
-            if not ((folder / f"{name}.png").exists() and (folder / f"{name}.md").exists()):
+            files = (folder / f"{name}.png", folder / f"{name}.md")
+            if index.get(name) != fingerprint(sols[name]) or not all(f.exists() for f in files):
                 t0 = time.perf_counter()
                 sensitivity(name, sols[name], folder)
+                index[name] = fingerprint(sols[name])
+                atomic_write_text(index_path, json.dumps(index, indent=1))
                 print(name, f"{time.perf_counter() - t0:.0f} s", flush=True)
         return
     results = {}
@@ -147,12 +159,14 @@ def main() -> None:
         results = json.loads(path.read_text())
     order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
     for name in [n for n in order if n in sols]:
-        if name in results and args.redo_mc and "on_target" not in results[name]["mc_tracking"]:
+        if name in results and args.redo_mc and results[name].get("optimum") == fingerprint(sols[name]):
             results[name].update(monte_carlo(sols[name], args.samples))
             print(name, "Monte Carlo redone", flush=True)
             atomic_write_text(path, json.dumps(results, indent=1))
-        if name in results:
+        if name in results and results[name].get("optimum") == fingerprint(sols[name]):
             continue
+        if name in results:
+            print(name, "optimum changed since its results were computed: recomputing", flush=True)
         t0 = time.perf_counter()
         results[name] = study(sols[name], args.samples)
         results[name]["wall_s"] = time.perf_counter() - t0
