@@ -47,8 +47,9 @@ class SolverOptions:
     limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
     same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
     distinct coarse optima re-solved on the fine grid. lbfgs_fallback, max_splits: what a failed stage
-    tries next (an L-BFGS restart, then halving the continuation step from the last solved stage, at most
-    max_splits times per start); the polish uses polish_lbfgs_fallback and polish_max_splits.
+    tries next (halving the continuation step from the last solved stage, at most max_splits times per
+    start and only while the start has used less than split_cpu_s of CPU time; then an L-BFGS restart);
+    the polish uses polish_lbfgs_fallback and polish_max_splits, the multistart neither.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -62,7 +63,7 @@ class SolverOptions:
     sigma: float = PAPER_SIGMA
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
-    max_cpu_s: float = 20.0
+    max_cpu_s: float = 10.0  # a full run's converged starts took at most 16 s over all 12 stages
     polish_max_iter: int = 800
     polish_max_cpu_s: float = 15.0
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
@@ -74,9 +75,10 @@ class SolverOptions:
     lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
     max_splits: int = 0  # a failed continuation step is halved at most this often per start
     polish_lbfgs_fallback: bool = True
-    polish_max_splits: int = 4
+    polish_max_splits: int = 10
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
     step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
+    split_cpu_s: float = 180.0  # no more halving once a start has used this much CPU time [s]
 
     def __post_init__(self) -> None:
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
@@ -155,18 +157,20 @@ def transcription(actuator: str, grid: Grid) -> Transcription:
 def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOptions) -> list[tuple[str, SolverOptions]]:
     """The (solver kind, options) one continuation stage tries, in order, until one converges.
 
-    A primal-dual warm start from the previous stage first. While the step may still be halved
-    (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and warm-starting
-    again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's
-    polish: 6 failed attempts of 15-22 s each, every success under 2 s). Otherwise the stage is restarted
-    from the primal point, then with a quasi-Newton (L-BFGS) Hessian. The L-BFGS restart exists for the
-    sharp friction sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the
-    motor creeps) is so indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56:
-    unconverged after 16 s CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no
-    substitute: from the first fine stage on it needs hundreds of iterations per stage."""
-    if warm and splittable:
-        return [("warm", replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s)))]
+    A primal-dual warm start from the previous stage, then a restart from its primal point (which may
+    jump to another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may
+    still be halved (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and
+    warm-starting again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee
+    PEA C_el's polish: 6 failed attempts of 15-22 s each, every success under 2 s). Otherwise, at the full
+    budget, a third restart uses a quasi-Newton (L-BFGS) Hessian. It exists for the sharp friction sign:
+    at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
+    indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s
+    CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the
+    first fine stage on it needs hundreds of iterations per stage."""
     kinds = ["warm", "near"] if warm else [first]
+    if warm and splittable:
+        short = replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s))
+        return [(kind, short) for kind in kinds]
     if options.lbfgs_fallback:
         kinds.append("near-lbfgs")
     return [(kind, options) for kind in kinds]
@@ -223,7 +227,7 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
     lbx, ubx = tc.bounds(params, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
     w = np.clip(tc.pack(guess, params.T_mmax), lbx, ubx)
     lam = None
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     iterations, status = 0, "not run"
     f = float("nan")
     pending = list(schedule or options.schedule())
@@ -232,7 +236,9 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
     while pending:
         sigma, alpha = pending.pop(0)
         par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
-        splittable = done is not None and splits < options.max_splits
+        splittable = (
+            done is not None and splits < options.max_splits and time.process_time() - cpu0 < options.split_cpu_s
+        )
         attempts = _attempts(first="near" if near else "cold", warm=lam is not None, splittable=splittable,
                              options=options)  # fmt: skip
         for kind, call_options in attempts:

@@ -163,8 +163,8 @@ def test_a_continuation_step_that_fails_is_halved_until_it_converges(monkeypatch
     into 10 -> 31.6 -> 100, both within reach, and the start ends converged at alpha 100."""
     record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3)
     assert record.converged
-    # cold 10; the warm step to 100 fails and is halved at once; its midpoint and then 100 converge
-    assert [round(a, 1) for a in tried] == [10.0, 100.0, 31.6, 100.0]
+    # cold 10; the step to 100 fails warm and restarted, and is halved; its midpoint and then 100 converge
+    assert [round(a, 1) for a in tried] == [10.0, 100.0, 100.0, 31.6, 100.0]
 
 
 def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
@@ -173,8 +173,8 @@ def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
     record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0), (1e-3, 100.0)], max_ratio=1.01, max_splits=2,
                                   lbfgs_fallback=True)  # fmt: skip
     assert not record.converged
-    # first stage; warm 100 fails, split; warm 10 fails, split; 3.16 no longer splittable: warm, near, L-BFGS
-    assert [round(a, 2) for a in tried] == [1.0, 100.0, 10.0, 3.16, 3.16, 3.16]
+    # first stage; 100 fails (warm, restart), split; 10 fails, split; 3.16, unsplittable: warm, near, L-BFGS
+    assert [round(a, 2) for a in tried] == [1.0, 100.0, 100.0, 10.0, 10.0, 3.16, 3.16, 3.16]
     record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0)], max_ratio=1.01, max_splits=2)
     assert record.converged and tried == [1.0]
 
@@ -187,8 +187,15 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
     polish = opts.for_polish()
     assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
-    [(kind, short)] = _attempts(first="near", warm=True, splittable=True, options=polish)
-    assert kind == "warm" and short.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s
+    short = _attempts(first="near", warm=True, splittable=True, options=polish)
+    assert [k for k, _ in short] == ["warm", "near"]
+    assert all(o.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s for _, o in short)
     assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
     with pytest.raises(ValueError, match="max_splits"):
         SolverOptions(polish_max_splits=-1)
+
+
+def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3,
+                                  split_cpu_s=0.0)  # fmt: skip
+    assert not record.converged and [round(a, 1) for a in tried] == [10.0, 100.0, 100.0]
