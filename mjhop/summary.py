@@ -115,7 +115,7 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
         if "paper_cost" not in r:
             continue
         ratio = r["cost_ratio"]
-        verdict = "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
+        verdict = _verdict(ratio) if r["converged"] else "**unconverged** (not an optimum)"
         lines.append("| " + " | ".join([
             r["problem"], _fmt(r["cost"]), _fmt(r["paper_cost"]), _fmt(ratio, ".3f"),
             f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
@@ -129,6 +129,11 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
         lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
                      f"{w['ours'] or '–'} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _verdict(ratio: float) -> str:
+    """A converged optimum's cost against the paper's."""
+    return "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
 
 
 APEX_TOLERANCE, COST_TOLERANCE, RESIDUAL_TOLERANCE = 5e-3, 0.02, 1e-3  # issue 3's acceptance checks

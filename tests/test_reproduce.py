@@ -54,3 +54,17 @@ def test_published_numbers_are_the_papers():
     pub = summary.published()
     assert pub["ballscrew"]["sea"]["mech"] == {"cost": 0.096, "k": 23.3, "n": 256.0}
     assert "knee" not in pub
+
+
+def test_an_unconverged_problem_gets_no_verdict_against_the_paper(coarse_solution):
+    """However low its cost, an unconverged attempt is not an optimum: never 'lower than paper'."""
+    from dataclasses import replace
+
+    pub = summary.published()
+    for converged, verdict in ((True, "| within 10 % |"), (False, "**unconverged** (not an optimum)")):
+        sol = replace(
+            coarse_solution, converged=converged, costs_smoothed={**coarse_solution.costs_smoothed, "el": 0.2}
+        )
+        md = summary.summary_markdown(summary.summary_rows({sol.name: sol}, {}, {}, pub), {sol.name: sol}, pub)
+        row = next(line for line in md.splitlines() if line.startswith(f"| {sol.name} | 0.2 | 0.25 |"))
+        assert ("lower than paper" in row) == converged and (verdict in row) == (not converged)

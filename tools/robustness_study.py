@@ -42,8 +42,10 @@ def monte_carlo(sol, samples: int) -> dict:
 
 
 def fingerprint(sol) -> dict:
-    """What identifies the optimum a saved result was computed on (a re-solved optimum gets new results)."""
-    return {"cost": round(sol.cost, 12), "k": round(sol.trajectory.k, 9), "n_r": round(sol.trajectory.n_r, 9)}
+    """What identifies the optimum a saved result was computed on (a re-solved optimum gets new results):
+    cost, k and n_r to 6 significant digits (a re-run of the same optimum differs in IPOPT's last digits)."""
+    return {name: float(f"{value:.6g}") for name, value in
+            (("cost", sol.cost), ("k", sol.trajectory.k), ("n_r", sol.trajectory.n_r))}  # fmt: skip
 
 
 def study(sol, samples: int) -> dict:
