@@ -19,7 +19,7 @@
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="65.7278" damping="0.725136" springlength="1">
+    <fixed name="spring" stiffness="22.7729" damping="0.42683" springlength="1">
       <joint joint="l" coef="1"/>
     </fixed>
   </tendon>
