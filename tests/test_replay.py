@@ -28,7 +28,10 @@ def _one_hop_agrees(name: str) -> None:
     result = replay(sol, ReplayOptions(hops=1, form="callback"))
     assert result.ok, result.failure
     s = result.summary()
-    assert abs(s["apex_error"]) < 5e-3
+    # An unconverged attempt need not be periodic: MuJoCo must then reach the apex that an independent
+    # adaptive integration of the same schedule reaches, not the optimiser's target.
+    apex = sol.params.apex_height if sol.converged else reintegrate(sol).apex_height
+    assert abs(s["apex_height"] - apex) / apex < 5e-3, (s["apex_height"], apex)
     assert abs(s["energy_residual"]) < 1e-3
     # Plastic touchdown: the loss until the foot stops is 0.5 m_eff v^2 of the simulated touchdown speed.
     # The law is for an impulsive impact; a PEA with gear friction keeps the Coulomb force on the impacting
