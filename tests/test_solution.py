@@ -31,6 +31,17 @@ def test_no_temporary_files_left(coarse_solution, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frictionless-pea-el.json", "frictionless-pea-el.npz"]
 
 
+def test_saved_files_are_as_readable_as_a_plain_write(coarse_solution, tmp_path):
+    """Atomic writes go through a 0600 temporary file; the result must get the usual umask mode."""
+    import os
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    path = coarse_solution.save(tmp_path)
+    for f in (path, path.with_suffix(".npz")):
+        assert os.stat(f).st_mode & 0o777 == os.stat(plain).st_mode & 0o777
+
+
 def test_corrupt_json(coarse_solution, tmp_path):
     path = coarse_solution.save(tmp_path)
     path.write_text(path.read_text()[:100])
