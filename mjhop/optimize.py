@@ -88,6 +88,13 @@ class SolverOptions:
                 f"SolverOptions.linear_solver = {self.linear_solver!r}: use one of {', '.join(LINEAR_SOLVERS)}"
                 " (all but mumps and spral need the HSL or Pardiso libraries installed)"
             )
+        limits = {"max_cpu_s": self.max_cpu_s, "polish_max_cpu_s": self.polish_max_cpu_s,
+                  "step_max_cpu_s": self.step_max_cpu_s}  # fmt: skip
+        for name, value in limits.items():
+            if not value > 0:
+                raise ValueError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
+        if not self.split_cpu_s >= 0:
+            raise ValueError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
         if self.max_splits < 0 or self.polish_max_splits < 0:
             raise ValueError("SolverOptions: max_splits and polish_max_splits must be at least 0")
 

@@ -193,6 +193,11 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
     with pytest.raises(ValueError, match="max_splits"):
         SolverOptions(polish_max_splits=-1)
+    for bad in ({"step_max_cpu_s": 0.0}, {"max_cpu_s": -1.0}, {"split_cpu_s": float("nan")}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            SolverOptions(**bad)
+    with pytest.raises(ValueError, match="linear_solver"):
+        SolverOptions(linear_solver="ma99")
 
 
 def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
