@@ -139,8 +139,8 @@ def case_agreement(points: list[Point], quantity: str, reference: str | Path) ->
 def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
     """The points saved so far under `out`: the sweep's values (a point not yet solved has no solutions) and
     every other saved point of the quantity, such as a bisection's. Nothing is solved."""
-    saved = {float(f.name.split("=", 1)[1]) for f in Path(out).glob(f"{options.quantity}=*") if f.is_dir()}
-    extra = [v for v in saved if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]
+    folders = {float(f.name.split("=", 1)[1]) for f in Path(out).glob(f"{options.quantity}=*") if f.is_dir()}
+    extra = [v for v in folders if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]
     points = []
     for value in sorted((*options.values, *extra)):
         saved = _saved(Path(out), options, value, options.cost_fns)[1]

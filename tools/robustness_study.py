@@ -161,11 +161,12 @@ def main() -> None:
         results = json.loads(path.read_text())
     order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
     for name in [n for n in order if n in sols]:
-        if name in results and args.redo_mc and results[name].get("optimum") == fingerprint(sols[name]):
+        current = name in results and results[name].get("optimum") == fingerprint(sols[name])
+        if current and args.redo_mc:
             results[name].update(monte_carlo(sols[name], args.samples))
             print(name, "Monte Carlo redone", flush=True)
             atomic_write_text(path, json.dumps(results, indent=1))
-        if name in results and results[name].get("optimum") == fingerprint(sols[name]):
+        if current:
             continue
         if name in results:
             print(name, "optimum changed since its results were computed: recomputing", flush=True)
