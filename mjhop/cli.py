@@ -97,12 +97,15 @@ def optimize(
     existing = load_dir(out) if out.exists() else {}
     warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
-        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm)
+        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm,
+                              siblings=existing.values())  # fmt: skip
     sol = sols.get(problem.name)
     if sol is None:
         _fail("no start returned a trajectory", code=1)
     path = sol.save(out)
     state = "converged" if sol.converged else f"NOT CONVERGED ({sol.status})"
+    if not sol.converged and sol.feasible:
+        state += f", not an optimum: the cheapest feasible design known is {sol.trajectory.label}"
     typer.echo(f"{problem.name}: {state}; cost {sol.cost:.4f} (exact {sol.cost_exact:.4f}) k {sol.k:.4g} "
                f"n {sol.n:.4g} period {sol.period:.3f} -> {path}")  # fmt: skip
     if not sol.converged:

@@ -161,6 +161,7 @@ class Transcription:
         cons.add(X3[:, -1] - X1[:, 0], 0.0, 0.0)
 
         self.cost_function = ca.Function("costs", [w, par], [costs], ["w", "par"], ["costs"])
+        self.constraint_function = ca.Function("g", [w, par], [cons.expr()], ["w", "par"], ["g"])
         return {
             "nlp": {"x": w, "p": par, "f": ca.dot(weights, costs), "g": cons.expr()},
             "lbg": cons.lower(),
@@ -225,8 +226,9 @@ class Transcription:
             [param_vector(params, alpha), [sigma], COST_WEIGHTS[cost_fn], [params.apex_height, params.omega_mmax]]
         )
 
-    def pack(self, traj: Trajectory, T_mmax: float) -> np.ndarray:
-        """Decision vector from a trajectory (states interpolated onto this grid's points)."""
+    def pack(self, traj: Trajectory, T_mmax: float, *, clip_control: bool = True) -> np.ndarray:
+        """Decision vector from a trajectory (states interpolated onto this grid's points; T_m / T_mmax
+        clipped into [-1, 1] unless clip_control is False)."""
         w = np.zeros(self.nw)
         s = self.slices
         w[s[0]] = np.log([traj.k, traj.n_r])
@@ -236,7 +238,8 @@ class Transcription:
             tau = self.phase_tau(ph)
             x = np.column_stack([np.interp(tau, src.tau, src.x[:, j]) for j in range(src.x.shape[1])])
             w[s[2 + ph]] = x.ravel()  # rows are time: column-major (nx x ncols) layout
-        w[s[5]] = np.clip(np.interp(self.control_times(traj.durations), traj.control_t, traj.control_T) / T_mmax, -1, 1)
+        u = np.interp(self.control_times(traj.durations), traj.control_t, traj.control_T) / T_mmax
+        w[s[5]] = np.clip(u, -1, 1) if clip_control else u
         return w
 
     def control_times(self, durations) -> np.ndarray:
@@ -261,6 +264,19 @@ class Transcription:
         return Trajectory(
             float(k), float(n_r), durations, phases, self.control_times(durations), np.asarray(w[s[5]]) * T_mmax, label
         )
+
+    def violation(self, traj: Trajectory, params: HopperParams, *, alpha: float, fix_k: float | None = None,
+                  fix_nr: float | None = None) -> float:  # fmt: skip
+        """The largest violation of any constraint or box bound of this NLP at `traj` (on this grid), at
+        the friction sharpness `alpha`. The constraints do not depend on the cost function or on sigma, so
+        one trajectory is feasible (or not) for all three cost functions alike. Mixed units (state defects,
+        normalised speeds, forces [m0 g]); 0 where feasible."""
+        nlp = self.nlp
+        w = self.pack(traj, params.T_mmax, clip_control=False)
+        g = np.asarray(self.constraint_function(w, self.parameters(params, "el", sigma=1.0, alpha=alpha))).ravel()
+        lbx, ubx = self.bounds(params, fix_k=fix_k, fix_nr=fix_nr)
+        gaps = [nlp["lbg"] - g, g - nlp["ubg"], lbx - w, w - ubx]
+        return float(max(0.0, *(np.max(v) for v in gaps)))
 
     # --- evaluation on the collocation points ---------------------------------------------------
     def quadrature(self, traj: Trajectory) -> list[dict[str, np.ndarray]]:

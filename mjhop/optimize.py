@@ -338,10 +338,39 @@ def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
     traj = outcome.trajectory
     params = problem.params.with_design(traj.k, traj.n_r)
     smoothed, exact, books = tc.evaluate(traj, params, alpha=options.alpha, sigma=options.sigma)
+    violation = tc.violation(traj, problem.params, alpha=options.alpha, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
     return Solution(
         problem, traj, grid, smoothed, exact, books, outcome.record.converged, outcome.record.status,
-        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(),
+        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(), violation,
     )  # fmt: skip
+
+
+def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
+    """For a problem whose optimum did not converge, the cheapest feasible design known: its own best attempt
+    if that is feasible, or the converged optimum of a sibling problem (same actuator, parameters, fixed
+    design and smoothing; another cost function), which satisfies this problem's constraints exactly
+    because only the objective differs. The result stays `converged` False with the problem's own status
+    and starts; its trajectory's label names where it came from. A converged solution is returned as is.
+
+    Why: knee SEA C_mech's attempt (1.33, constraint violation 4e-2) is not even a hop, while the converged
+    knee SEA C_el optimum costs 0.445 in C_mech; the optimum costs at most that."""
+    if solution.converged:
+        return solution
+    candidates = [solution] if solution.feasible else []
+    for other in others:
+        if other.converged and other.feasible and other.name != solution.name and _same_constraints(other, solution):
+            label = f"feasible[{other.name}]"
+            candidates.append(replace(
+                other, problem=solution.problem, trajectory=replace(other.trajectory, label=label), converged=False,
+                status=solution.status, starts=solution.starts, solve_s=solution.solve_s,
+            ))  # fmt: skip
+    return min(candidates, key=lambda s: s.cost, default=solution)
+
+
+def _same_constraints(a: Solution, b: Solution) -> bool:
+    pa, pb = a.problem, b.problem
+    return (pa.actuator, pa.params, pa.fix_k, pa.fix_nr, a.sigma, a.alpha) == (
+        pb.actuator, pb.params, pb.fix_k, pb.fix_nr, b.sigma, b.alpha)  # fmt: skip
 
 
 def versions() -> dict[str, str]:
@@ -421,13 +450,15 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
 
 def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
                progress: Progress | None = None, warm: dict[str, list[Trajectory]] | None = None,
-               pool: cf.Executor | None = None) -> dict[str, Solution]:  # fmt: skip
+               pool: cf.Executor | None = None, siblings: Iterable[Solution] = ()) -> dict[str, Solution]:  # fmt: skip
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
     pool: an executor to run the starts on (e.g. a Dask client's `get_executor()`); it is left open.
     Without one, `jobs` local processes are started and shut down here.
-    Returns {problem name: Solution}; a Solution with converged False is the best failed attempt.
+    siblings: converged solutions solved before (e.g. loaded on resume) that may stand as feasible designs.
+    Returns {problem name: Solution}; a Solution with converged False is not an optimum: the cheapest
+    feasible design known (`best_feasible`) or, if there is none, the best failed attempt.
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
@@ -450,7 +481,8 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
                 continue
             chosen = attempts[0]
         solutions[p.name] = finish(p, chosen, options, starts, time.perf_counter() - t0)
-    return solutions
+    designs = [*siblings, *solutions.values()]
+    return {name: best_feasible(s, designs) for name, s in solutions.items()}
 
 
 def _rounds(problems, options, pool, progress, warm):

@@ -144,12 +144,18 @@ def _verdict(rows: list[dict], solutions: dict[str, Solution], validation: dict,
                  + _design_range(rows) + " the paper's.")  # fmt: skip
     decided = [w for w in winners(solutions, pub) if w["ours"] and w["paper"]]
     disagree = [w for w in decided if w["ours"] != w["paper"]]
+    by_design = [f"{w['transmission']} {w['cost_fn']}" for w in decided if w["basis"] == "feasible design"]
     lines.append(f"- **Which actuator wins**: we agree with the paper on {len(decided) - len(disagree)} of "
                  f"{len(decided)} decidable comparisons" + (": we differ on " + ", ".join(
-                     f"{w['transmission']} {w['cost_fn']}" for w in disagree) if disagree else "") + ".")  # fmt: skip
+                     f"{w['transmission']} {w['cost_fn']}" for w in disagree) if disagree else "")
+                 + (f" ({', '.join(by_design)}: decided by a feasible design of the winner, whose own optimum did "
+                    "not converge, costing less than the other side's optimum)" if by_design else "")
+                 + ".")  # fmt: skip
     knee = [w for w in winners(solutions, pub) if w["transmission"] == "knee"]
     lines.append("- **Knee (n_l = 2), not published**: " + "; ".join(
-        f"{w['cost_fn']}: " + (f"{w['ours']} ({w['pea']:.4g} PEA vs {w['sea']:.4g} SEA)" if w["ours"] else
+        f"{w['cost_fn']}: " + (f"{w['ours']} ({w['pea']:.4g} PEA vs {w['sea']:.4g} SEA"
+                               + (", by a feasible design)" if w["basis"] == "feasible design" else ")")
+                               if w["ours"] else
                                "undecided (an optimum did not converge)") for w in knee) + ".")  # fmt: skip
     passed = [(n, f) for n in solutions for f in ("callback", "native")
               if validation_passes(validation.get(n, {}).get(f))]  # fmt: skip

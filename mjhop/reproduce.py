@@ -62,7 +62,7 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
         return dict(existing)
     sources = {**existing, **(warm_from or {})}
     warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing}
-    solved = solve_many(missing, options, jobs=jobs, progress=progress, warm=warm)
+    solved = solve_many(missing, options, jobs=jobs, progress=progress, warm=warm, siblings=existing.values())
     for sol in solved.values():
         sol.save(directory)
     return {**existing, **solved}

@@ -14,7 +14,9 @@ Files, for a problem named <transmission>-<actuator>-<cost>:
                  costs_exact (all three cost functions), k, n_r, n, period, phase_durations, breakdown,
                  converged, status (IPOPT's, last continuation stage), starts (per start: label, status,
                  cost, iterations, wall_s, converged), solve_s, grid, sigma, alpha, params, fix_k, fix_nr,
-                 versions.
+                 versions; label (where the trajectory came from: the start it was polished from, or
+                 "feasible[<other problem>]", see `Solution.feasible`) and max_violation (the largest
+                 constraint violation of the trajectory on its grid; absent from older files).
 
 The .json is written last, so a solution is complete exactly when its .json loads.
 """
@@ -36,6 +38,8 @@ from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.problem import Problem
 
 SCHEMA = "mjhop.solution/1"
+FEASIBILITY_TOL = 1e-6
+"""Largest constraint violation of a feasible trajectory (converged optima reach 1e-8, IPOPT's bound relaxation)."""
 REQUIRED_KEYS = (
     "schema", "actuator", "cost_fn", "transmission", "cost", "cost_exact", "k", "n_r", "n", "period",
     "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions", "params", "grid",
@@ -87,10 +91,18 @@ class Solution:
     starts: tuple[StartRecord, ...] = ()
     solve_s: float = 0.0
     versions: dict[str, str] = field(default_factory=dict)
+    max_violation: float = float("nan")
 
     @property
     def name(self) -> str:
         return self.problem.name
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the trajectory satisfies every constraint of its problem (to FEASIBILITY_TOL). A feasible
+        unconverged solution is a design that hops as required, not an optimum: its cost is an upper bound
+        on the optimum's."""
+        return bool(self.max_violation <= FEASIBILITY_TOL)
 
     @property
     def cost(self) -> float:
@@ -174,6 +186,8 @@ class Solution:
             "fix_nr": p.fix_nr,
             "params": p.params.to_dict(),
             "versions": self.versions,
+            "label": self.trajectory.label,
+            "max_violation": self.max_violation,
         }
 
     def save(self, directory: str | Path) -> Path:
@@ -281,6 +295,7 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
         problem, traj, grid, dict(meta["costs_smoothed"]), dict(meta["costs_exact"]), breakdown,
         bool(meta["converged"]), str(meta["status"]), float(meta["sigma"]), float(meta["alpha"]),
         starts, float(meta["solve_s"]), dict(meta["versions"]),
+        float("nan") if meta.get("max_violation") is None else float(meta["max_violation"]),
     )  # fmt: skip
 
 

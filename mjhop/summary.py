@@ -46,6 +46,7 @@ def summary_rows(solutions, fixed, checks, pub) -> list[dict]:
                     "energy_residual_rel": s.breakdown.residual_rel,
                     "starts_converged": sum(r.converged for r in s.starts), "starts": len(s.starts),
                     "reint_apex_error": chk.get("apex_error"), "reint_cost_error": chk.get("cost_rel_error"),
+                    "feasible": s.feasible, "max_violation": s.max_violation, "origin": s.trajectory.label,
                 }  # fmt: skip
                 paper = pub.get(t, {}).get(a, {}).get(c)
                 if paper:
@@ -76,16 +77,27 @@ def winners(solutions: dict[str, Solution], pub: dict) -> list[dict]:
     for t in TRANSMISSIONS:
         for c in COST_FUNCTIONS:
             pea, sea = solutions.get(f"{t}-pea-{c}"), solutions.get(f"{t}-sea-{c}")
-            if not (pea and sea and pea.converged and sea.converged):
-                ours = None
-            else:
-                ours = "PEA" if pea.cost < sea.cost else "SEA"
+            ours, basis = _winner(pea, sea)
             paper = None
             if t in pub:
                 paper = "PEA" if pub[t]["pea"][c]["cost"] < pub[t]["sea"][c]["cost"] else "SEA"
-            out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper,
+            out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper, "basis": basis,
                         "pea": pea.cost if pea else None, "sea": sea.cost if sea else None})  # fmt: skip
     return out
+
+
+def _winner(pea: Solution | None, sea: Solution | None) -> tuple[str | None, str | None]:
+    """(winner, basis). Two converged optima decide by cost ("optima"). With one side unconverged, a feasible
+    design of that side decides only if it is cheaper than the other side's optimum: its own optimum costs
+    at most as much ("feasible design"); otherwise, or with no feasible design, there is no winner."""
+    if not (pea and sea):
+        return None, None
+    if pea.converged and sea.converged:
+        return ("PEA" if pea.cost < sea.cost else "SEA"), "optima"
+    for side, bound, other in (("PEA", pea, sea), ("SEA", sea, pea)):
+        if not bound.converged and bound.feasible and other.converged and bound.cost < other.cost:
+            return side, "feasible design"
+    return None, None
 
 
 def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict) -> str:
@@ -115,7 +127,7 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
         if "paper_cost" not in r:
             continue
         ratio = r["cost_ratio"]
-        verdict = _verdict(ratio) if r["converged"] else "**unconverged** (not an optimum)"
+        verdict = _verdict(ratio) if r["converged"] else _unconverged_verdict(r)
         lines.append("| " + " | ".join([
             r["problem"], _fmt(r["cost"]), _fmt(r["paper_cost"]), _fmt(ratio, ".3f"),
             f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
@@ -126,9 +138,18 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
     lines += ["| transmission | cost fn | PEA | SEA | ours | paper | agree |", "|---|---|---|---|---|---|---|"]
     for w in winners(solutions, pub):
         agree = "–" if w["paper"] is None or w["ours"] is None else ("yes" if w["ours"] == w["paper"] else "**NO**")
+        ours = w["ours"] or "–"
+        if w["basis"] == "feasible design":
+            ours += " (its feasible design; its optimum did not converge)"
         lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
-                     f"{w['ours'] or '–'} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
+                     f"{ours} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _unconverged_verdict(row: dict) -> str:
+    if row.get("feasible"):
+        return f"**unconverged**; the cost is a feasible design's ({row['origin']}): an upper bound, not an optimum"
+    return "**unconverged** (not an optimum)"
 
 
 def _verdict(ratio: float) -> str:

@@ -204,7 +204,7 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
             previous = saved[key].trajectory
             warm[problems[key].name].append(replace(previous, label=f"retry[{previous.label}]"))
         solver = options.solver if fresh else replace(options.solver, starts=options.warm_starts_only)
-        solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool)
+        solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool, siblings=solutions.values())
         for key, p in todo.items():
             if p.name in solved:
                 solved[p.name].save(folder)

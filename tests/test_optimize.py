@@ -7,7 +7,7 @@ import pytest
 
 from mjhop.collocation import Grid, Transcription
 from mjhop.guesses import GuessSpec, build, default_specs
-from mjhop.optimize import SolverOptions, adapt
+from mjhop.optimize import SolverOptions, adapt, transcription
 from mjhop.params import HopperParams
 from mjhop.problem import make_problem
 
@@ -204,3 +204,44 @@ def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
     record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3,
                                   split_cpu_s=0.0)  # fmt: skip
     assert not record.converged and [round(a, 1) for a in tried] == [10.0, 100.0, 100.0]
+
+
+def test_an_optimum_satisfies_its_constraints_and_a_lifted_apex_does_not(coarse_solution):
+    """A converged optimum is feasible (IPOPT's tolerance); raising the initial apex by 0.01 l0 violates the
+    apex condition y(0) = 1.3 by 0.01 (and the defects of the first interval), so the violation is at least 0.01."""
+    from dataclasses import replace
+
+    from mjhop.solution import FEASIBILITY_TOL
+
+    sol = coarse_solution
+    tc = transcription(sol.problem.actuator, sol.grid)
+    assert sol.max_violation == tc.violation(sol.trajectory, sol.problem.params, alpha=sol.alpha)
+    assert sol.feasible and sol.max_violation <= FEASIBILITY_TOL
+    x = sol.trajectory.phases[0].x.copy()
+    x[0, 0] += 0.01
+    lifted = replace(sol.trajectory, phases=(replace(sol.trajectory.phases[0], x=x), *sol.trajectory.phases[1:]))
+    assert tc.violation(lifted, sol.problem.params, alpha=sol.alpha) >= 0.01 - 1e-12
+
+
+def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solution):
+    """A sibling's optimum (same actuator and parameters, another cost function) satisfies the same constraints:
+    for a problem whose own attempt is infeasible it is the design reported, priced in this problem's cost,
+    still unconverged and labelled with its origin. Other transmissions (other constraints) are not used."""
+    from dataclasses import replace
+
+    from mjhop.optimize import best_feasible
+    from mjhop.problem import make_problem
+
+    el = coarse_solution  # frictionless PEA C_el
+    failed = replace(el, problem=make_problem("pea", "mech", "frictionless"), converged=False,
+                     status="Maximum_CpuTime_Exceeded", max_violation=0.1,
+                     trajectory=replace(el.trajectory, label="polish[cold-0]"))  # fmt: skip
+    got = best_feasible(failed, [el])
+    assert got.name == "frictionless-pea-mech" and not got.converged and got.status == "Maximum_CpuTime_Exceeded"
+    assert got.cost == el.costs_smoothed["mech"] and got.trajectory.label == "feasible[frictionless-pea-el]"
+    assert got.feasible and got.starts == failed.starts
+    elsewhere = replace(el, problem=make_problem("pea", "el", "ballscrew"))
+    assert best_feasible(failed, [elsewhere]) is failed
+    own = replace(failed, max_violation=0.0, costs_smoothed={**el.costs_smoothed, "mech": 0.5 * got.cost})
+    assert best_feasible(own, [el]) is own
+    assert best_feasible(el, [failed]) is el

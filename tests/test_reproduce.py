@@ -61,10 +61,33 @@ def test_an_unconverged_problem_gets_no_verdict_against_the_paper(coarse_solutio
     from dataclasses import replace
 
     pub = summary.published()
-    for converged, verdict in ((True, "| within 10 % |"), (False, "**unconverged** (not an optimum)")):
+    cases = ((True, 0.0, "| within 10 % |"), (False, 1.0, "**unconverged** (not an optimum)"),
+             (False, 0.0, "**unconverged**; the cost is a feasible design's"))  # fmt: skip
+    for converged, violation, verdict in cases:
         sol = replace(
-            coarse_solution, converged=converged, costs_smoothed={**coarse_solution.costs_smoothed, "el": 0.2}
-        )
+            coarse_solution, converged=converged, costs_smoothed={**coarse_solution.costs_smoothed, "el": 0.2},
+            max_violation=violation,
+        )  # fmt: skip
         md = summary.summary_markdown(summary.summary_rows({sol.name: sol}, {}, {}, pub), {sol.name: sol}, pub)
         row = next(line for line in md.splitlines() if line.startswith(f"| {sol.name} | 0.2 | 0.25 |"))
         assert ("lower than paper" in row) == converged and (verdict in row) == (not converged)
+
+
+def test_a_feasible_design_decides_the_winner_only_below_the_other_optimum(coarse_solution):
+    """The unconverged side's optimum costs at most its feasible design: cheaper than the other side's optimum,
+    it wins; dearer, nothing is decided. Without feasibility (a failed attempt) it never decides."""
+    from dataclasses import replace
+
+    from mjhop.problem import make_problem
+
+    pea = coarse_solution  # frictionless PEA C_el, converged
+    sea_problem = make_problem("sea", "el", "frictionless")
+    for sea_cost, violation, expected in ((0.5 * pea.cost, 0.0, ("SEA", "feasible design")),
+                                          (2.0 * pea.cost, 0.0, (None, None)),
+                                          (0.5 * pea.cost, 1.0, (None, None))):  # fmt: skip
+        sea = replace(pea, problem=sea_problem, converged=False, max_violation=violation,
+                      costs_smoothed={**pea.costs_smoothed, "el": sea_cost})  # fmt: skip
+        w = next(w for w in summary.winners({pea.name: pea, sea.name: sea}, summary.published())
+                 if w["transmission"] == "frictionless" and w["cost_fn"] == "el")  # fmt: skip
+        assert (w["ours"], w["basis"]) == expected
+        assert w["paper"] == "SEA"

@@ -22,6 +22,8 @@ def test_save_load_round_trip(coarse_solution, tmp_path):
                 "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions"):  # fmt: skip
         assert key in meta
     assert {"label", "status", "cost", "iterations", "wall_s"} <= set(meta["starts"][0])
+    assert back.max_violation == coarse_solution.max_violation and back.feasible
+    assert back.trajectory.label == coarse_solution.trajectory.label != ""
     with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
         assert {"t", "x", "T_m", "phase_bounds"} <= set(z.files)
 
@@ -89,3 +91,13 @@ def test_inconsistent_shapes(coarse_solution, tmp_path):
     np.savez(npz, **arrays)
     with pytest.raises(SolutionFileError, match="inconsistent"):
         load(path)
+
+
+def test_a_file_without_max_violation_loads_as_not_known_feasible(coarse_solution, tmp_path):
+    """Files written before the field existed still load; feasibility is then unknown, so not claimed."""
+    path = coarse_solution.save(tmp_path)
+    meta = json.loads(path.read_text())
+    del meta["max_violation"]
+    path.write_text(json.dumps(meta))
+    back = load(path)
+    assert np.isnan(back.max_violation) and not back.feasible
