@@ -118,13 +118,21 @@ def reproduce(
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
     force: Annotated[bool, typer.Option(help="re-solve problems already solved in OUT")] = False,
     starts: Annotated[int, typer.Option(help="cold starts per problem")] = 8,
+    retry_unconverged: Annotated[
+        bool,
+        typer.Option(
+            help="solve saved unconverged problems again; "
+            "--no-retry-unconverged keeps them (as the cheapest feasible design known)"
+        ),
+    ] = True,
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
 
     t0 = time.perf_counter()
     with _Progress() as bar:
-        result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar)
+        result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar,
+                         retry_unconverged=retry_unconverged)  # fmt: skip
     typer.echo(result.summary_markdown)
     from mjhop.report import build
 

@@ -14,6 +14,7 @@ then the polish. The library stays quiet: progress goes to a callback.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing as mp
 import platform
 import time
@@ -356,15 +357,29 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
     knee SEA C_el optimum costs 0.445 in C_mech; the optimum costs at most that."""
     if solution.converged:
         return solution
+    solution = with_violation(solution)
     candidates = [solution] if solution.feasible else []
     for other in others:
-        if other.converged and other.feasible and other.name != solution.name and _same_constraints(other, solution):
+        if not (other.converged and other.name != solution.name and _same_constraints(other, solution)):
+            continue
+        other = with_violation(other)
+        if other.feasible:
             label = f"feasible[{other.name}]"
             candidates.append(replace(
                 other, problem=solution.problem, trajectory=replace(other.trajectory, label=label), converged=False,
                 status=solution.status, starts=solution.starts, solve_s=solution.solve_s,
             ))  # fmt: skip
     return min(candidates, key=lambda s: s.cost, default=solution)
+
+
+def with_violation(solution: Solution) -> Solution:
+    """The solution with its constraint violation computed where it is not known (files from before the field)."""
+    if not math.isnan(solution.max_violation):
+        return solution
+    p = solution.problem
+    tc = transcription(p.actuator, solution.grid)
+    violation = tc.violation(solution.trajectory, p.params, alpha=solution.alpha, fix_k=p.fix_k, fix_nr=p.fix_nr)
+    return replace(solution, max_violation=violation)
 
 
 def _same_constraints(a: Solution, b: Solution) -> bool:

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
-from mjhop.optimize import Progress, SolverOptions, local_pool, solve_many, warm_guesses
+from mjhop.optimize import Progress, SolverOptions, best_feasible, local_pool, solve_many, warm_guesses
 from mjhop.problem import Problem, all_problems, make_problem
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
 from mjhop.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
@@ -42,7 +42,8 @@ class ReproduceResult:
         return len(self.solutions) == 18 and all(s.converged for s in self.solutions.values())
 
 
-def _load_existing(directory: Path, problems: list[Problem]) -> dict[str, Solution]:
+def _load_existing(directory: Path, problems: list[Problem], *, unconverged: bool = False) -> dict[str, Solution]:
+    """The saved converged solutions (and, with `unconverged`, the saved unconverged ones too)."""
     out = {}
     for p in problems:
         path = solution_path(directory, p)
@@ -51,8 +52,21 @@ def _load_existing(directory: Path, problems: list[Problem]) -> dict[str, Soluti
                 sol = load(path)
             except SolutionFileError:
                 continue  # corrupt or foreign: solve again
-            if sol.converged:
+            if sol.converged or unconverged:
                 out[p.name] = sol
+    return out
+
+
+def _kept_unconverged(directory: Path, existing: dict[str, Solution]) -> dict[str, Solution]:
+    """Saved unconverged solutions kept without a new solve: each replaced (and saved) by the cheapest
+    feasible design among it and the saved optima (`optimize.best_feasible`)."""
+    converged = [s for s in existing.values() if s.converged]
+    out = {}
+    for name, sol in existing.items():
+        best = best_feasible(sol, converged)
+        if best is not sol:
+            best.save(directory)
+        out[name] = best
     return out
 
 
@@ -69,22 +83,28 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
 
 
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
-        progress: Progress | None = None, problems: list[Problem] | None = None) -> ReproduceResult:  # fmt: skip
-    """Solve (or resume) everything and write the summary; see the module docstring."""
+        progress: Progress | None = None, problems: list[Problem] | None = None,
+        retry_unconverged: bool = True) -> ReproduceResult:  # fmt: skip
+    """Solve (or resume) everything and write the summary; see the module docstring.
+
+    retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
+    each as the cheapest feasible design known (see `_kept_unconverged`)."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     problems = problems or all_problems()
     pub = published()
 
-    existing = {} if force else _load_existing(out, problems)
-    solutions = _solve_missing(problems, out, existing, options, jobs, progress)
+    existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
+    solutions = _solve_missing(problems, out, _kept_unconverged(out, existing), options, jobs, progress)
 
     fixed_dir = out / "fixed"
     fixed_problems = {
         p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
     }
-    existing_fixed = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()))
+    existing_fixed = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()),
+                                                     unconverged=not retry_unconverged)  # fmt: skip
+    existing_fixed = _kept_unconverged(fixed_dir, existing_fixed)
     fixed_by_name = _solve_missing(
         list(fixed_problems.values()), fixed_dir, existing_fixed, options, jobs, progress,
         warm_from={f"free:{n}": s for n, s in solutions.items()},

@@ -91,3 +91,26 @@ def test_a_feasible_design_decides_the_winner_only_below_the_other_optimum(coars
                  if w["transmission"] == "frictionless" and w["cost_fn"] == "el")  # fmt: skip
         assert (w["ours"], w["basis"]) == expected
         assert w["paper"] == "SEA"
+
+
+def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coarse_solution, tmp_path):
+    """--no-retry-unconverged: a saved infeasible attempt is not solved again but replaced, on disk too, by the
+    saved sibling optimum that satisfies its constraints; the default resume leaves it out (to be re-solved)."""
+    from dataclasses import replace
+
+    from mjhop.problem import make_problem
+
+    mech = make_problem("pea", "mech", "frictionless")
+    attempt = replace(coarse_solution.trajectory, label="polish[cold-0]")
+    failed = replace(coarse_solution, problem=mech, converged=False, status="Maximum_CpuTime_Exceeded",
+                     max_violation=0.1, trajectory=attempt)  # fmt: skip
+    coarse_solution.save(tmp_path)
+    failed.save(tmp_path)
+    problems = [coarse_solution.problem, mech]
+    assert set(reproduce._load_existing(tmp_path, problems)) == {coarse_solution.name}
+    kept = reproduce._kept_unconverged(tmp_path, reproduce._load_existing(tmp_path, problems, unconverged=True))
+    back = load(solution_path(tmp_path, mech))
+    for sol in (kept[mech.name], back):
+        assert not sol.converged and sol.feasible and sol.status == "Maximum_CpuTime_Exceeded"
+        assert sol.trajectory.label == "feasible[frictionless-pea-el]"
+        assert sol.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
