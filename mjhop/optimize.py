@@ -348,10 +348,11 @@ def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
 
 def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
     """For a problem whose optimum did not converge, the cheapest feasible design known: its own best attempt
-    if that is feasible, or the converged optimum of a sibling problem (same actuator, parameters, fixed
-    design and smoothing; another cost function), which satisfies this problem's constraints exactly
-    because only the objective differs. The result stays `converged` False with the problem's own status
-    and starts; its trajectory's label names where it came from. A converged solution is returned as is.
+    if that is feasible, or the converged optimum of a sibling problem (same actuator, parameters and
+    smoothing; another cost function, or the same problem with k and n_r held), which satisfies this
+    problem's constraints because only the objective differs or the design was restricted (`_admissible`).
+    The result stays `converged` False with the problem's own status and starts; its trajectory's label
+    names where it came from. A converged solution is returned as is.
 
     Why: knee SEA C_mech's attempt (1.33, constraint violation 4e-2) is not even a hop, while the converged
     knee SEA C_el optimum costs 0.445 in C_mech; the optimum costs at most that."""
@@ -360,7 +361,7 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
     solution = with_violation(solution)
     candidates = [solution] if solution.feasible else []
     for other in others:
-        if not (other.converged and other.name != solution.name and _same_constraints(other, solution)):
+        if not (other.converged and other.name != solution.name and _admissible(other, solution)):
             continue
         other = with_violation(other)
         if other.feasible:
@@ -382,10 +383,15 @@ def with_violation(solution: Solution) -> Solution:
     return replace(solution, max_violation=violation)
 
 
-def _same_constraints(a: Solution, b: Solution) -> bool:
-    pa, pb = a.problem, b.problem
-    return (pa.actuator, pa.params, pa.fix_k, pa.fix_nr, a.sigma, a.alpha) == (
-        pb.actuator, pb.params, pb.fix_k, pb.fix_nr, b.sigma, b.alpha)  # fmt: skip
+def _admissible(design: Solution, target: Solution) -> bool:
+    """Whether `design` satisfies `target`'s constraints by construction: same actuator, parameters and
+    smoothing, and the target's fixed k or n_r (if any) is the design's. A fixed-design optimum is thus
+    admissible for the free problem (its feasible set is a subset), not the other way round."""
+    a, b = design.problem, target.problem
+    if (a.actuator, a.params, design.sigma, design.alpha) != (b.actuator, b.params, target.sigma, target.alpha):
+        return False
+    return all(fixed is None or math.isclose(value, fixed, rel_tol=1e-9)
+               for fixed, value in ((b.fix_k, design.k), (b.fix_nr, design.n_r)))  # fmt: skip
 
 
 def versions() -> dict[str, str]:

@@ -57,13 +57,15 @@ def _load_existing(directory: Path, problems: list[Problem], *, unconverged: boo
     return out
 
 
-def _kept_unconverged(directory: Path, existing: dict[str, Solution]) -> dict[str, Solution]:
-    """Saved unconverged solutions kept without a new solve: each replaced (and saved) by the cheapest
-    feasible design among it and the saved optima (`optimize.best_feasible`)."""
-    converged = [s for s in existing.values() if s.converged]
+def _with_feasible_designs(directory: Path, solutions: dict[str, Solution], designs) -> dict[str, Solution]:
+    """Each unconverged solution replaced (and saved) by the cheapest feasible design among it and the
+    converged `designs` (`optimize.best_feasible`): saved optima of sibling problems on a resume that keeps
+    unconverged problems, and the fixed-design optima (a design held at the paper's k, n_r satisfies the
+    free problem's constraints)."""
+    designs = list(designs)
     out = {}
-    for name, sol in existing.items():
-        best = best_feasible(sol, converged)
+    for name, sol in solutions.items():
+        best = best_feasible(sol, designs)
         if best is not sol:
             best.save(directory)
         out[name] = best
@@ -88,7 +90,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     """Solve (or resume) everything and write the summary; see the module docstring.
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
-    each as the cheapest feasible design known (see `_kept_unconverged`)."""
+    each as the cheapest feasible design known (see `_with_feasible_designs`)."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +98,8 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     pub = published()
 
     existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
-    solutions = _solve_missing(problems, out, _kept_unconverged(out, existing), options, jobs, progress)
+    existing = _with_feasible_designs(out, existing, existing.values())
+    solutions = _solve_missing(problems, out, existing, options, jobs, progress)
 
     fixed_dir = out / "fixed"
     fixed_problems = {
@@ -104,12 +107,13 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     }
     existing_fixed = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()),
                                                      unconverged=not retry_unconverged)  # fmt: skip
-    existing_fixed = _kept_unconverged(fixed_dir, existing_fixed)
+    existing_fixed = _with_feasible_designs(fixed_dir, existing_fixed, existing_fixed.values())
     fixed_by_name = _solve_missing(
         list(fixed_problems.values()), fixed_dir, existing_fixed, options, jobs, progress,
         warm_from={f"free:{n}": s for n, s in solutions.items()},
     )  # fmt: skip
     fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
+    solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
     checks = _checks(out, solutions, jobs, progress, force)
     validation = _validations(out, solutions, jobs, progress, force)

@@ -245,3 +245,21 @@ def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solu
     own = replace(failed, max_violation=0.0, costs_smoothed={**el.costs_smoothed, "mech": 0.5 * got.cost})
     assert best_feasible(own, [el]) is own
     assert best_feasible(el, [failed]) is el
+
+
+def test_a_fixed_design_optimum_stands_for_the_free_problem_not_the_reverse(coarse_solution):
+    """Holding k and n_r restricts the feasible set: an optimum at a fixed design satisfies the free problem's
+    constraints, a free optimum at another design does not satisfy the fixed problem's."""
+    from dataclasses import replace
+
+    from mjhop.optimize import best_feasible
+    from mjhop.problem import make_problem
+
+    free = coarse_solution
+    held = make_problem("pea", "el", "frictionless", fix_k=free.k, fix_nr=free.n_r)
+    at_design = replace(free, problem=held)
+    failed_free = replace(free, converged=False, max_violation=0.1)
+    assert best_feasible(failed_free, [at_design]).trajectory.label == f"feasible[{held.name}]"
+    other_design = make_problem("pea", "el", "frictionless", fix_k=2 * free.k, fix_nr=free.n_r)
+    failed_fixed = replace(free, problem=other_design, converged=False, max_violation=0.1)
+    assert best_feasible(failed_fixed, [free]) is failed_fixed

@@ -108,7 +108,8 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
     failed.save(tmp_path)
     problems = [coarse_solution.problem, mech]
     assert set(reproduce._load_existing(tmp_path, problems)) == {coarse_solution.name}
-    kept = reproduce._kept_unconverged(tmp_path, reproduce._load_existing(tmp_path, problems, unconverged=True))
+    existing = reproduce._load_existing(tmp_path, problems, unconverged=True)
+    kept = reproduce._with_feasible_designs(tmp_path, existing, existing.values())
     back = load(solution_path(tmp_path, mech))
     for sol in (kept[mech.name], back):
         assert not sol.converged and sol.feasible and sol.status == "Maximum_CpuTime_Exceeded"
