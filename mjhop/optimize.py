@@ -339,11 +339,10 @@ def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
     traj = outcome.trajectory
     params = problem.params.with_design(traj.k, traj.n_r)
     smoothed, exact, books = tc.evaluate(traj, params, alpha=options.alpha, sigma=options.sigma)
-    violation = tc.violation(traj, problem.params, alpha=options.alpha, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
-    return Solution(
+    return with_violation(Solution(
         problem, traj, grid, smoothed, exact, books, outcome.record.converged, outcome.record.status,
-        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(), violation,
-    )  # fmt: skip
+        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(),
+    ))  # fmt: skip
 
 
 def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
@@ -374,7 +373,8 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
 
 
 def with_violation(solution: Solution) -> Solution:
-    """The solution with its constraint violation computed where it is not known (files from before the field)."""
+    """The solution with its constraint violation computed where it is not known (a new solution, or a file
+    from before the field)."""
     if not math.isnan(solution.max_violation):
         return solution
     p = solution.problem
