@@ -179,17 +179,27 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked; the paper's
     cases on the line as hollow squares (`mjhop reproduce`'s optima, from `agreement` rows) and crosses
     (`published`: {case: (value or None, {actuator: cost})}); a case off the line (value None, the
-    frictionless one on n_l) as dotted lines. A point solved but unconverged is a gap in its line and a
-    hollow triangle at the foot of the panel."""
+    frictionless one on n_l) as dotted lines. A point solved but unconverged is a gap in its line: a hollow
+    triangle at its feasible design's cost (an upper bound on the optimum) if it has one, else at the foot of
+    the panel. A crossover is a shaded band (its refined bracket) and, where both ends are optima, a dotted
+    line at the interpolated value."""
     x = [p.value for p in points]
     for act in ACTUATORS:
         ax.plot(x, [p.cost(act, cost_fn) for p in points], "o-", color=COLORS[act], label=act.upper(), markersize=3)
-        failed = [p.value for p in points if _unconverged(p, act, cost_fn)]
+        unconverged = [s for p in points if (s := _unconverged(p, act, cost_fn)) is not None]
+        bounds = [(v, s.cost) for v, s in unconverged if s.feasible]
+        failed = [v for v, s in unconverged if not s.feasible]
+        style = {"color": COLORS[act], "markerfacecolor": "none", "markersize": 6, "linestyle": "none"}
+        if bounds:
+            ax.plot(*zip(*bounds, strict=True), "v", label=f"{act.upper()} feasible design (bound)", **style)
         if failed:  # a gap in the line: say why, at the foot of the panel
-            ax.plot(failed, [0.03] * len(failed), "v", color=COLORS[act], markerfacecolor="none", markersize=6,
-                    transform=ax.get_xaxis_transform(), label=f"{act.upper()} unconverged (no optimum)")  # fmt: skip
+            ax.plot(failed, [0.03] * len(failed), "v", transform=ax.get_xaxis_transform(),
+                    label=f"{act.upper()} unconverged (no optimum)", **style)  # fmt: skip
     if crossover is not None and crossover.value is not None:
-        ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
+        if crossover.basis == "optima":
+            ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
+        lo, hi = crossover.bracket
+        ax.axvspan(lo, hi, color="k", alpha=0.08, linewidth=0, label=f"crossover in {lo:.3g} - {hi:.3g}")
     for r in agreement or []:
         act, c = r["problem"].split("-")
         if c == cost_fn and r["converged"]:
@@ -208,9 +218,10 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     _legend(ax, fontsize=7)
 
 
-def _unconverged(point, actuator: str, cost_fn: str) -> bool:
+def _unconverged(point, actuator: str, cost_fn: str):
+    """(value, solution) of a point's unconverged solution, or None."""
     solution = point.solutions.get(f"{actuator}-{cost_fn}")
-    return solution is not None and not solution.converged
+    return (point.value, solution) if solution is not None and not solution.converged else None
 
 
 def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[dict],

@@ -208,6 +208,22 @@ class Solution:
         return path
 
 
+def cheaper(pea: Solution | None, sea: Solution | None) -> tuple[str | None, str | None]:
+    """Which actuator is cheaper, as far as the two solutions prove it: (winner "PEA" | "SEA" | None, basis).
+
+    Two converged optima decide by cost (basis "optima"). With one side unconverged, a feasible design of
+    that side decides only if it is cheaper than the other side's optimum, since its own optimum costs at
+    most as much (basis "feasible design"); otherwise, or with no feasible design, nothing is decided."""
+    if not (pea and sea):
+        return None, None
+    if pea.converged and sea.converged:
+        return ("PEA" if pea.cost < sea.cost else "SEA"), "optima"
+    for side, bound, other in (("PEA", pea, sea), ("SEA", sea, pea)):
+        if not bound.converged and bound.feasible and other.converged and bound.cost < other.cost:
+            return side, "feasible design"
+    return None, None
+
+
 def solution_path(directory: str | Path, problem: Problem) -> Path:
     return Path(directory) / f"{problem.name}.json"
 

@@ -12,7 +12,7 @@ import json
 from importlib.resources import files
 
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
-from mjhop.solution import Solution
+from mjhop.solution import Solution, cheaper
 
 TOLERANCE = 1.10  # a free optimum should cost at most 1.10 x the paper's
 
@@ -77,27 +77,13 @@ def winners(solutions: dict[str, Solution], pub: dict) -> list[dict]:
     for t in TRANSMISSIONS:
         for c in COST_FUNCTIONS:
             pea, sea = solutions.get(f"{t}-pea-{c}"), solutions.get(f"{t}-sea-{c}")
-            ours, basis = _winner(pea, sea)
+            ours, basis = cheaper(pea, sea)
             paper = None
             if t in pub:
                 paper = "PEA" if pub[t]["pea"][c]["cost"] < pub[t]["sea"][c]["cost"] else "SEA"
             out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper, "basis": basis,
                         "pea": pea.cost if pea else None, "sea": sea.cost if sea else None})  # fmt: skip
     return out
-
-
-def _winner(pea: Solution | None, sea: Solution | None) -> tuple[str | None, str | None]:
-    """(winner, basis). Two converged optima decide by cost ("optima"). With one side unconverged, a feasible
-    design of that side decides only if it is cheaper than the other side's optimum: its own optimum costs
-    at most as much ("feasible design"); otherwise, or with no feasible design, there is no winner."""
-    if not (pea and sea):
-        return None, None
-    if pea.converged and sea.converged:
-        return ("PEA" if pea.cost < sea.cost else "SEA"), "optima"
-    for side, bound, other in (("PEA", pea, sea), ("SEA", sea, pea)):
-        if not bound.converged and bound.feasible and other.converged and bound.cost < other.cost:
-            return side, "feasible design"
-    return None, None
 
 
 def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict) -> str:
@@ -226,10 +212,13 @@ def to_csv(rows: list[dict]) -> str:
 
 
 def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict], engine=()) -> str:
-    """The sweep's optimal costs (an unconverged optimum in parentheses), its crossovers, its agreement
-    with `mjhop reproduce` at the paper's cases, and MuJoCo's confirmation (`confirm.Comparison`s)."""
+    """The sweep's optimal costs (an unconverged one as its feasible design's bound or its attempt), its
+    crossovers, its agreement with `mjhop reproduce` at the paper's cases, and MuJoCo's confirmation
+    (`confirm.Comparison`s)."""
     head = " | ".join(f"PEA {c} | SEA {c}" for c in cost_fns)
-    lines = [f"## Optimal cost along {quantity} [m0 g l0]", "", "(parentheses: not converged, not an optimum)", "",
+    lines = [f"## Optimal cost along {quantity} [m0 g l0]", "",
+             "(not converged, not an optimum: <= a feasible design's cost, an upper bound on the optimum; in "
+             "parentheses an attempt that is not a hop)", "",
              f"| {quantity} | {head} |", "|---|" + "---|---|" * len(cost_fns)]  # fmt: skip
     for p in points:
         cells = [_sweep_cell(p.solutions.get(f"{a}-{c}")) for c in cost_fns for a in ACTUATORS]
@@ -237,7 +226,7 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
     lines += ["", "## Crossover (C_PEA = C_SEA)", "", "| cost | crossover | bracket | PEA k, n | SEA k, n | note |",
               "|---|---|---|---|---|---|"]  # fmt: skip
     for x in crossovers:
-        value = "none" if x.value is None else f"{x.value:.4g}"
+        value = "none" if x.value is None else f"{x.value:.4g}" if x.basis == "optima" else "in the bracket"
         bracket = "" if x.bracket is None else f"{x.bracket[0]:.4g} - {x.bracket[1]:.4g}"
         designs = [
             "" if d is None else f"{d['k_lo']:.3g}, {d['n_lo']:.4g} / {d['k_hi']:.3g}, {d['n_hi']:.4g}"
@@ -268,4 +257,6 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
 def _sweep_cell(s: Solution | None) -> str:
     if s is None:
         return "-"
-    return f"{s.cost:.4g}" if s.converged else f"({s.cost:.4g})"
+    if s.converged:
+        return f"{s.cost:.4g}"
+    return f"<= {s.cost:.4g}" if s.feasible else f"({s.cost:.4g})"

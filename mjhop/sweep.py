@@ -7,8 +7,10 @@ before it (continuation), and every `recheck_every`-th point (and the first) als
 multistart, to catch a switch to another branch. Results are solution files under
 DIR/<quantity>=<value>/, written as they are solved: a sweep resumes where it stopped.
 
-The crossover of a cost function is where C_PEA - C_SEA changes sign between two converged points; it is
-refined by bisection in log(value) until the bracket is within `crossover_rtol`.
+The crossover of a cost function is where the cheaper actuator changes between two points where it is
+decided (`solution.cheaper`: two converged optima, or one side's feasible design below the other side's
+optimum); it is refined by bisection in log(value) until the bracket is within `crossover_rtol`, and
+interpolated where both ends are decided by optima.
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mjhop.optimize import SolverOptions, adapt, local_pool, solve_many
+from mjhop.optimize import SolverOptions, adapt, best_feasible, local_pool, solve_many
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
 from mjhop.problem import Problem
-from mjhop.solution import Solution, SolutionFileError, load
+from mjhop.solution import Solution, SolutionFileError, cheaper, load
 
 QUANTITIES = ("n_l", "apex", "motor_mass")
 
@@ -76,8 +78,14 @@ class Point:
     solutions: dict[str, Solution]  # by "<actuator>-<cost>"
 
     def cost(self, actuator: str, cost_fn: str) -> float:
+        """The optimum's cost [m0 g l0]; nan where it did not converge."""
         s = self.solutions.get(f"{actuator}-{cost_fn}")
         return s.cost if s is not None and s.converged else math.nan
+
+    def cheaper(self, cost_fn: str) -> tuple[str | None, str | None]:
+        """(the cheaper actuator "PEA" | "SEA" | None, basis) as far as this point's solutions prove it
+        (`solution.cheaper`: an unconverged side decides only by a feasible design below the other optimum)."""
+        return cheaper(self.solutions.get(f"pea-{cost_fn}"), self.solutions.get(f"sea-{cost_fn}"))
 
 
 def run(out: str | Path, options: SweepOptions, *, jobs: int = 1, executor: str = "local",
@@ -149,11 +157,15 @@ def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
 
 
 def _saved(out: Path, options: SweepOptions, value: float, cost_fns: tuple[str, ...]):
-    """(problems, saved solutions or None) of one point, keyed "<actuator>-<cost>"."""
+    """(problems, saved solutions or None) of one point, keyed "<actuator>-<cost>". A saved unconverged
+    solution comes as the cheapest feasible design among it and the point's saved optima
+    (`optimize.best_feasible`; files from before that rule hold the attempt, which may not be a hop)."""
     params = params_at(options.quantity, value)
     problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns}
     folder = _folder(out, options.quantity, value)
-    return problems, {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
+    saved = {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
+    siblings = [s for s in saved.values() if s is not None and s.converged]
+    return problems, {key: s if s is None else best_feasible(s, siblings) for key, s in saved.items()}
 
 
 def _folder(out: Path, quantity: str, value: float) -> Path:
@@ -230,6 +242,7 @@ class Crossover:
     sea: dict[str, float] | None
     note: str
     grid_bracket: tuple[float, float] | None = None  # the sweep's own points on either side
+    basis: str = "optima"  # or "feasible design": an end's order rests on a bound, value is the bracket's middle
 
 
 def crossovers(out: str | Path, options: SweepOptions, points: list[Point], *, jobs: int = 1,
@@ -240,14 +253,14 @@ def crossovers(out: str | Path, options: SweepOptions, points: list[Point], *, j
 
 
 def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, pool, max_bisections: int) -> Crossover:
-    valid = [(p, d) for p in points if math.isfinite(d := p.cost("pea", c) - p.cost("sea", c))]
-    bracket = next(((a, b) for (a, da), (b, db) in itertools.pairwise(valid) if da * db < 0), None)
+    decided = [(p, side) for p in points if (side := p.cheaper(c)[0]) is not None]
+    bracket = next(((a, b) for (a, sa), (b, sb) in itertools.pairwise(decided) if sa != sb), None)
     if bracket is None:
-        sign = "PEA cheaper" if valid and valid[0][1] < 0 else "SEA cheaper"
-        left_out = len(points) - len(valid)
+        side = f"{decided[0][1]} cheaper there" if decided else "none decided"
         note = (
-            f"no sign change over the {len(valid)} points where both optima converged ({sign} there); "
-            f"{left_out} points with an unconverged or missing optimum left out"
+            f"no sign change over the {len(decided)} points where the cheaper actuator is decided ({side}); "
+            f"{len(points) - len(decided)} points left out (an optimum unconverged or missing, and no feasible "
+            "design that decides)"
         )
         return Crossover(c, None, None, None, None, note)
     lo, hi = bracket
@@ -257,18 +270,22 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
             break
         mid = solve_point(out, options, math.sqrt(lo.value * hi.value), {**lo.solutions}, fresh=False, pool=pool,
                           cost_fns=(c,))  # fmt: skip
-        d_mid = mid.cost("pea", c) - mid.cost("sea", c)
-        if not math.isfinite(d_mid):
+        side = mid.cheaper(c)[0]
+        if side is None:
             break
-        if d_mid * (lo.cost("pea", c) - lo.cost("sea", c)) < 0:
-            hi = mid
-        else:
-            lo = mid
-    dl, dh = lo.cost("pea", c) - lo.cost("sea", c), hi.cost("pea", c) - hi.cost("sea", c)
-    t = dl / (dl - dh)
-    value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
-    return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c),
-                     "interpolated in log(value) between the refined bracket's ends", grid_bracket)  # fmt: skip
+        lo, hi = (mid, hi) if side == lo.cheaper(c)[0] else (lo, mid)
+    if lo.cheaper(c)[1] == hi.cheaper(c)[1] == "optima":
+        dl, dh = lo.cost("pea", c) - lo.cost("sea", c), hi.cost("pea", c) - hi.cost("sea", c)
+        t = dl / (dl - dh)
+        value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
+        note = "interpolated in log(value) between the refined bracket's ends"
+    else:
+        value = math.sqrt(lo.value * hi.value)
+        note = ("bracketed only: the order at an end rests on a feasible design (an upper bound on that side's "
+                "optimum)")  # fmt: skip
+    basis = "optima" if note.startswith("interpolated") else "feasible design"
+    return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c), note,
+                     grid_bracket, basis)  # fmt: skip
 
 
 def _design(lo: Point, hi: Point, actuator: str, cost_fn: str) -> dict[str, float]:

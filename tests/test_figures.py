@@ -85,12 +85,13 @@ def test_sweep_panel_marks_unconverged_points_instead_of_leaving_silent_gaps():
 
     from mjhop.sweep import Point
 
-    def solution(cost, converged):
-        return SimpleNamespace(cost=cost, converged=converged)
+    def solution(cost, converged, feasible=False):
+        return SimpleNamespace(cost=cost, converged=converged, feasible=feasible)
 
     points = [
         Point(2.0, {"pea-el": solution(0.7, True), "sea-el": solution(1.1, False)}),
         Point(20.0, {"pea-el": solution(0.4, True), "sea-el": solution(0.45, True)}),
+        Point(50.0, {"pea-el": solution(0.5, False, feasible=True), "sea-el": solution(0.3, True)}),
     ]
     fig, ax = plt.subplots()
     figures.sweep_costs(ax, points, "el", "n_l")
@@ -98,4 +99,8 @@ def test_sweep_panel_marks_unconverged_points_instead_of_leaving_silent_gaps():
     assert "SEA unconverged (no optimum)" in labels and "PEA unconverged (no optimum)" not in labels
     sea_line = next(line for line in ax.lines if line.get_label() == "SEA")
     assert np.isnan(sea_line.get_ydata()[0])  # the unconverged attempt is no point of the line
+    # a feasible design is drawn at its cost, as a bound, not joined to the line of optima
+    bound = next(line for line in ax.lines if line.get_label() == "PEA feasible design (bound)")
+    assert list(bound.get_xdata()) == [50.0] and list(bound.get_ydata()) == [0.5]
+    assert np.isnan(next(line for line in ax.lines if line.get_label() == "PEA").get_ydata()[2])
     plt.close(fig)

@@ -9,10 +9,10 @@ from dataclasses import replace
 import pytest
 from typer.testing import CliRunner
 
-from mjhop import sweep
+from mjhop import summary, sweep
 from mjhop.cli import app
 from mjhop.optimize import solve
-from mjhop.problem import make_problem
+from mjhop.problem import Problem, make_problem
 from mjhop.report import _sweep_section
 from tests.conftest import COARSE
 
@@ -118,3 +118,52 @@ def test_unconverged_points_are_solved_again_only_when_asked(tmp_path):
     retried = sweep.run(tmp_path, replace(opts, solver=COARSE, retry_unconverged=True))
     assert all(s.converged for p in retried for s in p.solutions.values())
     assert any("retry[" in r.label for r in retried[0].solutions["pea-therm"].starts)
+
+
+def _as(solution, actuator: str, cost_fn: str, value: float, cost: float, *, converged: bool, violation: float):
+    """The coarse optimum relabelled as another problem of a sweep point, with a chosen cost and feasibility."""
+    problem = Problem(actuator, cost_fn, sweep.params_at("n_l", value))
+    costs = {**solution.costs_smoothed, cost_fn: cost}
+    return replace(solution, problem=problem, converged=converged, max_violation=violation, costs_smoothed=costs)
+
+
+def _point(solution, value: float, pea: float, sea: float, *, sea_converged=True, sea_violation=0.0):
+    return sweep.Point(value, {
+        "pea-mech": _as(solution, "pea", "mech", value, pea, converged=True, violation=0.0),
+        "sea-mech": _as(solution, "sea", "mech", value, sea, converged=sea_converged, violation=sea_violation),
+    })  # fmt: skip
+
+
+def test_a_crossover_is_bracketed_by_feasible_designs_where_optima_are_missing(coarse_solution, tmp_path):
+    """The cheaper actuator changes between two points where it is decided: by two optima (the crossover
+    interpolated) or by an unconverged side's feasible design below the other optimum (bracketed only, since
+    a bound says nothing of where between the points the costs cross). An infeasible attempt decides nothing."""
+    opts = sweep.SweepOptions("n_l", (10.0, 100.0), cost_fns=("mech",))
+    optima = [_point(coarse_solution, 10.0, 0.1, 0.3), _point(coarse_solution, 100.0, 0.3, 0.1)]
+    x = sweep._crossover(tmp_path, opts, optima, "mech", None, max_bisections=0)
+    assert x.basis == "optima" and x.value == pytest.approx(math.sqrt(10.0 * 100.0))  # equal and opposite gaps
+
+    bound = [optima[0], _point(coarse_solution, 20.0, 0.2, 0.25, sea_converged=False),  # undecided
+             _point(coarse_solution, 100.0, 0.3, 0.1, sea_converged=False)]  # fmt: skip
+    x = sweep._crossover(tmp_path, opts, bound, "mech", None, max_bisections=0)
+    assert x.basis == "feasible design" and x.bracket == (10.0, 100.0)
+    assert "in the bracket" in summary.sweep_markdown("n_l", ("mech",), bound, [x], [])
+    assert "| 20 | 0.2 | <= 0.25 |" in summary.sweep_markdown("n_l", ("mech",), bound, [x], [])
+
+    attempt = [optima[0], _point(coarse_solution, 100.0, 0.3, 0.1, sea_converged=False, sea_violation=0.1)]
+    x = sweep._crossover(tmp_path, opts, attempt, "mech", None, max_bisections=0)
+    assert x.value is None and "no sign change over the 1 points" in x.note
+    assert "| 100 | 0.3 | (0.1) |" in summary.sweep_markdown("n_l", ("mech",), attempt, [x], [])
+
+
+def test_a_saved_unconverged_attempt_loads_as_the_points_feasible_design(coarse_solution, tmp_path):
+    """A sibling optimum (same actuator and parameters, another cost function) is a hop that satisfies the
+    unconverged problem's constraints: the point reports it, costed in the problem's own cost function."""
+    opts = sweep.SweepOptions("n_l", (50.0, 500.0), cost_fns=("mech", "el"))
+    folder = tmp_path / "n_l=50"
+    _as(coarse_solution, "pea", "el", 50.0, 0.4, converged=True, violation=0.0).save(folder)
+    _as(coarse_solution, "pea", "mech", 50.0, 0.9, converged=False, violation=0.2).save(folder)
+    (point, _) = sweep.load_points(tmp_path, opts)
+    design = point.solutions["pea-mech"]
+    assert not design.converged and design.feasible and design.trajectory.label == "feasible[n_l=50-pea-el]"
+    assert design.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
