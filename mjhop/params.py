@@ -177,7 +177,8 @@ class HopperParams:
         _check_range("HopperParams.gamma", self.gamma, -1.0, 0.0, "(efficiency exponent)")
         _check_range("HopperParams.k", self.k, *self.bounds.k, "m0 g / l0")
         _check_range("HopperParams.n_r", self.n_r, *self.bounds.n_r, "(gearbox ratio)")
-        _check_range("HopperParams.apex_height", self.apex_height, self.bounds.l[1], 10.0, "l0")
+        # at least the rest leg length: lower, the leg would have to be held compressed through flight
+        _check_range("HopperParams.apex_height", self.apex_height, 1.0, 10.0, "l0")
 
     # derived quantities -------------------------------------------------------------------------
     @property
