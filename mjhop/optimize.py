@@ -471,10 +471,12 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
 
 def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
                progress: Progress | None = None, warm: dict[str, list[Trajectory]] | None = None,
-               pool: cf.Executor | None = None, siblings: Iterable[Solution] = ()) -> dict[str, Solution]:  # fmt: skip
+               pool: cf.Executor | None = None, siblings: Iterable[Solution] = (),
+               warm_only: bool = False) -> dict[str, Solution]:  # fmt: skip
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
+    warm_only: start from the `warm` guesses alone (no cold starts, no round from the neighbours' starts).
     pool: an executor to run the starts on (e.g. a Dask client's `get_executor()`); it is left open.
     Without one, `jobs` local processes are started and shut down here.
     siblings: converged solutions solved before (e.g. loaded on resume) that may stand as feasible designs.
@@ -486,7 +488,7 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
     own = pool is None
     pool = local_pool(jobs) if own else pool
     try:
-        outcomes, polished = _rounds(problems, options, pool, progress, warm or {})
+        outcomes, polished = _rounds(problems, options, pool, progress, warm or {}, cold=not warm_only)
     finally:
         if own and pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -506,13 +508,14 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
     return {name: best_feasible(s, designs) for name, s in solutions.items()}
 
 
-def _rounds(problems, options, pool, progress, warm):
-    """Cold starts, neighbour warm starts, polish. Returns (coarse outcomes, polished outcomes) by name."""
+def _rounds(problems, options, pool, progress, warm, *, cold: bool = True):
+    """Cold starts, neighbour warm starts, polish (cold False: the given warm guesses and the polish only).
+    Returns (coarse outcomes, polished outcomes) by name."""
     by_name = {p.name: p for p in problems}
     tasks = [
         _Task("start", p, replace(g, label=g.label + (" alpha0=sharp" if i % 2 else "")), options, sharp=i % 2 == 1)
         for p in problems
-        for i, g in enumerate(cold_guesses(p, options.starts))
+        for i, g in enumerate(cold_guesses(p, options.starts) if cold else [])
     ]
     tasks += [_Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
     outcomes = {p.name: [] for p in problems}
@@ -521,7 +524,7 @@ def _rounds(problems, options, pool, progress, warm):
 
     best = {n: _ranked(o) for n, o in outcomes.items()}
     tasks = []
-    for p in problems:
+    for p in problems if cold else []:
         for nb in _neighbours(p, problems):
             if best.get(nb.name):
                 src = best[nb.name][0].trajectory

@@ -12,7 +12,7 @@ Directory layout under OUT:
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
@@ -84,6 +84,29 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
     return {**existing, **solved}
 
 
+def _chain(problems, directory, solutions, solved_now, options, jobs, progress) -> dict[str, Solution]:
+    """Each problem solved in this run solved once more from its neighbours' optima alone (same actuator,
+    another cost function or transmission, `warm_guesses`), keeping the cheaper optimum; the chain's starts
+    join its record. Why: the multistart's neighbour round starts from the neighbours' coarse-grid starts,
+    while a neighbour's polished optimum can lie in a cheaper basin (the n_l sweep found ballscrew SEA C_el
+    0.2187 from the SEA C_therm optimum, against 0.2268 from the multistart). Problems loaded on a resume
+    are left as they are."""
+    targets = [p for p in problems if p.name in solved_now]
+    warm = {p.name: warm_guesses(p, solutions, related_only=True) for p in targets}
+    targets = [p for p in targets if warm[p.name]]
+    if not targets:
+        return solutions
+    again = solve_many(targets, options, jobs=jobs, progress=progress, warm=warm, warm_only=True)
+    out = dict(solutions)
+    for name, new in again.items():
+        old = solutions[name]
+        better = new.converged and (not old.converged or new.cost < old.cost)
+        kept = new if better else old
+        out[name] = replace(kept, starts=(*old.starts, *new.starts), solve_s=round(old.solve_s + new.solve_s, 3))
+        out[name].save(directory)
+    return out
+
+
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
         progress: Progress | None = None, problems: list[Problem] | None = None,
         retry_unconverged: bool = True) -> ReproduceResult:  # fmt: skip
@@ -100,6 +123,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
     existing = _with_feasible_designs(out, existing, existing.values())
     solutions = _solve_missing(problems, out, existing, options, jobs, progress)
+    solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, jobs, progress)
 
     fixed_dir = out / "fixed"
     fixed_problems = {

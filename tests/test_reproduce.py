@@ -115,3 +115,25 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
         assert not sol.converged and sol.feasible and sol.status == "Maximum_CpuTime_Exceeded"
         assert sol.trajectory.label == "feasible[frictionless-pea-el]"
         assert sol.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
+
+
+def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_solution, tmp_path):
+    """A problem solved in this run is solved again from its neighbours' optima: PEA C_mech, whose saved
+    'optimum' is a dear fake, gets the one reached from the C_el optimum, cheaper, with both records kept.
+    A problem loaded on a resume (not in solved_now) is left alone."""
+    from dataclasses import replace
+
+    from mjhop.problem import make_problem
+
+    mech = make_problem("pea", "mech", "frictionless")
+    dear = {**coarse_solution.costs_smoothed, "mech": 10.0 * coarse_solution.costs_smoothed["mech"]}
+    fake = replace(coarse_solution, problem=mech, costs_smoothed=dear)
+    solutions = {coarse_solution.name: coarse_solution, mech.name: fake}
+    problems = [coarse_solution.problem, mech]
+    chained = reproduce._chain(problems, tmp_path, solutions, {mech.name}, COARSE, 1, None)
+    assert chained[coarse_solution.name] is coarse_solution
+    best = chained[mech.name]
+    assert best.converged and best.cost < fake.cost
+    assert len(best.starts) > len(fake.starts) and any("warm[frictionless-pea-el]" in r.label for r in best.starts)
+    assert load(solution_path(tmp_path, mech)).cost == pytest.approx(best.cost)
+    assert not solution_path(tmp_path, coarse_solution.problem).exists()
