@@ -47,10 +47,14 @@ class SolverOptions:
     zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_cpu_s: CPU-time
     limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
     same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
-    distinct coarse optima re-solved on the fine grid. lbfgs_fallback, max_splits: what a failed stage
-    tries next (halving the continuation step from the last solved stage, at most max_splits times per
-    start and only while the start has used less than split_cpu_s of CPU time; then an L-BFGS restart);
-    the polish uses polish_lbfgs_fallback and polish_max_splits, the multistart neither.
+    distinct coarse optima re-solved on the fine grid; extra_polishes: at most this many more, one at a
+    time, while the best polished cost exceeds the next unpolished coarse optimum's by extra_polish_margin
+    (a coarse optimum can be an artefact of the coarse grid: frictionless SEA C_mech at apex 1.6 reached
+    0.204 at k = 1000 on the coarse grid and 1.098 on the fine one, from either of its two candidates).
+    lbfgs_fallback, max_splits: what a failed stage tries next (halving the continuation step from the
+    last solved stage, at most max_splits times per start and only while the start has used less than
+    split_cpu_s of CPU time; then an L-BFGS restart); the polish uses polish_lbfgs_fallback and
+    polish_max_splits, the multistart neither.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -72,6 +76,8 @@ class SolverOptions:
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
+    extra_polishes: int = 3  # further candidates polished where the polish lost its coarse basin (_rounds)
+    extra_polish_margin: float = 0.1
     sharp_alpha_start: float = 10.0
     lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
     max_splits: int = 0  # a failed continuation step is halved at most this often per start
@@ -98,6 +104,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
         if self.max_splits < 0 or self.polish_max_splits < 0:
             raise ValueError("SolverOptions: max_splits and polish_max_splits must be at least 0")
+        if self.extra_polishes < 0 or not self.extra_polish_margin >= 0:
+            raise ValueError("SolverOptions: extra_polishes and extra_polish_margin must be at least 0")
 
     def schedule(self, *, sharp: bool = False) -> list[tuple[float, float]]:
         """(sigma, alpha) of each multistart continuation stage.
@@ -539,12 +547,32 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True):
         for o in _polish_candidates(_ranked(outcomes[p.name]), options.polish_candidates)
     ]
     polished = _group(_map(tasks, pool, "polish", progress))
+    _polish_further(problems, outcomes, polished, options, pool, progress)
     if options.long_polish_max_cpu_s > 0:
         failed = [p for p in problems if _ranked(outcomes[p.name]) and not _ranked(polished.get(p.name, []))]
         tasks = [_Task("long-polish", p, _ranked(outcomes[p.name])[0].trajectory, options) for p in failed]
         for name, got in _group(_map(tasks, pool, "long polish", progress)).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
+
+
+def _polish_further(problems, outcomes, polished, options: SolverOptions, pool, progress) -> None:
+    """Polish further distinct coarse optima, one per problem and round, where the best polish converged
+    above the next candidate's coarse cost by more than `extra_polish_margin` (in place into `polished`).
+    A problem whose polishes all failed is left to the long polish: there the coarse costs say nothing."""
+    done = {p.name: options.polish_candidates for p in problems}
+    for _ in range(options.extra_polishes):
+        tasks = []
+        for p in problems:
+            best = _ranked(polished.get(p.name, []))
+            rest = _distinct(_ranked(outcomes[p.name]))[done[p.name] :]
+            if best and rest and best[0].record.cost > (1 + options.extra_polish_margin) * rest[0].record.cost:
+                tasks.append(_Task("polish", p, rest[0].trajectory, options))
+                done[p.name] += 1
+        if not tasks:
+            return
+        for name, got in _group(_map(tasks, pool, "further polish", progress)).items():
+            polished.setdefault(name, []).extend(got)
 
 
 def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutcome]:

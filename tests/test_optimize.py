@@ -263,3 +263,43 @@ def test_a_fixed_design_optimum_stands_for_the_free_problem_not_the_reverse(coar
     other_design = make_problem("pea", "el", "frictionless", fix_k=2 * free.k, fix_nr=free.n_r)
     failed_fixed = replace(free, problem=other_design, converged=False, max_violation=0.1)
     assert best_feasible(failed_fixed, [free]) is failed_fixed
+
+
+def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeypatch):
+    """Candidates go to the fine grid cheapest first; while the best polish converged more than the margin
+    above the next distinct coarse optimum's cost, that one is polished too (a coarse optimum can be an
+    artefact of the coarse grid), up to extra_polishes. Polishes near their coarse cost stop it."""
+    from dataclasses import replace
+
+    from mjhop import optimize
+    from mjhop.solution import StartRecord
+
+    problem = make_problem("sea", "mech", "frictionless")
+    guess = build(problem.actuator, problem.params, default_specs("sea", 1.0, 1)[0])
+
+    def outcome(label, cost, converged=True):
+        record = StartRecord(label, "Solve_Succeeded", converged, cost, 10, 0.1, (24, 20, 24))
+        return optimize.StartOutcome(problem.name, record, replace(guess, label=label))
+
+    coarse = [outcome(f"c{i}", c) for i, c in enumerate((0.20, 0.201, 0.23, 0.24, 0.25))]
+    fine = {"c0": 1.1, "c1": 1.1, "c2": 1.05, "c3": 0.22, "c4": 0.21}  # what polishing each would give
+    polished_labels = []
+
+    def fake_map(tasks, pool, stage, progress):
+        polished_labels.extend(t.guess.label for t in tasks)
+        return [outcome(f"polish[{t.guess.label}]", fine[t.guess.label]) for t in tasks]
+
+    monkeypatch.setattr(optimize, "_map", fake_map)
+    options = SolverOptions(polish_candidates=2, extra_polishes=3, extra_polish_margin=0.1)
+    polished = {problem.name: fake_map([optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]],
+                                       None, "polish", None)}  # fmt: skip
+    optimize._polish_further([problem], {problem.name: coarse}, polished, options, None, None)
+    assert polished_labels == ["c0", "c1", "c2", "c3"]  # c3's 0.22 is within 10 % of c4's 0.25: stop
+    assert min(o.record.cost for o in polished[problem.name]) == 0.22
+
+    polished_labels.clear()
+    polished = {problem.name: fake_map([optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]],
+                                       None, "polish", None)}  # fmt: skip
+    optimize._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None,
+                             None)  # fmt: skip
+    assert polished_labels == ["c0", "c1", "c2"]  # the cap
