@@ -176,16 +176,18 @@ def save(fig, path: str | Path) -> Path:
 
 def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreement: list[dict] | None = None,
                 published: dict | None = None) -> None:  # fmt: skip
-    """Optimal cost of PEA and SEA against the swept quantity (log x), the crossover marked; the paper's
+    """Optimal cost of PEA and SEA against the swept quantity (log-log), the crossover marked; the paper's
     cases on the line as hollow squares (`mjhop reproduce`'s optima, from `agreement` rows) and crosses
     (`published`: {case: (value or None, {actuator: cost})}); a case off the line (value None, the
     frictionless one on n_l) as dotted lines. A point solved but unconverged is a gap in its line: a hollow
     triangle at its feasible design's cost (an upper bound on the optimum) if it has one, else at the foot of
-    the panel. A crossover is a shaded band (its refined bracket) and, where both ends are optima, a dotted
-    line at the interpolated value."""
-    x = [p.value for p in points]
+    the panel; a point solved for other cost functions only (a bisection's) is skipped. A crossover is a
+    shaded band (its refined bracket) and, where both ends are optima, a dotted line at the interpolated
+    value."""
     for act in ACTUATORS:
-        ax.plot(x, [p.cost(act, cost_fn) for p in points], "o-", color=COLORS[act], label=act.upper(), markersize=3)
+        solved = [p for p in points if f"{act}-{cost_fn}" in p.solutions]  # not another cost's bisection point
+        ax.plot([p.value for p in solved], [p.cost(act, cost_fn) for p in solved], "o-", color=COLORS[act],
+                label=act.upper(), markersize=3)  # fmt: skip
         unconverged = [s for p in points if (s := _unconverged(p, act, cost_fn)) is not None]
         bounds = [(v, s.cost) for v, s in unconverged if s.feasible]
         failed = [v for v, s in unconverged if not s.feasible]
@@ -213,6 +215,7 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
             else:
                 ax.plot(value, cost, "x", color=COLORS[act], markersize=7, label="paper")
     ax.set_xscale("log")
+    ax.set_yscale("log")  # the costs span two decades along n_l
     ax.set_xlabel(quantity)
     ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
     _legend(ax, fontsize=7)
