@@ -85,13 +85,14 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
 
 
 def _chain(problems, directory, solutions, solved_now, options, jobs, progress) -> dict[str, Solution]:
-    """Each problem solved in this run solved once more from its neighbours' optima alone (same actuator,
-    another cost function or transmission, `warm_guesses`), keeping the cheaper optimum; the chain's starts
-    join its record. Why: the multistart's neighbour round starts from the neighbours' coarse-grid starts,
-    while a neighbour's polished optimum can lie in a cheaper basin (the n_l sweep found ballscrew SEA C_el
-    0.2187 from the SEA C_therm optimum, against 0.2268 from the multistart). Problems loaded on a resume
-    are left as they are."""
-    targets = [p for p in problems if p.name in solved_now]
+    """Each converged optimum solved in this run solved once more from its neighbours' optima alone (same
+    actuator, another cost function or transmission, `warm_guesses`), keeping the cheaper optimum; the
+    chain's starts join its record. Why: the multistart's neighbour round starts from the neighbours'
+    coarse-grid starts, while a neighbour's polished optimum can lie in a cheaper basin (ballscrew SEA C_el:
+    0.2186 from the frictionless SEA C_el optimum, against 0.2268 from the multistart). Problems loaded on a
+    resume are left as they are, and so are unconverged ones: their failing polishes made the pass cost
+    29 minutes on 2 cores with them, and a resume retries them anyway."""
+    targets = [p for p in problems if p.name in solved_now and solutions[p.name].converged]
     warm = {p.name: warm_guesses(p, solutions, related_only=True) for p in targets}
     targets = [p for p in targets if warm[p.name]]
     if not targets:
@@ -100,7 +101,7 @@ def _chain(problems, directory, solutions, solved_now, options, jobs, progress) 
     out = dict(solutions)
     for name, new in again.items():
         old = solutions[name]
-        better = new.converged and (not old.converged or new.cost < old.cost)
+        better = new.converged and new.cost < old.cost * (1 - 1e-6)  # not the same optimum found again
         kept = new if better else old
         out[name] = replace(kept, starts=(*old.starts, *new.starts), solve_s=round(old.solve_s + new.solve_s, 3))
         out[name].save(directory)
