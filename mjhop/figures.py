@@ -216,9 +216,21 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
                 ax.plot(value, cost, "x", color=COLORS[act], markersize=7, label="paper")
     ax.set_xscale("log")
     ax.set_yscale("log")  # the costs span two decades along n_l
+    for axis in (ax.xaxis, ax.yaxis):
+        _plain_log_labels(axis)
     ax.set_xlabel(quantity)
     ax.set_ylabel(f"optimal {COST_LABELS[cost_fn]} [m0 g l0]")
     _legend(ax, fontsize=7)
+
+
+def _plain_log_labels(axis) -> None:
+    """Tick labels as plain numbers (1.2, not 1.2 x 10^0) on a log axis that spans less than two decades."""
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
+
+    lo, hi = axis.get_view_interval()
+    if lo > 0 and hi / lo < 100:
+        axis.set_major_formatter(FormatStrFormatter("%g"))
+        axis.set_minor_formatter(FormatStrFormatter("%g") if hi / lo < 3 else NullFormatter())
 
 
 def _unconverged(point, actuator: str, cost_fn: str):
