@@ -125,6 +125,9 @@ def reproduce(
             "--no-retry-unconverged keeps them (as the cheapest feasible design known)"
         ),
     ] = True,
+    chain: Annotated[
+        bool, typer.Option(help="solve each new optimum once more from its neighbours' optima (about 16 min)")
+    ] = True,
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
@@ -132,7 +135,7 @@ def reproduce(
     t0 = time.perf_counter()
     with _Progress() as bar:
         result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar,
-                         retry_unconverged=retry_unconverged)  # fmt: skip
+                         retry_unconverged=retry_unconverged, chain=chain)  # fmt: skip
     typer.echo(result.summary_markdown)
     from mjhop.report import build
 

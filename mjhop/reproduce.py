@@ -110,11 +110,12 @@ def _chain(problems, directory, solutions, solved_now, options, jobs, progress) 
 
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
         progress: Progress | None = None, problems: list[Problem] | None = None,
-        retry_unconverged: bool = True) -> ReproduceResult:  # fmt: skip
+        retry_unconverged: bool = True, chain: bool = True) -> ReproduceResult:  # fmt: skip
     """Solve (or resume) everything and write the summary; see the module docstring.
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
-    each as the cheapest feasible design known (see `_with_feasible_designs`)."""
+    each as the cheapest feasible design known (see `_with_feasible_designs`). chain: the chain pass over the
+    optima solved in this run (`_chain`; about 16 minutes on 2 cores for all 18)."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -124,7 +125,8 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
     existing = _with_feasible_designs(out, existing, existing.values())
     solutions = _solve_missing(problems, out, existing, options, jobs, progress)
-    solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, jobs, progress)
+    if chain:
+        solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, jobs, progress)
 
     fixed_dir = out / "fixed"
     fixed_problems = {
