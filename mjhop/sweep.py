@@ -274,7 +274,8 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
         if side is None:
             break
         lo, hi = (mid, hi) if side == lo.cheaper(c)[0] else (lo, mid)
-    if lo.cheaper(c)[1] == hi.cheaper(c)[1] == "optima":
+    basis = "optima" if lo.cheaper(c)[1] == hi.cheaper(c)[1] == "optima" else "feasible design"
+    if basis == "optima":
         dl, dh = lo.cost("pea", c) - lo.cost("sea", c), hi.cost("pea", c) - hi.cost("sea", c)
         t = dl / (dl - dh)
         value = math.exp(math.log(lo.value) + t * (math.log(hi.value) - math.log(lo.value)))
@@ -283,7 +284,6 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
         value = math.sqrt(lo.value * hi.value)
         note = ("bracketed only: the order at an end rests on a feasible design (an upper bound on that side's "
                 "optimum)")  # fmt: skip
-    basis = "optima" if note.startswith("interpolated") else "feasible design"
     return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c), note,
                      grid_bracket, basis)  # fmt: skip
 
