@@ -188,7 +188,8 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
         solved = [p for p in points if f"{act}-{cost_fn}" in p.solutions]  # not another cost's bisection point
         ax.plot([p.value for p in solved], [p.cost(act, cost_fn) for p in solved], "o-", color=COLORS[act],
                 label=act.upper(), markersize=3)  # fmt: skip
-        unconverged = [s for p in points if (s := _unconverged(p, act, cost_fn)) is not None]
+        unconverged = [(p.value, s) for p in points
+                       if (s := p.solutions.get(f"{act}-{cost_fn}")) is not None and not s.converged]  # fmt: skip
         bounds = [(v, s.cost) for v, s in unconverged if s.feasible]
         failed = [v for v, s in unconverged if not s.feasible]
         style = {"color": COLORS[act], "markerfacecolor": "none", "markersize": 6, "linestyle": "none"}
@@ -231,12 +232,6 @@ def _plain_log_labels(axis) -> None:
     if lo > 0 and hi / lo < 100:
         axis.set_major_formatter(FormatStrFormatter("%g"))
         axis.set_minor_formatter(FormatStrFormatter("%g") if hi / lo < 3 else NullFormatter())
-
-
-def _unconverged(point, actuator: str, cost_fn: str):
-    """(value, solution) of a point's unconverged solution, or None."""
-    solution = point.solutions.get(f"{actuator}-{cost_fn}")
-    return (point.value, solution) if solution is not None and not solution.converged else None
 
 
 def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[dict],
