@@ -73,6 +73,8 @@ class SolverOptions:
     polish_max_cpu_s: float = 15.0
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
     long_polish_max_cpu_s: float = 0.0  # CPU s per IPOPT call of the long polish; 0: none (see polish())
+    release_max_iter: int = 5000  # the release of a held design (see release())
+    release_max_cpu_s: float = 150.0  # its CPU s; 0: no release
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -97,6 +99,9 @@ class SolverOptions:
             )
         limits = {"max_cpu_s": self.max_cpu_s, "polish_max_cpu_s": self.polish_max_cpu_s,
                   "step_max_cpu_s": self.step_max_cpu_s}  # fmt: skip
+        if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
+            raise ValueError(f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
+                             f"or more, release_max_iter = {self.release_max_iter!r} at least 1")  # fmt: skip
         for name, value in limits.items():
             if not value > 0:
                 raise ValueError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
@@ -339,10 +344,68 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
                        grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
 
 
+def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions) -> StartOutcome:
+    """Solve `problem` (k, n_r free) from the converged optimum `design` of the same problem with k and n_r
+    held (on its `grid`): one IPOPT call at the paper's smoothing, on the release budget (`release_max_iter`,
+    `release_max_cpu_s`), without fallbacks.
+
+    Why: every polish of ballscrew SEA C_mech stops at its CPU limit (the alpha continuation on the fine grid
+    loses the branch), while the same problem with the design held at the paper's (k, n) converges; set free
+    from that optimum, it converges in about 1400 iterations (0.0903, against 0.0971 held). From a sibling
+    cost function's optimum instead (ballscrew SEA C_el's design), the same call does not converge."""
+    budget = replace(options, max_iter=options.release_max_iter, max_cpu_s=options.release_max_cpu_s,
+                     lbfgs_fallback=False, max_splits=0)  # fmt: skip
+    guess = replace(design, label=f"release[{design.label}]")
+    return solve_start(problem, guess, budget, grid=grid, schedule=[(options.sigma, options.alpha)], near=True)
+
+
+def releasable(solution: Solution, designs: Iterable[Solution]) -> Solution | None:
+    """For an unconverged free problem, the cheapest converged optimum of the same problem (actuator, cost
+    function, parameters, smoothing) with its design held, or None."""
+    if solution.converged or solution.problem.is_fixed:
+        return None
+    p = solution.problem
+    held = [
+        d for d in designs
+        if d.converged and d.problem.is_fixed and d.problem.cost_fn == p.cost_fn and _admissible(d, solution)
+    ]  # fmt: skip
+    return min(held, key=lambda d: d.cost, default=None)
+
+
+def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], options: SolverOptions, *,
+                 jobs: int = 1, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+    """Each unconverged free solution with a `releasable` held design released from it (`release`, in
+    parallel); a converged release replaces the solution, a failed one only joins its record. Returns
+    {name: solution} for the solutions that were tried."""
+    designs = list(designs)
+    pairs = {name: d for name, s in solutions.items() if (d := releasable(s, designs)) is not None}
+    if not pairs or options.release_max_cpu_s <= 0:
+        return {}
+    tasks = [_Task("release", solutions[n].problem, d.trajectory, options, grid=d.grid) for n, d in pairs.items()]
+    t0 = time.perf_counter()
+    pool = local_pool(min(jobs, len(tasks)))
+    try:
+        outcomes = _map(tasks, pool, "release", progress)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    out = {}
+    for (name, _), outcome in zip(pairs.items(), outcomes, strict=True):
+        old = solutions[name]
+        starts = (*old.starts, outcome.record)
+        solve_s = old.solve_s + time.perf_counter() - t0
+        if outcome.record.converged and outcome.trajectory is not None:
+            out[name] = finish(old.problem, outcome, options, starts, solve_s)
+        else:
+            out[name] = replace(old, starts=starts, solve_s=round(solve_s, 3))
+    return out
+
+
 def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
            starts: Iterable[StartRecord], solve_s: float) -> Solution:  # fmt: skip
     """The Solution of a polished outcome: costs and books evaluated on its own grid."""
-    grid = options.fine_grid if outcome.record.grid == options.fine_grid.intervals else options.grid
+    ran_on = tuple(outcome.record.grid)
+    grid = next((g for g in (options.fine_grid, options.grid) if g.intervals == ran_on), Grid(ran_on))
     tc = transcription(problem.actuator, grid)
     traj = outcome.trajectory
     params = problem.params.with_design(traj.k, traj.n_r)
@@ -422,14 +485,17 @@ Progress = Callable[[str, int, int], None]
 
 @dataclass(frozen=True)
 class _Task:
-    kind: str  # "start", "polish" or "long-polish"
+    kind: str  # "start", "polish", "long-polish" or "release"
     problem: Problem
     guess: Trajectory
     options: SolverOptions
     sharp: bool = False
+    grid: Grid | None = None  # the release's grid (the held design's)
 
 
 def _run(task: _Task) -> StartOutcome:
+    if task.kind == "release":
+        return release(task.problem, task.guess, task.grid, task.options)
     if task.kind in ("polish", "long-polish"):
         return polish(task.problem, task.guess, task.options, long=task.kind == "long-polish")
     return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))

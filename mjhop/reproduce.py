@@ -1,5 +1,6 @@
-"""The paper's study end to end: 18 optima (resumable), the fixed-design model check, the accuracy check
-by re-integration, the MuJoCo replay, and the summary against the published numbers (summary.csv, summary.md).
+"""The paper's study end to end: 18 optima (resumable), the fixed-design model check (and the release of an
+unconverged free problem from its fixed-design optimum), the accuracy check by re-integration, the MuJoCo
+replay, and the summary against the published numbers (summary.csv, summary.md).
 
 Directory layout under OUT:
     <transmission>-<actuator>-<cost>.npz/.json   free optima
@@ -16,7 +17,15 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
-from mjhop.optimize import Progress, SolverOptions, best_feasible, local_pool, solve_many, warm_guesses
+from mjhop.optimize import (
+    Progress,
+    SolverOptions,
+    best_feasible,
+    local_pool,
+    release_many,
+    solve_many,
+    warm_guesses,
+)
 from mjhop.problem import Problem, all_problems, make_problem
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
 from mjhop.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
@@ -108,6 +117,15 @@ def _chain(problems, directory, solutions, solved_now, options, jobs, progress) 
     return out
 
 
+def _release(directory, solutions, fixed, options, jobs, progress) -> dict[str, Solution]:
+    """Each unconverged free problem solved again from its converged fixed-design optimum with k and n_r set
+    free (`optimize.release_many`), saved whether it converged or not (its record grows by the attempt)."""
+    released = release_many(solutions, fixed, options, jobs=jobs, progress=progress)
+    for sol in released.values():
+        sol.save(directory)
+    return {**solutions, **released}
+
+
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
         progress: Progress | None = None, problems: list[Problem] | None = None,
         retry_unconverged: bool = True, chain: bool = True) -> ReproduceResult:  # fmt: skip
@@ -140,6 +158,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
         warm_from={f"free:{n}": s for n, s in solutions.items()},
     )  # fmt: skip
     fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
+    solutions = _release(out, solutions, fixed.values(), options, jobs, progress)
     solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
     checks = _checks(out, solutions, jobs, progress, force)

@@ -18,3 +18,10 @@ COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), sta
 def coarse_solution():
     """Frictionless PEA, C_el, on a coarse grid with two cold starts (in this process)."""
     return solve(make_problem("pea", "el", "frictionless"), COARSE, jobs=1)
+
+
+@pytest.fixture(scope="session")
+def held_solution(coarse_solution):
+    """The same problem with k held at 1.5x the free optimum's (and n_r at its value): a dearer design."""
+    free = coarse_solution
+    return solve(make_problem("pea", "el", "frictionless", fix_k=1.5 * free.k, fix_nr=free.n_r), COARSE, jobs=1)

@@ -303,3 +303,27 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
     optimize._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None,
                              None)  # fmt: skip
     assert polished_labels == ["c0", "c1", "c2"]  # the cap
+
+
+def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_solution):
+    """The optimum of the same problem with k held at 1.5x the free optimum's is feasible for the free problem;
+    released from it (k, n_r free, one IPOPT call at the paper's smoothing) IPOPT converges to the free
+    optimum, cheaper than the held one. A release that stops at its iteration limit only joins the record."""
+    from dataclasses import replace
+
+    from mjhop.optimize import releasable, release_many
+    from tests.conftest import COARSE
+
+    free, held = coarse_solution, held_solution
+    assert held.converged and held.cost > free.cost * (1 + 1e-3)
+    failed = replace(free, converged=False, status="Maximum_CpuTime_Exceeded")
+    assert releasable(failed, [free, held]) is held
+    assert releasable(free, [held]) is None and releasable(held, [held]) is None
+    got = release_many({free.name: failed}, [held], COARSE)[free.name]
+    assert got.converged and got.status == "Solve_Succeeded" and got.problem == free.problem
+    assert got.cost == pytest.approx(free.cost, rel=1e-4) and got.k == pytest.approx(free.k, rel=1e-2)
+    assert got.starts[:-1] == failed.starts and got.starts[-1].label == f"release[{held.trajectory.label}]"
+    stopped = release_many({free.name: failed}, [held], replace(COARSE, release_max_iter=1))[free.name]
+    assert not stopped.converged and stopped.trajectory is failed.trajectory
+    assert stopped.starts[-1].status == "Maximum_Iterations_Exceeded"
+    assert release_many({free.name: failed}, [held], replace(COARSE, release_max_cpu_s=0)) == {}

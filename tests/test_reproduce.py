@@ -137,3 +137,16 @@ def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_so
     assert len(best.starts) > len(fake.starts) and any("warm[frictionless-pea-el]" in r.label for r in best.starts)
     assert load(solution_path(tmp_path, mech)).cost == pytest.approx(best.cost)
     assert not solution_path(tmp_path, coarse_solution.problem).exists()
+
+
+def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(coarse_solution, held_solution,
+                                                                                tmp_path):  # fmt: skip
+    """The reproduce step after the fixed-design check: a free problem whose optimum did not converge is solved
+    from its converged fixed-design optimum with k and n_r free, and the converged result is saved."""
+    from dataclasses import replace
+
+    failed = replace(coarse_solution, converged=False, status="Maximum_CpuTime_Exceeded")
+    got = reproduce._release(tmp_path, {failed.name: failed}, [held_solution], COARSE, 1, None)[failed.name]
+    assert got.converged and got.cost < held_solution.cost
+    back = load(solution_path(tmp_path, failed.problem))
+    assert back.converged and back.cost == pytest.approx(got.cost) and back.starts[-1].label.startswith("release[")
