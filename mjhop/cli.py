@@ -128,13 +128,21 @@ def reproduce(
     chain: Annotated[
         bool, typer.Option(help="solve each new optimum once more from its neighbours' optima (about 16 min)")
     ] = True,
+    release_siblings: Annotated[
+        bool,
+        typer.Option(
+            help="release an unconverged problem from its siblings' optima too, each held first "
+            "(up to 2 x 5 CPU min per sibling)"
+        ),
+    ] = False,
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
 
     t0 = time.perf_counter()
     with _Progress() as bar:
-        result = rep.run(out, options=_options(starts), jobs=_jobs(jobs), force=force, progress=bar,
+        options = replace(_options(starts), release_siblings=release_siblings)
+        result = rep.run(out, options=options, jobs=_jobs(jobs), force=force, progress=bar,
                          retry_unconverged=retry_unconverged, chain=chain)  # fmt: skip
     typer.echo(result.summary_markdown)
     from mjhop.report import build

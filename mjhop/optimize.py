@@ -74,7 +74,8 @@ class SolverOptions:
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
     long_polish_max_cpu_s: float = 0.0  # CPU s per IPOPT call of the long polish; 0: none (see polish())
     release_max_iter: int = 5000  # the release of a held design (see release())
-    release_max_cpu_s: float = 150.0  # its CPU s; 0: no release
+    release_max_cpu_s: float = 300.0  # its CPU s per IPOPT call; 0: no release
+    release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -344,60 +345,85 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
                        grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
 
 
-def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions) -> StartOutcome:
-    """Solve `problem` (k, n_r free) from the converged optimum `design` of the same problem with k and n_r
-    held (on its `grid`): one IPOPT call at the paper's smoothing, on the release budget (`release_max_iter`,
-    `release_max_cpu_s`), without fallbacks.
+def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *,
+            hold: bool = False) -> StartOutcome:  # fmt: skip
+    """Solve `problem` (k, n_r free) from a converged optimum `design` on its `grid`: one IPOPT call at the
+    paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), without fallbacks.
+
+    `design` is the optimum of the same problem with k and n_r held, or (hold True) a sibling's optimum
+    (another cost function), which is first re-solved for this problem's cost with its k and n_r held (one
+    more such call) and released from there; the record sums both calls.
 
     Why: every polish of ballscrew SEA C_mech stops at its CPU limit (the alpha continuation on the fine grid
-    loses the branch), while the same problem with the design held at the paper's (k, n) converges; set free
-    from that optimum, it converges in about 1400 iterations (0.0903, against 0.0971 held). From a sibling
-    cost function's optimum instead (ballscrew SEA C_el's design), the same call does not converge."""
+    loses the branch where the motor sticks and slips), while the same problem with the design held at the
+    paper's (k, n) converges; set free from that optimum it converges in about 1400 iterations (0.0903,
+    against 0.0971 held). Released from the SEA C_el optimum directly it does not converge; held at the SEA
+    C_el design first (0.0893), then released, it does (0.0880)."""
     budget = replace(options, max_iter=options.release_max_iter, max_cpu_s=options.release_max_cpu_s,
                      lbfgs_fallback=False, max_splits=0)  # fmt: skip
-    guess = replace(design, label=f"release[{design.label}]")
-    return solve_start(problem, guess, budget, grid=grid, schedule=[(options.sigma, options.alpha)], near=True)
+    schedule = [(options.sigma, options.alpha)]
+    first = None
+    if hold:
+        held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
+        first = solve_start(held, replace(design, label=f"hold[{design.label}]"), budget, grid=grid,
+                            schedule=schedule, near=True)  # fmt: skip
+        if not first.record.converged or first.trajectory is None:
+            return StartOutcome(problem.name, first.record, None)
+        design = first.trajectory
+    out = solve_start(problem, replace(design, label=f"release[{design.label}]"), budget, grid=grid,
+                      schedule=schedule, near=True)  # fmt: skip
+    if first is None:
+        return out
+    r, f = out.record, first.record
+    return replace(out, record=replace(r, iterations=r.iterations + f.iterations,
+                                       wall_s=round(r.wall_s + f.wall_s, 3)))  # fmt: skip
 
 
-def releasable(solution: Solution, designs: Iterable[Solution]) -> Solution | None:
-    """For an unconverged free problem, the cheapest converged optimum of the same problem (actuator, cost
-    function, parameters, smoothing) with its design held, or None."""
+def release_sources(solution: Solution, designs: Iterable[Solution], *, siblings: bool) -> list[tuple[Solution, bool]]:
+    """What an unconverged free problem can be released from, as (design, hold) pairs (see `release`): the
+    cheapest converged optimum of the same problem (actuator, cost function, parameters, smoothing) with its
+    design held; with `siblings`, also every converged free optimum of another cost function (hold True)."""
     if solution.converged or solution.problem.is_fixed:
-        return None
+        return []
     p = solution.problem
-    held = [
-        d for d in designs
-        if d.converged and d.problem.is_fixed and d.problem.cost_fn == p.cost_fn and _admissible(d, solution)
-    ]  # fmt: skip
-    return min(held, key=lambda d: d.cost, default=None)
+    ok = [d for d in designs if d.converged and d.name != solution.name and _admissible(d, solution)]
+    held = [d for d in ok if d.problem.is_fixed and d.problem.cost_fn == p.cost_fn]
+    out = [(min(held, key=lambda d: d.cost), False)] if held else []
+    if siblings:
+        out += [(d, True) for d in ok if not d.problem.is_fixed and d.problem.cost_fn != p.cost_fn]
+    return out
 
 
 def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], options: SolverOptions, *,
                  jobs: int = 1, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
-    """Each unconverged free solution with a `releasable` held design released from it (`release`, in
-    parallel); a converged release replaces the solution, a failed one only joins its record. Returns
-    {name: solution} for the solutions that were tried."""
+    """Each unconverged free solution released from its `release_sources` (siblings as
+    `options.release_siblings` says; in parallel); the cheapest converged release replaces the solution, and
+    every attempt joins its record. Returns {name: solution} for the solutions that were tried."""
     designs = list(designs)
-    pairs = {name: d for name, s in solutions.items() if (d := releasable(s, designs)) is not None}
-    if not pairs or options.release_max_cpu_s <= 0:
+    sources = [
+        (name, d, hold)
+        for name, s in solutions.items()
+        for d, hold in release_sources(s, designs, siblings=options.release_siblings)
+    ]
+    if not sources or options.release_max_cpu_s <= 0:
         return {}
-    tasks = [_Task("release", solutions[n].problem, d.trajectory, options, grid=d.grid) for n, d in pairs.items()]
+    tasks = [_Task("release", solutions[n].problem, d.trajectory, options, grid=d.grid, hold=hold)
+             for n, d, hold in sources]  # fmt: skip
     t0 = time.perf_counter()
     pool = local_pool(min(jobs, len(tasks)))
     try:
-        outcomes = _map(tasks, pool, "release", progress)
+        outcomes = _group(_map(tasks, pool, "release", progress))
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
     out = {}
-    for (name, _), outcome in zip(pairs.items(), outcomes, strict=True):
+    for name, got in outcomes.items():
         old = solutions[name]
-        starts = (*old.starts, outcome.record)
+        starts = (*old.starts, *(o.record for o in got))
         solve_s = old.solve_s + time.perf_counter() - t0
-        if outcome.record.converged and outcome.trajectory is not None:
-            out[name] = finish(old.problem, outcome, options, starts, solve_s)
-        else:
-            out[name] = replace(old, starts=starts, solve_s=round(solve_s, 3))
+        best = _ranked(got)
+        out[name] = (finish(old.problem, best[0], options, starts, solve_s) if best
+                     else replace(old, starts=starts, solve_s=round(solve_s, 3)))  # fmt: skip
     return out
 
 
@@ -490,12 +516,13 @@ class _Task:
     guess: Trajectory
     options: SolverOptions
     sharp: bool = False
-    grid: Grid | None = None  # the release's grid (the held design's)
+    grid: Grid | None = None  # the release's grid (its design's)
+    hold: bool = False  # the release's design is a sibling's, held first (see release())
 
 
 def _run(task: _Task) -> StartOutcome:
     if task.kind == "release":
-        return release(task.problem, task.guess, task.grid, task.options)
+        return release(task.problem, task.guess, task.grid, task.options, hold=task.hold)
     if task.kind in ("polish", "long-polish"):
         return polish(task.problem, task.guess, task.options, long=task.kind == "long-polish")
     return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))

@@ -117,10 +117,11 @@ def _chain(problems, directory, solutions, solved_now, options, jobs, progress) 
     return out
 
 
-def _release(directory, solutions, fixed, options, jobs, progress) -> dict[str, Solution]:
-    """Each unconverged free problem solved again from its converged fixed-design optimum with k and n_r set
-    free (`optimize.release_many`), saved whether it converged or not (its record grows by the attempt)."""
-    released = release_many(solutions, fixed, options, jobs=jobs, progress=progress)
+def _release(directory, solutions, designs, options, jobs, progress) -> dict[str, Solution]:
+    """Each unconverged free problem solved again from its converged fixed-design optimum (and, with
+    `options.release_siblings`, from its siblings' optima) with k and n_r set free
+    (`optimize.release_many`), saved whether it converged or not (its record grows by the attempts)."""
+    released = release_many(solutions, designs, options, jobs=jobs, progress=progress)
     for sol in released.values():
         sol.save(directory)
     return {**solutions, **released}
@@ -158,7 +159,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
         warm_from={f"free:{n}": s for n, s in solutions.items()},
     )  # fmt: skip
     fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
-    solutions = _release(out, solutions, fixed.values(), options, jobs, progress)
+    solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, jobs, progress)
     solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
     checks = _checks(out, solutions, jobs, progress, force)
