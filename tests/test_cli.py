@@ -133,3 +133,23 @@ def test_sweep_bad_arguments():
         assert res.exit_code == 2 and message in res.output, (extra, res.output)
     res = runner.invoke(app, ["sweep", "height"])
     assert res.exit_code == 2 and "sweep quantity" in res.output
+
+
+def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
+    """--release-siblings and --no-chain reach the study; by default siblings are off and the chain on."""
+    from mjhop import reproduce as rep
+
+    seen = {}
+
+    class StopError(Exception):
+        pass
+
+    def fake_run(out, *, options, chain, **_):
+        seen.update(siblings=options.release_siblings, chain=chain)
+        raise StopError
+
+    monkeypatch.setattr(rep, "run", fake_run)
+    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--release-siblings", "--no-chain", "--jobs", "1"])
+    assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": False}
+    runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--jobs", "1"])
+    assert seen == {"siblings": False, "chain": True}
