@@ -348,7 +348,8 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
 def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *,
             hold: bool = False) -> StartOutcome:  # fmt: skip
     """Solve `problem` (k, n_r free) from a converged optimum `design` on its `grid`: one IPOPT call at the
-    paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), without fallbacks.
+    paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), and, if it fails,
+    the polish's L-BFGS restart (`polish_lbfgs_fallback`) on the same budget.
 
     `design` is the optimum of the same problem with k and n_r held, or (hold True) a sibling's optimum
     (another cost function), which is first re-solved for this problem's cost with its k and n_r held (one
@@ -358,9 +359,10 @@ def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOpt
     loses the branch where the motor sticks and slips), while the same problem with the design held at the
     paper's (k, n) converges; set free from that optimum it converges in about 1400 iterations (0.0903,
     against 0.0971 held). Released from the SEA C_el optimum directly it does not converge; held at the SEA
-    C_el design first (0.0893), then released, it does (0.0880)."""
+    C_el design first (0.0893, by the L-BFGS restart: the exact-Hessian call alone stopped at its CPU limit
+    after 356 iterations), then released, it does (0.0880)."""
     budget = replace(options, max_iter=options.release_max_iter, max_cpu_s=options.release_max_cpu_s,
-                     lbfgs_fallback=False, max_splits=0)  # fmt: skip
+                     lbfgs_fallback=options.polish_lbfgs_fallback, max_splits=0)  # fmt: skip
     schedule = [(options.sigma, options.alpha)]
     first = None
     if hold:
