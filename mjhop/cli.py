@@ -132,7 +132,7 @@ def reproduce(
         bool,
         typer.Option(
             help="release an unconverged problem from its siblings' optima too, each held first "
-            "(up to 2 x 5 CPU min per sibling)"
+            "(two calls per sibling, each up to 2 x 5 CPU min)"
         ),
     ] = False,
 ) -> None:
