@@ -18,7 +18,8 @@ import math
 import multiprocessing as mp
 import platform
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -401,23 +402,19 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
     """Each unconverged free solution released from its `release_sources` (siblings as
     `options.release_siblings` says; in parallel); the cheapest converged release replaces the solution, and
     every attempt joins its record. Returns {name: solution} for the solutions that were tried."""
+    if options.release_max_cpu_s <= 0:
+        return {}
     designs = list(designs)
-    sources = [
-        (name, d, hold)
-        for name, s in solutions.items()
+    tasks = [
+        _Task("release", s.problem, d.trajectory, options, grid=d.grid, hold=hold)
+        for s in solutions.values()
         for d, hold in release_sources(s, designs, siblings=options.release_siblings)
     ]
-    if not sources or options.release_max_cpu_s <= 0:
+    if not tasks:
         return {}
-    tasks = [_Task("release", solutions[n].problem, d.trajectory, options, grid=d.grid, hold=hold)
-             for n, d, hold in sources]  # fmt: skip
     t0 = time.perf_counter()
-    pool = local_pool(min(jobs, len(tasks)))
-    try:
+    with open_pool(min(jobs, len(tasks))) as pool:
         outcomes = _group(_map(tasks, pool, "release", progress))
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
     out = {}
     for name, got in outcomes.items():
         old = solutions[name]
@@ -561,6 +558,21 @@ def local_pool(jobs: int) -> cf.Executor | None:
     return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
 
 
+@contextmanager
+def open_pool(jobs: int, pool: cf.Executor | None = None) -> Iterator[cf.Executor | None]:
+    """`pool` if one is given (left open), else a `local_pool(jobs)` shut down on leaving (pending work
+    cancelled)."""
+    if pool is not None:
+        yield pool
+        return
+    own = local_pool(jobs)
+    try:
+        yield own
+    finally:
+        if own is not None:
+            own.shutdown(cancel_futures=True)
+
+
 def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
     """Same actuator and design freedom; differing in exactly one of cost function or transmission."""
     out = []
@@ -588,13 +600,8 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
-    own = pool is None
-    pool = local_pool(jobs) if own else pool
-    try:
-        outcomes, polished = _rounds(problems, options, pool, progress, warm or {}, cold=not warm_only)
-    finally:
-        if own and pool is not None:
-            pool.shutdown(cancel_futures=True)
+    with open_pool(jobs, pool) as workers:
+        outcomes, polished = _rounds(problems, options, workers, progress, warm or {}, cold=not warm_only)
     solutions = {}
     for p in problems:
         starts = [o.record for o in outcomes[p.name]] + [o.record for o in polished.get(p.name, [])]

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjhop.optimize import SolverOptions, adapt, best_feasible, local_pool, solve_many
+from mjhop.optimize import SolverOptions, adapt, best_feasible, open_pool, solve_many
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
 from mjhop.problem import Problem
 from mjhop.solution import Solution, SolutionFileError, cheaper, load
@@ -176,12 +176,8 @@ def _folder(out: Path, quantity: str, value: float) -> Path:
 def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Executor | None]:
     """The executor the optimiser's starts run on, open for a whole sweep (None: in this process)."""
     if executor == "local":
-        pool = local_pool(jobs)
-        try:
+        with open_pool(jobs) as pool:
             yield pool
-        finally:
-            if pool is not None:
-                pool.shutdown(cancel_futures=True)
         return
     if executor != "dask":
         raise ValueError(f"executor {executor!r}: use local or dask")
