@@ -33,6 +33,11 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", default=None, help="problem names (default: the unconverged ones)")
     ap.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)))
     args = ap.parse_args()
+    if not (args.source / "fixed").is_dir():
+        ap.error(
+            f"--from {args.source}: not a mjhop reproduce folder (no fixed/ in it); "
+            "give the --out DIR of a `mjhop reproduce` run"
+        )
     out = args.out or Path(tempfile.mkdtemp(prefix="mjhop-release-"))
     shutil.copytree(args.source, out, dirs_exist_ok=True)
     solutions = reproduce._load_existing(out, all_problems(), unconverged=True)
