@@ -10,6 +10,10 @@ Decision vector w, in this order:
     U (N_1 + N_2 + N_3 + 1)            T_m / T_mmax at the mesh nodes, shared at phase boundaries:
                                        T_m is piecewise linear in time over the whole hop
 
+The NLP's variables are w scaled by `Transcription.scale` (w = scale * x): the SEA motor-side velocity
+ud enters as MOTOR_VELOCITY_SCALE * ud (see there). `pack`, `unpack_numeric` and `bounds` work in the
+scaled variables; the expressions inside `nlp` in w.
+
 NLP parameters (`nlp_parameters`): the model parameter vector p (its k and n_r entries are ignored:
 the decision variables replace them), sigma (smooth max), the cost weights (w_mech, w_therm, w_el),
 the apex height [l0] and the motor speed limit omega_mmax [rad / time].
@@ -38,6 +42,13 @@ DEGREE = 3
 COST_WEIGHTS = {"mech": (1.0, 0.0, 0.0), "therm": (0.0, 1.0, 0.0), "el": (0.0, 0.0, 1.0)}
 DURATION_BOUNDS = (0.02, 4.0)
 VELOCITY_BOUND = 30.0
+MOTOR_VELOCITY_SCALE = {"sea": ("ud", 100.0)}
+"""The NLP variable of the SEA's motor-side velocity is 100 ud. Why: the gear friction's sign
+tanh(alpha n ud / 2) has a curvature of order (alpha n / 2)^2 ~ 1e8 in ud (alpha 100, n ~ 300), which
+makes IPOPT regularise its Hessian by 1e6-1e12 where the motor sticks; in 100 ud that curvature is 1e4
+times smaller. Measured on knee SEA C_mech from the knee SEA C_el optimum at the paper's smoothing on
+48/40/48: unscaled, the CPU limit after 2165 iterations (60 s); scaled, converged in 490 iterations
+(14 s). The PEA's motor speed is n ld, with ld the leg's velocity too: left unscaled."""
 IDX_K, IDX_NR = PARAM_NAMES.index("k"), PARAM_NAMES.index("n_r")
 
 
@@ -92,6 +103,7 @@ class Transcription:
         self.tau = np.concatenate([[0.0], tau])
         self.C, self.B = _radau_matrices(self.tau)
         self._offsets()
+        self.scale = self._scale()
 
     # --- layout -----------------------------------------------------------------------------------
     def _offsets(self) -> None:
@@ -104,6 +116,19 @@ class Transcription:
             self.slices.append(slice(start, start + s))
             start += s
         self.nw = start
+
+    def _scale(self) -> np.ndarray:
+        """w = scale * x: 1 / MOTOR_VELOCITY_SCALE on the scaled state's entries, 1 elsewhere."""
+        scale = np.ones(self.nw)
+        if self.actuator not in MOTOR_VELOCITY_SCALE:
+            return scale
+        name, factor = MOTOR_VELOCITY_SCALE[self.actuator]
+        layouts = (self.model.layout.flight, self.model.layout.stance, self.model.layout.flight)
+        for ph in range(3):
+            sl = self.slices[2 + ph]
+            rows = np.arange(sl.start, sl.stop).reshape(self.ncols[ph], self.nx[ph])
+            scale[rows[:, layouts[ph].index(name)]] = 1.0 / factor
+        return scale
 
     def phase_tau(self, phase: int) -> np.ndarray:
         """Normalised times [0, 1] of a phase's state columns."""
@@ -124,7 +149,8 @@ class Transcription:
     def nlp(self) -> dict:
         """{'nlp': CasADi NLP dict, 'lbg', 'ubg'} of this transcription."""
         npm = len(PARAM_NAMES)
-        w = ca.SX.sym("w", self.nw)
+        x = ca.SX.sym("x", self.nw)
+        w = x * ca.DM(self.scale)
         par = ca.SX.sym("par", npm + N_EXTRA)
         sigma, weights = par[npm], par[npm + 1 : npm + 4]
         apex, omega_max = par[npm + 4], par[npm + 5]
@@ -160,10 +186,10 @@ class Transcription:
         cons.add(X3[:, 0] - m.liftoff(X2[:, -1]), 0.0, 0.0)
         cons.add(X3[:, -1] - X1[:, 0], 0.0, 0.0)
 
-        self.cost_function = ca.Function("costs", [w, par], [costs], ["w", "par"], ["costs"])
-        self.constraint_function = ca.Function("g", [w, par], [cons.expr()], ["w", "par"], ["g"])
+        self.cost_function = ca.Function("costs", [x, par], [costs], ["x", "par"], ["costs"])
+        self.constraint_function = ca.Function("g", [x, par], [cons.expr()], ["x", "par"], ["g"])
         return {
-            "nlp": {"x": w, "p": par, "f": ca.dot(weights, costs), "g": cons.expr()},
+            "nlp": {"x": x, "p": par, "f": ca.dot(weights, costs), "g": cons.expr()},
             "lbg": cons.lower(),
             "ubg": cons.upper(),
         }
@@ -202,7 +228,8 @@ class Transcription:
 
     # --- numeric bounds and packing -------------------------------------------------------------
     def bounds(self, params: HopperParams, *, fix_k: float | None = None, fix_nr: float | None = None):
-        """Box bounds (lbx, ubx) on w from the parameter object's bounds (and optional fixed k, n_r)."""
+        """Box bounds (lbx, ubx) on the NLP variables x = w / scale from the parameter object's bounds (and
+        optional fixed k, n_r)."""
         bd = params.bounds
         lb, ub = np.full(self.nw, -np.inf), np.full(self.nw, np.inf)
         s = self.slices
@@ -218,7 +245,7 @@ class Transcription:
             lb[s[2 + ph]] = np.tile(lo, self.ncols[ph])
             ub[s[2 + ph]] = np.tile(hi, self.ncols[ph])
         lb[s[5]], ub[s[5]] = -1.0, 1.0
-        return lb, ub
+        return lb / self.scale, ub / self.scale
 
     def parameters(self, params: HopperParams, cost_fn: str, *, sigma: float, alpha: float) -> np.ndarray:
         """The NLP parameter vector for one problem and smoothing stage."""
@@ -227,8 +254,8 @@ class Transcription:
         )
 
     def pack(self, traj: Trajectory, T_mmax: float, *, clip_control: bool = True) -> np.ndarray:
-        """Decision vector from a trajectory (states interpolated onto this grid's points; T_m / T_mmax
-        clipped into [-1, 1] unless clip_control is False)."""
+        """NLP variables x = w / scale from a trajectory (states interpolated onto this grid's points;
+        T_m / T_mmax clipped into [-1, 1] unless clip_control is False)."""
         w = np.zeros(self.nw)
         s = self.slices
         w[s[0]] = np.log([traj.k, traj.n_r])
@@ -240,7 +267,7 @@ class Transcription:
             w[s[2 + ph]] = x.ravel()  # rows are time: column-major (nx x ncols) layout
         u = np.interp(self.control_times(traj.durations), traj.control_t, traj.control_T) / T_mmax
         w[s[5]] = np.clip(u, -1, 1) if clip_control else u
-        return w
+        return w / self.scale
 
     def control_times(self, durations) -> np.ndarray:
         """Times [from apex] of the N_1 + N_2 + N_3 + 1 control nodes."""
@@ -248,11 +275,12 @@ class Transcription:
         parts = [starts[ph] + durations[ph] * self.control_tau(ph)[:-1] for ph in range(3)]
         return np.concatenate([*parts, [starts[3]]])
 
-    def unpack_numeric(self, w: np.ndarray, T_mmax: float, label: str = "",
+    def unpack_numeric(self, x: np.ndarray, T_mmax: float, label: str = "",
                        bounds: Bounds | None = None) -> Trajectory:  # fmt: skip
-        """Trajectory from a decision vector; k and n_r are clipped into `bounds`, which IPOPT may
-        overstep by its bound tolerance (1e-8)."""
+        """Trajectory from the NLP variables x (see `pack`); k and n_r are clipped into `bounds`, which
+        IPOPT may overstep by its bound tolerance (1e-8)."""
         s = self.slices
+        w = np.asarray(x, dtype=float) * self.scale
         k, n_r = np.exp(w[s[0]])
         if bounds is not None:
             k, n_r = np.clip(k, *bounds.k), np.clip(n_r, *bounds.n_r)
@@ -272,10 +300,10 @@ class Transcription:
         one trajectory is feasible (or not) for all three cost functions alike. Mixed units (state defects,
         normalised speeds, forces [m0 g]); 0 where feasible."""
         nlp = self.nlp
-        w = self.pack(traj, params.T_mmax, clip_control=False)
-        g = np.asarray(self.constraint_function(w, self.parameters(params, "el", sigma=1.0, alpha=alpha))).ravel()
+        x = self.pack(traj, params.T_mmax, clip_control=False)
+        g = np.asarray(self.constraint_function(x, self.parameters(params, "el", sigma=1.0, alpha=alpha))).ravel()
         lbx, ubx = self.bounds(params, fix_k=fix_k, fix_nr=fix_nr)
-        gaps = [nlp["lbg"] - g, g - nlp["ubg"], lbx - w, w - ubx]
+        gaps = [nlp["lbg"] - g, g - nlp["ubg"], (lbx - x) * self.scale, (x - ubx) * self.scale]  # bounds in w
         return float(max(0.0, *(np.max(v) for v in gaps)))
 
     # --- evaluation on the collocation points ---------------------------------------------------
