@@ -356,12 +356,15 @@ def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOpt
     (another cost function), which is first re-solved for this problem's cost with its k and n_r held (one
     more such call) and released from there; the record sums both calls.
 
-    Why: every polish of ballscrew SEA C_mech stops at its CPU limit (the alpha continuation on the fine grid
-    loses the branch where the motor sticks and slips), while the same problem with the design held at the
-    paper's (k, n) converges; set free from that optimum it converges in about 1400 iterations (0.0903,
-    against 0.0971 held). Released from the SEA C_el optimum directly it does not converge; held at the SEA
-    C_el design first (0.0893, by the L-BFGS restart: the exact-Hessian call alone stopped at its CPU limit
-    after 356 iterations), then released, it does (0.0880)."""
+    Why (measured before the SEA's motor-side velocity was scaled in the NLP, see
+    `collocation.MOTOR_VELOCITY_SCALE`; since then both SEA C_mech problems converge in their own multistart
+    and the release stays as the fallback for a problem that does not): every polish of ballscrew SEA C_mech
+    stopped at its CPU limit (the alpha continuation on the fine grid lost the branch where the motor sticks
+    and slips), while the same problem with the design held at the paper's (k, n) converged; set free from
+    that optimum it converged in about 1400 iterations (0.0903, against 0.0971 held). Released from the SEA
+    C_el optimum directly it did not converge; held at the SEA C_el design first (0.0893, by the L-BFGS
+    restart: the exact-Hessian call alone stopped at its CPU limit after 356 iterations), then released, it
+    did (0.0880)."""
     budget = replace(options, max_iter=options.release_max_iter, max_cpu_s=options.release_max_cpu_s,
                      lbfgs_fallback=options.polish_lbfgs_fallback, max_splits=0)  # fmt: skip
     schedule = [(options.sigma, options.alpha)]

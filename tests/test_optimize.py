@@ -372,3 +372,21 @@ def test_a_sibling_optimum_is_held_for_this_cost_then_released(coarse_solution):
     assert got.converged and got.problem == therm
     assert got.cost <= el.costs_smoothed["therm"] * (1 + 1e-9) and got.k != el.k
     assert got.starts[-1].label == f"release[hold[{el.trajectory.label}]]"
+
+
+def test_sticking_motor_converges_with_the_scaled_motor_velocity():
+    """Knee SEA C_mech, the problem whose motor sticks and slips under the gearbox's Coulomb friction
+    (tanh(alpha n ud / 2), alpha 100): started at the paper's smoothing on the fine grid from the knee SEA C_el
+    optimum (a feasible hop), it converges to a C_mech optimum below that hop's C_mech. Without the motor
+    velocity scaling it stopped at its CPU limit after 2165 iterations (BENCHMARKS.md, session 8)."""
+    from mjhop.optimize import release
+    from mjhop.problem import make_problem
+    from mjhop.solution import load
+    from tests.conftest import OPTIMA
+
+    el = load(OPTIMA / "knee-sea-el.json")
+    mech = make_problem("sea", "mech", "knee")
+    out = release(mech, el.trajectory, el.grid, SolverOptions())
+    assert out.record.converged, out.record.status
+    assert out.record.cost < el.costs_smoothed["mech"]
+    assert out.record.iterations < 2000
