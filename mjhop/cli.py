@@ -135,13 +135,19 @@ def reproduce(
             "(two calls per sibling, each up to 2 x 5 CPU min)"
         ),
     ] = False,
+    refine: Annotated[
+        bool,
+        typer.Option(help="re-solve an optimum whose re-integration misses the accuracy requirement on 72/60/72"),
+    ] = True,
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
 
     t0 = time.perf_counter()
     with _Progress() as bar:
-        options = replace(_options(starts), release_siblings=release_siblings)
+        options = _options(starts)
+        refine_grid = options.refine_grid if refine else None
+        options = replace(options, release_siblings=release_siblings, refine_grid=refine_grid)
         result = rep.run(out, options=options, jobs=_jobs(jobs), force=force, progress=bar,
                          retry_unconverged=retry_unconverged, chain=chain)  # fmt: skip
     typer.echo(result.summary_markdown)

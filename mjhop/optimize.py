@@ -77,6 +77,7 @@ class SolverOptions:
     release_max_iter: int = 5000  # the release of a held design (see release())
     release_max_cpu_s: float = 300.0  # its CPU s per IPOPT call; 0: no release
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
+    refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
     tol: float = 1e-8
     starts: int = 8
     polish_candidates: int = 2
@@ -426,6 +427,32 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
         best = _ranked(got)
         out[name] = (finish(old.problem, best[0], options, starts, solve_s) if best
                      else replace(old, starts=starts, solve_s=round(solve_s, 3)))  # fmt: skip
+    return out
+
+
+def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: int = 1,
+                progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+    """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
+    call at the paper's smoothing on the release budget, see `release`, with k and n_r free). Returns
+    {name: refined solution, its record grown by the attempt} for those that converged there; one that did
+    not is left out (the caller keeps the solution as it was).
+
+    Why: where the motor sticks and slips (SEA with gear friction) an optimum on the 48/40/48 polish grid
+    can miss the accuracy requirement of its re-integration (ballscrew SEA C_mech: cost -7.1e-3 against
+    0.5 %); re-solved on 72/60/72 it converged in 74 iterations (6 s) with a cost error of -4.4e-3."""
+    solutions = [s for s in solutions if s.converged]
+    if options.refine_grid is None or options.release_max_cpu_s <= 0 or not solutions:
+        return {}
+    tasks = [_Task("release", s.problem, replace(s.trajectory, label=f"refine[{s.trajectory.label}]"), options,
+                   grid=options.refine_grid) for s in solutions]  # fmt: skip
+    t0 = time.perf_counter()
+    with open_pool(min(jobs, len(tasks))) as pool:
+        outcomes = _map(tasks, pool, "accuracy refinement", progress)
+    out = {}
+    for old, got in zip(solutions, outcomes, strict=True):
+        if got.record.converged and got.trajectory is not None:
+            solve_s = old.solve_s + time.perf_counter() - t0
+            out[old.name] = finish(old.problem, got, options, (*old.starts, got.record), solve_s)
     return out
 
 

@@ -1,6 +1,7 @@
 """The paper's study end to end: 18 optima (resumable), the fixed-design model check (and the release of an
-unconverged free problem from its fixed-design optimum), the accuracy check by re-integration, the MuJoCo
-replay, and the summary against the published numbers (summary.csv, summary.md).
+unconverged free problem from its fixed-design optimum), the accuracy check by re-integration (and the
+refinement on a finer mesh of an optimum that misses it), the MuJoCo replay, and the summary against the
+published numbers (summary.csv, summary.md).
 
 Directory layout under OUT:
     <transmission>-<actuator>-<cost>.npz/.json   free optima
@@ -13,15 +14,18 @@ Directory layout under OUT:
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
+from mjhop.integrate import accuracy_miss, reintegrate
 from mjhop.optimize import (
     Progress,
     SolverOptions,
     best_feasible,
     local_pool,
+    refine_many,
     release_many,
     solve_many,
     warm_guesses,
@@ -127,6 +131,26 @@ def _release(directory, solutions, designs, options, jobs, progress) -> dict[str
     return {**solutions, **released}
 
 
+def _refine(directory, solutions, checks, options, jobs, progress) -> dict[str, Solution]:
+    """Each converged optimum whose re-integration misses the accuracy requirement (`integrate.accuracy_miss`
+    of at least 1) solved again on the finer mesh (`optimize.refine_many`); the refined optimum replaces it
+    (and is saved) where it converged and its re-integration misses by less."""
+    todo = [s for name, s in solutions.items() if s.converged and _miss(checks.get(name, {})) >= 1]
+    out = dict(solutions)
+    for name, new in refine_many(todo, options, jobs=jobs, progress=progress).items():
+        if reintegrate(new).miss < _miss(checks[name]):
+            new.save(directory)
+            out[name] = new
+    return out
+
+
+def _miss(check: dict) -> float:
+    """accuracy_miss of a cached re-integration (inf where it failed or is not there)."""
+    if "apex_error" not in check:
+        return math.inf
+    return accuracy_miss(check["apex_error"], check["cost_rel_error"])
+
+
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
         progress: Progress | None = None, problems: list[Problem] | None = None,
         retry_unconverged: bool = True, chain: bool = True) -> ReproduceResult:  # fmt: skip
@@ -163,6 +187,8 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
     checks = _checks(out, solutions, jobs, progress, force)
+    solutions = _refine(out, solutions, checks, options, jobs, progress)
+    checks = _checks(out, solutions, jobs, progress, force=False)  # only the refined ones are new
     validation = _validations(out, solutions, jobs, progress, force)
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)

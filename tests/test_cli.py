@@ -136,7 +136,8 @@ def test_sweep_bad_arguments():
 
 
 def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
-    """--release-siblings and --no-chain reach the study; by default siblings are off and the chain on."""
+    """--release-siblings, --no-chain and --no-refine reach the study; by default siblings are off, the chain
+    and the accuracy refinement on."""
     from mjhop import reproduce as rep
 
     seen = {}
@@ -145,11 +146,12 @@ def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
         pass
 
     def fake_run(out, *, options, chain, **_):
-        seen.update(siblings=options.release_siblings, chain=chain)
+        seen.update(siblings=options.release_siblings, chain=chain, refine=options.refine_grid is not None)
         raise StopError
 
     monkeypatch.setattr(rep, "run", fake_run)
-    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--release-siblings", "--no-chain", "--jobs", "1"])
-    assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": False}
+    args = ["reproduce", "--out", str(tmp_path), "--release-siblings", "--no-chain", "--no-refine", "--jobs", "1"]
+    res = runner.invoke(app, args)
+    assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": False, "refine": False}
     runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--jobs", "1"])
-    assert seen == {"siblings": False, "chain": True}
+    assert seen == {"siblings": False, "chain": True, "refine": True}
