@@ -387,6 +387,9 @@ def sweep_cmd(
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
     engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
+    refine: Annotated[
+        bool, typer.Option(help="re-integrate every optimum, re-solve those that miss the accuracy on 72/60/72")
+    ] = False,
     solve: Annotated[bool, typer.Option(help="--no-solve: report all saved points, solve none")] = True,
     bisections: Annotated[int, typer.Option(help="bisection steps per crossover")] = 6,
     long_polish_cpu: Annotated[float, typer.Option(help="CPU s per IPOPT call of a long polish (0: none)")] = 0.0,
@@ -403,7 +406,8 @@ def sweep_cmd(
         opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
                                   cost_fns=tuple(cost or COST_FUNCTIONS),
                                   solver=replace(_options(starts), long_polish_max_cpu_s=long_polish_cpu),
-                                  descending=descending, retry_unconverged=retry_unconverged)  # fmt: skip
+                                  descending=descending, retry_unconverged=retry_unconverged,
+                                  refine=refine)  # fmt: skip
         if bisections < 0 or long_polish_cpu < 0:
             raise ValueError(f"--bisections {bisections}, --long-polish-cpu {long_polish_cpu}: use 0 or more")
     except ValueError as exc:

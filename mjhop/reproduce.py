@@ -13,19 +13,15 @@ Directory layout under OUT:
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from mjhop.fileio import atomic_write_text, read_json_record
-from mjhop.integrate import accuracy_miss, reintegrate
+from mjhop import accuracy
+from mjhop.fileio import atomic_write_text
 from mjhop.optimize import (
     Progress,
     SolverOptions,
     best_feasible,
-    local_pool,
-    refine_many,
     release_many,
     solve_many,
     warm_guesses,
@@ -131,26 +127,6 @@ def _release(directory, solutions, designs, options, jobs, progress) -> dict[str
     return {**solutions, **released}
 
 
-def _refine(directory, solutions, checks, options, jobs, progress) -> dict[str, Solution]:
-    """Each converged optimum whose re-integration misses the accuracy requirement (`integrate.accuracy_miss`
-    of at least 1) solved again on the finer mesh (`optimize.refine_many`); the refined optimum replaces it
-    (and is saved) where it converged and its re-integration misses by less."""
-    todo = [s for name, s in solutions.items() if s.converged and _miss(checks.get(name, {})) >= 1]
-    out = dict(solutions)
-    for name, new in refine_many(todo, options, jobs=jobs, progress=progress).items():
-        if reintegrate(new).miss < _miss(checks[name]):
-            new.save(directory)
-            out[name] = new
-    return out
-
-
-def _miss(check: dict) -> float:
-    """accuracy_miss of a cached re-integration (inf where it failed or is not there)."""
-    if "apex_error" not in check:
-        return math.inf
-    return accuracy_miss(check["apex_error"], check["cost_rel_error"])
-
-
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
         progress: Progress | None = None, problems: list[Problem] | None = None,
         retry_unconverged: bool = True, chain: bool = True) -> ReproduceResult:  # fmt: skip
@@ -186,9 +162,9 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, jobs, progress)
     solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
-    checks = _checks(out, solutions, jobs, progress, force)
-    solutions = _refine(out, solutions, checks, options, jobs, progress)
-    checks = _checks(out, solutions, jobs, progress, force=False)  # only the refined ones are new
+    checks = accuracy.check_all(out, solutions, jobs=jobs, progress=progress, force=force)
+    solutions = accuracy.refine_inaccurate(out, solutions, checks, options, jobs=jobs, progress=progress)
+    checks = accuracy.check_all(out, solutions, jobs=jobs, progress=progress)  # only the refined ones are new
     validation = _validations(out, solutions, jobs, progress, force)
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
@@ -197,39 +173,10 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     return ReproduceResult(solutions, fixed, checks, rows, md)
 
 
-def _checks(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
-    """Re-integration of every optimum (cached in checks.json against the solution's cost)."""
-    return _cached_map(out / "checks.json", out, solutions, _check_one, "re-integration", jobs, progress, force)
-
-
 def _validations(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
     """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
-    return _cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", jobs, progress, force)
-
-
-def _cached_map(path: Path, out: Path, solutions: dict[str, Solution], fn, stage: str, jobs: int, progress,
-                force: bool) -> dict[str, dict]:  # fmt: skip
-    """fn(solution path) for every solution whose cached result (in `path`) belongs to another cost."""
-    cached = {} if force else read_json_record(path)
-    todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
-    results = {n: r for n, r in cached.items() if n in solutions}
-    if todo:
-        pool = local_pool(jobs)
-        try:
-            if progress:
-                progress(stage, 0, len(todo))
-            paths = [str(solution_path(out, solutions[n].problem)) for n in todo]
-            it = pool.map(fn, paths) if pool else map(fn, paths)
-            for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
-                results[name] = {**res, "solution_cost": solutions[name].cost}
-                atomic_write_text(path, json.dumps(results, indent=1))
-                if progress:
-                    progress(stage, i, len(todo))
-        finally:
-            if pool is not None:
-                pool.shutdown()
-    atomic_write_text(path, json.dumps(results, indent=1))
-    return results
+    return accuracy.cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", jobs=jobs,
+                               progress=progress, force=force)  # fmt: skip
 
 
 def _validate_one(path: str) -> dict:
@@ -242,12 +189,3 @@ def _validate_one(path: str) -> dict:
         summary.pop("hops")
         out[form] = summary
     return out
-
-
-def _check_one(path: str) -> dict:
-    from mjhop.integrate import reintegrate
-
-    try:
-        return asdict(reintegrate(load(path)))
-    except RuntimeError as exc:
-        return {"error": str(exc)}

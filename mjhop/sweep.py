@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjhop import accuracy
 from mjhop.optimize import SolverOptions, adapt, best_feasible, open_pool, solve_many
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
 from mjhop.problem import Problem
@@ -44,6 +45,7 @@ class SweepOptions:
     crossover_rtol: float = 0.05
     descending: bool = False  # solve from the largest value down (continuation from that end)
     retry_unconverged: bool = False  # solve saved unconverged problems again (their attempt as one more guess)
+    refine: bool = False  # re-integrate each point's optima, re-solve those that miss on a finer mesh (accuracy)
 
     def __post_init__(self) -> None:
         if self.quantity not in QUANTITIES:
@@ -217,6 +219,10 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
             if p.name in solved:
                 solved[p.name].save(folder)
                 solutions[key] = solved[p.name]
+    if options.refine:
+        checks = accuracy.check_all(folder, solutions)
+        solutions = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)
+        accuracy.check_all(folder, solutions)  # the refined optima's checks join the cache
     return Point(value, solutions)
 
 

@@ -150,23 +150,3 @@ def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(c
     assert got.converged and got.cost < held_solution.cost
     back = load(solution_path(tmp_path, failed.problem))
     assert back.converged and back.cost == pytest.approx(got.cost) and back.starts[-1].label.startswith("release[")
-
-
-def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_mesh(coarse_solution, tmp_path):
-    """The reproduce step after the re-integration: an optimum whose check misses (here a check that says
-    apex error 1 %) is solved again on `refine_grid`; the refined optimum, whose own re-integration misses by
-    less, replaces it and is saved. An optimum that meets the requirement is left alone."""
-    from dataclasses import replace
-
-    from mjhop.collocation import Grid
-    from mjhop.integrate import reintegrate
-
-    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
-    name = coarse_solution.name
-    got = reproduce._refine(tmp_path, {name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}},
-                            options, 1, None)[name]  # fmt: skip
-    assert got.converged and got.grid == Grid((24, 20, 24)) and got.starts[-1].label.startswith("release[refine[")
-    assert reintegrate(got).miss < 10.0
-    assert load(solution_path(tmp_path, coarse_solution.problem)).grid == Grid((24, 20, 24))
-    met = {name: {"apex_error": 1e-5, "cost_rel_error": 1e-5}}
-    assert reproduce._refine(tmp_path / "b", {name: coarse_solution}, met, options, 1, None)[name] is coarse_solution

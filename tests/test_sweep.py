@@ -167,3 +167,26 @@ def test_a_saved_unconverged_attempt_loads_as_the_points_feasible_design(coarse_
     design = point.solutions["pea-mech"]
     assert not design.converged and design.feasible and design.trajectory.label == "feasible[n_l=50-pea-el]"
     assert design.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
+
+
+def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(tmp_path, monkeypatch):
+    """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
+    misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
+    grid's optima meet the issue's requirement, so the test asks for an apex within 1e-5 instead."""
+    from mjhop import accuracy, integrate
+    from mjhop.collocation import Grid
+
+    monkeypatch.setattr(integrate, "APEX_TOLERANCE", 1e-5)
+    solver = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=solver, recheck_every=1)
+    before = sweep.run(tmp_path, opts)
+    misses = [{k: accuracy.miss(c) for k, c in accuracy.check_all(sweep._folder(tmp_path, "n_l", p.value),
+                                                                   p.solutions).items()} for p in before]  # fmt: skip
+    after = sweep.run(tmp_path, replace(opts, refine=True))
+    refined = 0
+    for p, old in zip(after, misses, strict=True):
+        checks = json.loads((sweep._folder(tmp_path, "n_l", p.value) / "checks.json").read_text())
+        for key, s in p.solutions.items():
+            assert accuracy.miss(checks[key]) <= old[key] and checks[key]["solution_cost"] == s.cost
+            refined += s.grid == Grid((24, 20, 24))
+    assert refined > 0 and any(m >= 1 for old in misses for m in old.values())

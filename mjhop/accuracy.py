@@ -1,0 +1,83 @@
+"""Whether an optimum is accurate, and what is done where it is not: the re-integration of every optimum in a
+folder (`mjhop.integrate`, cached in FOLDER/checks.json against each solution's cost), and the refinement
+on a finer mesh of a converged optimum that misses the requirement (`integrate.accuracy_miss`: apex within
+0.1 %, cost within 0.5 %). `mjhop reproduce` and `mjhop sweep --refine` both use it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+from mjhop.fileio import atomic_write_text, read_json_record
+from mjhop.integrate import accuracy_miss, reintegrate
+from mjhop.optimize import Progress, SolverOptions, local_pool, refine_many
+from mjhop.solution import Solution, load, solution_path
+
+
+def check_all(folder: Path, solutions: dict[str, Solution], *, jobs: int = 1, progress: Progress | None = None,
+              force: bool = False) -> dict[str, dict]:  # fmt: skip
+    """{name: re-integration (`integrate.Reintegration` as a dict, or {"error": ...})} of every solution,
+    each saved in `folder`; cached in folder/checks.json (`force`: recomputed)."""
+    return cached_map(folder / "checks.json", folder, solutions, _check_one, "re-integration", jobs=jobs,
+                      progress=progress, force=force)  # fmt: skip
+
+
+def miss(check: dict) -> float:
+    """`integrate.accuracy_miss` of a cached re-integration (inf where it failed or is not there)."""
+    if "apex_error" not in check:
+        return math.inf
+    return accuracy_miss(check["apex_error"], check["cost_rel_error"])
+
+
+def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict[str, dict],
+                      options: SolverOptions, *, jobs: int = 1,
+                      progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+    """`solutions` with each converged optimum whose check misses the accuracy requirement (`miss` of at least
+    1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it (and is saved
+    in `folder`) where it converged and its own re-integration misses by less."""
+    todo = [s for name, s in solutions.items() if s.converged and miss(checks.get(name, {})) >= 1]
+    by_problem = {s.name: name for name, s in solutions.items()}
+    out = dict(solutions)
+    for problem_name, new in refine_many(todo, options, jobs=jobs, progress=progress).items():
+        name = by_problem[problem_name]
+        if reintegrate(new).miss < miss(checks[name]):
+            new.save(folder)
+            out[name] = new
+    return out
+
+
+def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Callable[[str], dict], stage: str, *,
+               jobs: int = 1, progress: Progress | None = None, force: bool = False) -> dict[str, dict]:  # fmt: skip
+    """{name: fn(path of the solution's file in `folder`)} for every solution, cached in the JSON file `path`
+    against the solution's cost (a solution whose cost changed is computed again); on `jobs` processes."""
+    cached = {} if force else read_json_record(path)
+    todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
+    results = {n: r for n, r in cached.items() if n in solutions}
+    if todo:
+        pool = local_pool(jobs)
+        try:
+            if progress:
+                progress(stage, 0, len(todo))
+            paths = [str(solution_path(folder, solutions[n].problem)) for n in todo]
+            it = pool.map(fn, paths) if pool else map(fn, paths)
+            for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
+                results[name] = {**res, "solution_cost": solutions[name].cost}
+                atomic_write_text(path, json.dumps(results, indent=1))
+                if progress:
+                    progress(stage, i, len(todo))
+        finally:
+            if pool is not None:
+                pool.shutdown()
+    atomic_write_text(path, json.dumps(results, indent=1))
+    return results
+
+
+def _check_one(path: str) -> dict:
+    try:
+        return asdict(reintegrate(load(path)))
+    except RuntimeError as exc:
+        return {"error": str(exc)}

@@ -1,0 +1,40 @@
+"""The accuracy step: re-integration checks cached per folder, and the refinement of an inaccurate optimum."""
+
+import json
+import math
+from dataclasses import replace
+
+from mjhop.accuracy import check_all, miss, refine_inaccurate
+from mjhop.collocation import Grid
+from mjhop.integrate import reintegrate
+from mjhop.solution import load, solution_path
+from tests.conftest import COARSE
+
+
+def test_checks_are_cached_against_the_cost(coarse_solution, tmp_path):
+    """A check is computed once per solution cost: a second call reads checks.json; a changed cost recomputes."""
+    coarse_solution.save(tmp_path)
+    name = coarse_solution.name
+    first = check_all(tmp_path, {name: coarse_solution})[name]
+    assert math.isfinite(miss(first)) and first["solution_cost"] == coarse_solution.cost
+    cache = json.loads((tmp_path / "checks.json").read_text())
+    cache[name]["apex_error"] = 0.5
+    (tmp_path / "checks.json").write_text(json.dumps(cache))
+    assert check_all(tmp_path, {name: coarse_solution})[name]["apex_error"] == 0.5  # from the cache
+    assert check_all(tmp_path, {name: coarse_solution}, force=True)[name]["apex_error"] == first["apex_error"]
+    assert miss({"error": "diverged"}) == float("inf")
+
+
+def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_mesh(coarse_solution, tmp_path):
+    """An optimum whose check misses (here a check that says apex error 1 %) is solved again on `refine_grid`;
+    the refined optimum, whose own re-integration misses by less, replaces it and is saved. An optimum that
+    meets the requirement is left alone."""
+    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    name = coarse_solution.name
+    got = refine_inaccurate(tmp_path, {name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}},
+                            options)[name]  # fmt: skip
+    assert got.converged and got.grid == Grid((24, 20, 24)) and got.starts[-1].label.startswith("release[refine[")
+    assert reintegrate(got).miss < 10.0
+    assert load(solution_path(tmp_path, coarse_solution.problem)).grid == Grid((24, 20, 24))
+    met = {name: {"apex_error": 1e-5, "cost_rel_error": 1e-5}}
+    assert refine_inaccurate(tmp_path / "b", {name: coarse_solution}, met, options)[name] is coarse_solution
