@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from mjhop.integrate import reintegrate
+from mjhop.mjcf import CONTACT_SOLREF, SimOptions
 from mjhop.replay import ReplayOptions, replay
 from mjhop.solution import load
 from tests.conftest import OPTIMA
@@ -34,12 +35,18 @@ def _one_hop_agrees(name: str) -> None:
     assert abs(s["apex_height"] - apex) / apex < 5e-3, (s["apex_height"], apex)
     assert abs(s["energy_residual"]) < 1e-3
     # Plastic touchdown: the loss until the foot stops is 0.5 m_eff v^2 of the simulated touchdown speed.
-    # The law is for an impulsive impact; a PEA with gear friction keeps the Coulomb force on the impacting
-    # leg through the contact's few-step transient (2 % more loss on knee-pea-mech), so it is left out.
-    p, v = sol.params, s["touchdown_foot_velocity"]
+    # The law is for an impulsive impact, so it is checked with a contact 4x shorter than the replay's
+    # (time constant 2.5e-4 at a step of 2.5e-5): through the contact's transient the spring keeps pushing
+    # on the foot, which adds to the loss in proportion to the contact's duration (knee-sea-therm, k 431:
+    # +2.0 % at the default 1e-3, +0.96 % at 5e-4, +0.46 % at 2.5e-4). A PEA with gear friction keeps the
+    # Coulomb force on the impacting leg through the transient as well (2 % on knee-pea-mech): left out.
+    p = sol.params
     impulsive = sol.problem.actuator == "sea" or p.T_f == 0.0
+    short = SimOptions(timestep=2.5e-5, solref=(2.5e-4, CONTACT_SOLREF[1]))
+    s_short = replay(sol, ReplayOptions(hops=1, form="callback", sim=short)).summary() if impulsive else s
+    v = s_short["touchdown_foot_velocity"]
     if impulsive and abs(v) > 0.05:  # below 0.05, the loss is too small to resolve
-        assert s["touchdown_loss"] == pytest.approx(
+        assert s_short["touchdown_loss"] == pytest.approx(
             0.5 * p.m2 * v**2 if sol.problem.actuator == "sea" else 0.5 * (p.m2 + p.m1 * p.j_o / (p.m1 + p.j_o)) * v**2,
             rel=0.02,
         )
