@@ -35,19 +35,24 @@ def miss(check: dict) -> float:
 
 def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict[str, dict],
                       options: SolverOptions, *, jobs: int = 1,
-                      progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
-    """`solutions` with each converged optimum whose check misses the accuracy requirement (`miss` of at least
-    1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it (and is saved
-    in `folder`) where it converged and its own re-integration misses by less."""
+                      progress: Progress | None = None) -> tuple[dict[str, Solution], dict[str, dict]]:  # fmt: skip
+    """(`solutions`, `checks`) with each converged optimum whose check misses the accuracy requirement (`miss`
+    of at least 1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it
+    (saved in `folder`) where it converged and its own re-integration misses by less, and that
+    re-integration replaces its check (in folder/checks.json too, so it is not computed again)."""
     todo = [s for name, s in solutions.items() if s.converged and miss(checks.get(name, {})) >= 1]
     by_problem = {s.name: name for name, s in solutions.items()}
-    out = dict(solutions)
+    out, out_checks = dict(solutions), dict(checks)
     for problem_name, new in refine_many(todo, options, jobs=jobs, progress=progress).items():
         name = by_problem[problem_name]
-        if reintegrate(new).miss < miss(checks[name]):
+        check = _check(new)
+        if miss(check) < miss(checks.get(name, {})):
             new.save(folder)
             out[name] = new
-    return out
+            out_checks[name] = {**check, "solution_cost": new.cost}
+    if out_checks != checks:
+        atomic_write_text(folder / "checks.json", json.dumps(out_checks, indent=1))
+    return out, out_checks
 
 
 def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Callable[[str], dict], stage: str, *,
@@ -77,7 +82,12 @@ def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Cal
 
 
 def _check_one(path: str) -> dict:
+    return _check(load(path))
+
+
+def _check(solution: Solution) -> dict:
+    """The re-integration of one solution as a dict, or {"error": ...} where it fails."""
     try:
-        return asdict(reintegrate(load(path)))
+        return asdict(reintegrate(solution))
     except RuntimeError as exc:
         return {"error": str(exc)}

@@ -47,8 +47,9 @@ MOTOR_VELOCITY_SCALE = {"sea": ("ud", 100.0)}
 tanh(alpha n ud / 2) has a curvature of order (alpha n / 2)^2 ~ 1e8 in ud (alpha 100, n ~ 300), which
 makes IPOPT regularise its Hessian by 1e6-1e12 where the motor sticks; in 100 ud that curvature is 1e4
 times smaller. Measured on knee SEA C_mech from the knee SEA C_el optimum at the paper's smoothing on
-48/40/48: unscaled, the CPU limit after 2165 iterations (60 s); scaled, converged in 490 iterations
-(14 s). The PEA's motor speed is n ld, with ld the leg's velocity too: left unscaled."""
+48/40/48, k and n held at that design: unscaled, the CPU limit after 2165 iterations (60 s); scaled,
+converged in 386 iterations (10 s); with k and n free, scaled: 490 iterations (14 s). The PEA's motor
+speed is n ld, with ld the leg's velocity too: left unscaled."""
 IDX_K, IDX_NR = PARAM_NAMES.index("k"), PARAM_NAMES.index("n_r")
 
 

@@ -163,8 +163,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
 
     checks = accuracy.check_all(out, solutions, jobs=jobs, progress=progress, force=force)
-    solutions = accuracy.refine_inaccurate(out, solutions, checks, options, jobs=jobs, progress=progress)
-    checks = accuracy.check_all(out, solutions, jobs=jobs, progress=progress)  # only the refined ones are new
+    solutions, checks = accuracy.refine_inaccurate(out, solutions, checks, options, jobs=jobs, progress=progress)
     validation = _validations(out, solutions, jobs, progress, force)
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)

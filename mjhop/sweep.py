@@ -221,8 +221,7 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
                 solutions[key] = solved[p.name]
     if options.refine:
         checks = accuracy.check_all(folder, solutions)
-        solutions = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)
-        accuracy.check_all(folder, solutions)  # the refined optima's checks join the cache
+        solutions, _ = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)
     return Point(value, solutions)
 
 

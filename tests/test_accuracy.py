@@ -31,10 +31,13 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
     meets the requirement is left alone."""
     options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
     name = coarse_solution.name
-    got = refine_inaccurate(tmp_path, {name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}},
-                            options)[name]  # fmt: skip
+    sols, checks = refine_inaccurate(tmp_path, {name: coarse_solution},
+                                     {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options)  # fmt: skip
+    got = sols[name]
     assert got.converged and got.grid == Grid((24, 20, 24)) and got.starts[-1].label.startswith("release[refine[")
     assert reintegrate(got).miss < 10.0
+    assert checks[name]["solution_cost"] == got.cost and miss(checks[name]) == reintegrate(got).miss
+    assert json.loads((tmp_path / "checks.json").read_text())[name] == checks[name]  # cached: not redone
     assert load(solution_path(tmp_path, coarse_solution.problem)).grid == Grid((24, 20, 24))
     met = {name: {"apex_error": 1e-5, "cost_rel_error": 1e-5}}
-    assert refine_inaccurate(tmp_path / "b", {name: coarse_solution}, met, options)[name] is coarse_solution
+    assert refine_inaccurate(tmp_path / "b", {name: coarse_solution}, met, options)[0][name] is coarse_solution
