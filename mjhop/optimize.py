@@ -32,6 +32,7 @@ from mjhop.problem import Problem
 from mjhop.solution import Solution, StartRecord
 
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+NOT_POLISHED = "not polished (coarse grid only)"
 LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl")
 """IPOPT's sparse linear solvers. The casadi wheel ships mumps and spral; on the knee polish spral took about
 3x mumps's time per iteration, so mumps is the default."""
@@ -456,6 +457,36 @@ def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: 
     return out
 
 
+def chain_many(solutions: dict[str, Solution], targets: Iterable[str], options: SolverOptions, *, jobs: int = 1,
+               pool: cf.Executor | None = None, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+    """Each converged target (a key of `solutions`) solved once more from the other converged solutions of
+    its actuator that share its cost function or transmission (`warm_guesses`; these warm starts alone);
+    a coarse optimum its record shows polished already is not polished again (`polished_coarse_costs`).
+    Returns {key: the cheaper of its old and new optimum, with both records} for the targets tried.
+
+    Why: the multistart's neighbour round starts from the neighbours' coarse-grid optima, while a
+    neighbour's polished optimum can lie in a cheaper basin (ballscrew SEA C_el: 0.2186 from the
+    frictionless SEA C_el optimum, against 0.2268 from the multistart; the sweep's knee SEA C_el at n_l = 2:
+    1.0788 from its SEA C_mech optimum, against 1.0914)."""
+    todo = {key: solutions[key] for key in targets if solutions[key].converged}
+    warm = {s.name: warm_guesses(s.problem, solutions, related_only=True) for s in todo.values()}
+    todo = {key: s for key, s in todo.items() if warm[s.name]}
+    if not todo:
+        return {}
+    again = solve_many([s.problem for s in todo.values()], options, jobs=jobs, pool=pool, progress=progress,
+                       warm=warm, warm_only=True,
+                       polished_before={s.name: polished_coarse_costs(s) for s in todo.values()})  # fmt: skip
+    out = {}
+    for key, old in todo.items():
+        new = again.get(old.name)
+        if new is None:
+            continue
+        better = new.converged and new.cost < old.cost * (1 - 1e-6)  # not the same optimum found again
+        kept = new if better else old
+        out[key] = replace(kept, starts=(*old.starts, *new.starts), solve_s=round(old.solve_s + new.solve_s, 3))
+    return out
+
+
 def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
            starts: Iterable[StartRecord], solve_s: float) -> Solution:  # fmt: skip
     """The Solution of a polished outcome: costs and books evaluated on its own grid."""
@@ -617,7 +648,8 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
 def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
                progress: Progress | None = None, warm: dict[str, list[Trajectory]] | None = None,
                pool: cf.Executor | None = None, siblings: Iterable[Solution] = (),
-               warm_only: bool = False) -> dict[str, Solution]:  # fmt: skip
+               warm_only: bool = False,
+               polished_before: dict[str, tuple[float, ...]] | None = None) -> dict[str, Solution]:  # fmt: skip
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
@@ -625,13 +657,16 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
     pool: an executor to run the starts on (e.g. a Dask client's `get_executor()`); it is left open.
     Without one, `jobs` local processes are started and shut down here.
     siblings: converged solutions solved before (e.g. loaded on resume) that may stand as feasible designs.
+    polished_before: per problem name, coarse costs polished before (`polished_coarse_costs`): a start that
+    reaches one of them again is not polished (a problem left with nothing to polish comes back unconverged).
     Returns {problem name: Solution}; a Solution with converged False is not an optimum: the cheapest
     feasible design known (`best_feasible`) or, if there is none, the best failed attempt.
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
     with open_pool(jobs, pool) as workers:
-        outcomes, polished = _rounds(problems, options, workers, progress, warm or {}, cold=not warm_only)
+        outcomes, polished = _rounds(problems, options, workers, progress, warm or {}, cold=not warm_only,
+                                     polished_before=polished_before)  # fmt: skip
     solutions = {}
     for p in problems:
         starts = [o.record for o in outcomes[p.name]] + [o.record for o in polished.get(p.name, [])]
@@ -643,12 +678,14 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
             if not attempts:
                 continue
             chosen = attempts[0]
+            if chosen not in polished.get(p.name, []):  # a coarse start, nothing polished: never an optimum
+                chosen = replace(chosen, record=replace(chosen.record, converged=False, status=NOT_POLISHED))
         solutions[p.name] = finish(p, chosen, options, starts, time.perf_counter() - t0)
     designs = [*siblings, *solutions.values()]
     return {name: best_feasible(s, designs) for name, s in solutions.items()}
 
 
-def _rounds(problems, options, pool, progress, warm, *, cold: bool = True):
+def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polished_before=None):
     """Cold starts, neighbour warm starts, polish (cold False: the given warm guesses and the polish only).
     Returns (coarse outcomes, polished outcomes) by name."""
     by_name = {p.name: p for p in problems}
@@ -673,19 +710,62 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True):
     for name, got in _group(_map(tasks, pool, "warm starts", progress)).items():
         outcomes[name].extend(got)
 
-    tasks = [
-        _Task("polish", p, o.trajectory, options)
-        for p in problems
-        for o in _polish_candidates(_ranked(outcomes[p.name]), options.polish_candidates)
-    ]
+    known = polished_before or {}
+    candidates = {p.name: [o for o in _ranked(outcomes[p.name]) if not _among(o.record.cost, known.get(p.name, ()))]
+                  for p in problems}  # fmt: skip
+    chosen = {p.name: _polish_candidates(candidates[p.name], options.polish_candidates) for p in problems}
+    tasks = [_Task("polish", p, o.trajectory, options) for p in problems for o in chosen[p.name]]
     polished = _group(_map(tasks, pool, "polish", progress))
-    _polish_further(problems, outcomes, polished, options, pool, progress)
+    _polish_repeats(problems, candidates, chosen, polished, options, pool, progress)
+    _polish_further(problems, candidates, polished, options, pool, progress)
     if options.long_polish_max_cpu_s > 0:
-        failed = [p for p in problems if _ranked(outcomes[p.name]) and not _ranked(polished.get(p.name, []))]
-        tasks = [_Task("long-polish", p, _ranked(outcomes[p.name])[0].trajectory, options) for p in failed]
+        failed = [p for p in problems if candidates[p.name] and not _ranked(polished.get(p.name, []))]
+        tasks = [_Task("long-polish", p, candidates[p.name][0].trajectory, options) for p in failed]
         for name, got in _group(_map(tasks, pool, "long polish", progress)).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
+
+
+def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptions, pool, progress) -> None:
+    """Where a problem has fewer distinct coarse optima than polish slots, the free slots go to other starts
+    that reached a candidate whose polish failed (the same optimum reached from another start can polish
+    where the first one did not), in place into `polished`. A candidate whose polish converged is not
+    polished again: the same coarse optimum polishes to the same fine one (no such repeat was cheaper in
+    the 34 of them, 630 s of the 72 polishes' 1124 s, of a full `mjhop reproduce` at 630bf07)."""
+    tasks = []
+    for p in problems:
+        done = chosen[p.name]
+        failed = [c.record.cost for c, got in zip(done, polished.get(p.name, []), strict=True)
+                  if not got.record.converged]  # fmt: skip
+        repeats = [o for o in candidates[p.name] if o not in done and _among(o.record.cost, failed)]
+        tasks += [_Task("polish", p, o.trajectory, options) for o in repeats[: options.polish_candidates - len(done)]]
+    for name, got in _group(_map(tasks, pool, "polish repeats", progress) if tasks else []).items():
+        polished.setdefault(name, []).extend(got)
+
+
+def _among(cost: float, costs: Iterable[float], rtol: float = 1e-5) -> bool:
+    """Whether `cost` repeats one of `costs` (the same optimum found again; as `_distinct`)."""
+    return any(abs(cost - c) <= rtol * abs(c) for c in costs)
+
+
+def polished_coarse_costs(solution: Solution) -> tuple[float, ...]:
+    """The coarse-grid costs in `solution`'s record whose polish converged: a start that reaches one of them
+    again polishes to the same optimum. A polish record names its coarse start by label; a label that
+    several coarse starts of different costs share is left out (which of them was polished is unknown)."""
+    coarse: dict[str, list[float]] = {}
+    for r in solution.starts:
+        if r.converged and not r.label.startswith(_FINE_PREFIXES):
+            coarse.setdefault(r.label, []).append(r.cost)
+    out = []
+    for r in solution.starts:
+        source = r.label.split("[", 1)[1][:-1] if r.label.startswith(("polish[", "long-polish[")) else None
+        costs = coarse.get(source, []) if r.converged and source else []
+        if costs and all(_among(c, costs[:1]) for c in costs):
+            out.append(costs[0])
+    return tuple(out)
+
+
+_FINE_PREFIXES = ("polish[", "long-polish[", "release[", "hold[", "refine[")
 
 
 def _polish_further(problems, outcomes, polished, options: SolverOptions, pool, progress) -> None:
@@ -717,10 +797,9 @@ def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutco
 
 
 def _polish_candidates(ranked: list[StartOutcome], count: int) -> list[StartOutcome]:
-    """The `count` cheapest distinct optima; if there are fewer, repeats of them fill the slots (the
-    same optimum reached from another start can polish where the first one fails)."""
-    distinct = _distinct(ranked)[:count]
-    return (distinct + [o for o in ranked if o not in distinct])[:count]
+    """The `count` cheapest distinct optima (the slots left over go to repeats where a polish fails,
+    `_polish_repeats`)."""
+    return _distinct(ranked)[:count]
 
 
 def _group(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:

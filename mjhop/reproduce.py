@@ -13,7 +13,7 @@ Directory layout under OUT:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from mjhop import accuracy
@@ -22,6 +22,7 @@ from mjhop.optimize import (
     Progress,
     SolverOptions,
     best_feasible,
+    chain_many,
     release_many,
     solve_many,
     warm_guesses,
@@ -94,27 +95,14 @@ def _solve_missing(problems, directory, existing, options, jobs, progress, warm_
 
 
 def _chain(problems, directory, solutions, solved_now, options, jobs, progress) -> dict[str, Solution]:
-    """Each converged optimum solved in this run solved once more from its neighbours' optima alone (same
-    actuator, another cost function or transmission, `warm_guesses`), keeping the cheaper optimum; the
-    chain's starts join its record. Why: the multistart's neighbour round starts from the neighbours'
-    coarse-grid starts, while a neighbour's polished optimum can lie in a cheaper basin (ballscrew SEA C_el:
-    0.2186 from the frictionless SEA C_el optimum, against 0.2268 from the multistart). Problems loaded on a
-    resume are left as they are, and so are unconverged ones: their failing polishes made the pass cost
-    29 minutes on 2 cores with them, and a resume retries them anyway."""
-    targets = [p for p in problems if p.name in solved_now and solutions[p.name].converged]
-    warm = {p.name: warm_guesses(p, solutions, related_only=True) for p in targets}
-    targets = [p for p in targets if warm[p.name]]
-    if not targets:
-        return solutions
-    again = solve_many(targets, options, jobs=jobs, progress=progress, warm=warm, warm_only=True)
-    out = dict(solutions)
-    for name, new in again.items():
-        old = solutions[name]
-        better = new.converged and new.cost < old.cost * (1 - 1e-6)  # not the same optimum found again
-        kept = new if better else old
-        out[name] = replace(kept, starts=(*old.starts, *new.starts), solve_s=round(old.solve_s + new.solve_s, 3))
-        out[name].save(directory)
-    return out
+    """The chain pass (`optimize.chain_many`) over the converged optima solved in this run, each saved.
+    Problems loaded on a resume are left as they are, and so are unconverged ones: their failing polishes
+    made the pass cost 29 minutes on 2 cores with them, and a resume retries them anyway."""
+    targets = [p.name for p in problems if p.name in solved_now]
+    chained = chain_many(solutions, targets, options, jobs=jobs, progress=progress)
+    for sol in chained.values():
+        sol.save(directory)
+    return {**solutions, **chained}
 
 
 def _release(directory, solutions, designs, options, jobs, progress) -> dict[str, Solution]:
@@ -134,7 +122,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
     each as the cheapest feasible design known (see `_with_feasible_designs`). chain: the chain pass over the
-    optima solved in this run (`_chain`; about 16 minutes on 2 cores for all 18)."""
+    optima solved in this run (`_chain`)."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -4,8 +4,9 @@ Quantities (QUANTITIES): n_l (the rotary-to-linear ratio [rad / l0], gearbox fri
 height [l0]) and motor_mass (the motor's mass [kg], sized by the paper's regressions, `params.motor_params`).
 Each point solves PEA and SEA for each cost function; a point is warm-started from the optima of the point
 before it (continuation), and every `recheck_every`-th point (and the first) also runs the fresh cold
-multistart, to catch a switch to another branch. Results are solution files under
-DIR/<quantity>=<value>/, written as they are solved: a sweep resumes where it stopped.
+multistart, to catch a switch to another branch; then each optimum solved there is solved once more from
+the point's other optima of its actuator (`optimize.chain_many`), as `mjhop reproduce` does. Results are
+solution files under DIR/<quantity>=<value>/, written as they are solved: a sweep resumes where it stopped.
 
 The crossover of a cost function is where the cheaper actuator changes between two points where it is
 decided (`solution.cheaper`: two converged optima, or one side's feasible design below the other side's
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mjhop import accuracy
-from mjhop.optimize import SolverOptions, adapt, best_feasible, open_pool, solve_many
+from mjhop.optimize import SolverOptions, adapt, best_feasible, chain_many, open_pool, solve_many
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
 from mjhop.problem import Problem
 from mjhop.solution import Solution, SolutionFileError, cheaper, load
@@ -219,6 +220,10 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
             if p.name in solved:
                 solved[p.name].save(folder)
                 solutions[key] = solved[p.name]
+        chained = chain_many(solutions, [key for key in todo if key in solutions], options.solver, pool=pool)
+        for key, sol in chained.items():
+            sol.save(folder)
+            solutions[key] = sol
     if options.refine:
         checks = accuracy.check_all(folder, solutions)
         solutions, _ = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)

@@ -113,7 +113,7 @@ def test_schedule_ends_at_the_paper_smoothing():
     assert opts.polish_schedule(friction=False) == coarse[-opts.polish_sigma_stages :]
 
 
-def test_polish_candidates_prefer_distinct_optima_then_fill():
+def test_polish_candidates_are_distinct_optima():
     from mjhop.optimize import StartOutcome, _polish_candidates
     from mjhop.solution import StartRecord
 
@@ -122,7 +122,114 @@ def test_polish_candidates_prefer_distinct_optima_then_fill():
 
     ranked = [outcome(0.25, "a"), outcome(0.25 * (1 + 1e-9), "b"), outcome(0.30, "c")]
     assert [o.record.label for o in _polish_candidates(ranked, 2)] == ["a", "c"]
-    assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a", "b"]
+    assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a"]
+
+
+def _fake_polish(monkeypatch, fine: dict[str, float | None]):
+    """Stands in for the polish: each task's coarse label maps to its fine cost (None: the polish fails).
+    Returns the list of coarse labels polished, in order."""
+    from dataclasses import replace
+
+    from mjhop import optimize
+    from mjhop.solution import StartRecord
+
+    seen: list[str] = []
+
+    def fake_map(tasks, pool, stage, progress):
+        out = []
+        for t in tasks:
+            seen.append(t.guess.label)
+            cost = fine[t.guess.label]
+            record = StartRecord(f"polish[{t.guess.label}]", "Solve_Succeeded" if cost else "Maximum_CpuTime_Exceeded",
+                                 cost is not None, cost or float("nan"), 10, 0.1, (48, 40, 48))  # fmt: skip
+            out.append(optimize.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
+        return out
+
+    monkeypatch.setattr(optimize, "_map", fake_map)
+    return seen
+
+
+def _coarse_outcomes(problem, costs: dict[str, float]):
+    from dataclasses import replace
+
+    from mjhop import optimize
+    from mjhop.solution import StartRecord
+
+    guess = build(problem.actuator, problem.params, default_specs(problem.actuator, 1.0, 1)[0])
+    return [optimize.StartOutcome(problem.name, StartRecord(label, "Solve_Succeeded", True, c, 10, 0.1, (24, 20, 24)),
+                                  replace(guess, label=label)) for label, c in costs.items()]  # fmt: skip
+
+
+def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monkeypatch):
+    """The same coarse optimum polishes to the same fine one: a second start that reached it takes a free
+    polish slot only where the first start's polish failed."""
+    from mjhop import optimize
+
+    problem = make_problem("pea", "el", "frictionless")
+    coarse = _coarse_outcomes(problem, {"a": 0.25, "b": 0.25 * (1 + 1e-7)})
+    options = SolverOptions(polish_candidates=2, extra_polishes=0)
+    for fine_a, expected in ((0.24, ["a"]), (None, ["a", "b"])):
+        seen = _fake_polish(monkeypatch, {"a": fine_a, "b": 0.24})
+        chosen = {problem.name: optimize._polish_candidates(coarse, 2)}
+        polished = optimize._group(optimize._map([optimize._Task("polish", problem, o.trajectory, options)
+                                                  for o in chosen[problem.name]], None, "polish", None))  # fmt: skip
+        optimize._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, None, None)
+        assert seen == expected
+        assert [o.record.converged for o in polished[problem.name]] == [fine_a is not None, True][: len(expected)]
+
+
+def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, monkeypatch):
+    """A warm-only pass (the chain) whose starts reach only coarse optima polished before polishes nothing
+    and reports no optimum (a coarse start is never one); a start that reaches a new one is polished."""
+    from dataclasses import replace
+
+    from mjhop import optimize
+    from mjhop.solution import StartRecord
+
+    problem = coarse_solution.problem
+    grid = coarse_solution.grid.intervals
+    polishes: list[str] = []
+
+    def fake_map(tasks, pool, stage, progress):
+        out = []
+        for t in tasks:
+            label = t.guess.label
+            if t.kind == "polish":
+                polishes.append(label)
+                label = f"polish[{label}]"
+            cost = {"x": 0.25, "y": 0.27}[t.guess.label] * (0.9 if t.kind == "polish" else 1.0)
+            record = StartRecord(label, "Solve_Succeeded", True, cost, 10, 0.1, grid)
+            out.append(optimize.StartOutcome(problem.name, record, replace(coarse_solution.trajectory, label=label)))
+        return out
+
+    monkeypatch.setattr(optimize, "_map", fake_map)
+    warm = {problem.name: [replace(coarse_solution.trajectory, label=x) for x in ("x", "y")]}
+    options = replace(SolverOptions(), fine_grid=coarse_solution.grid, extra_polishes=0)
+    run = optimize.solve_many
+    nothing_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25, 0.27)})
+    assert polishes == [] and not nothing_new[problem.name].converged
+    assert nothing_new[problem.name].status == optimize.NOT_POLISHED
+    one_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25 * (1 + 1e-7),)})
+    assert polishes == ["y"] and one_new[problem.name].converged
+
+
+def test_the_coarse_costs_a_record_shows_polished():
+    """Polish records name their coarse start by label; a failed polish, a coarse start without a polish and a
+    label shared by coarse starts of different costs give nothing."""
+    from mjhop.optimize import polished_coarse_costs
+    from mjhop.solution import StartRecord
+
+    def rec(label, cost, converged=True):
+        return StartRecord(label, "Solve_Succeeded", converged, cost, 1, 0.1, (2, 2, 2))
+
+    records = (rec("a", 0.3), rec("b", 0.4), rec("c", 0.5), rec("w", 0.6), rec("w", 0.7), rec("polish[a]", 0.29),
+               rec("polish[b]", float("nan"), converged=False), rec("polish[w]", 0.55),
+               rec("refine[polish[a]]", 0.28))  # fmt: skip
+
+    class Record:
+        starts = records
+
+    assert polished_coarse_costs(Record()) == (0.3,)
 
 
 def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():

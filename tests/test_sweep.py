@@ -190,3 +190,31 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(tmp_pat
             assert accuracy.miss(checks[key]) <= old[key] and checks[key]["solution_cost"] == s.cost
             refined += s.grid == Grid((24, 20, 24))
     assert refined > 0 and any(m >= 1 for old in misses for m in old.values())
+
+
+def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution, tmp_path, monkeypatch):
+    """After the multistart, the optima solved at a point are solved once more from the point's other optima
+    (`optimize.chain_many`); what the chain returns is what the point keeps and saves. Saved optima loaded on a
+    resume are not chained again."""
+    value = 200.0
+    opts = sweep.SweepOptions("n_l", (value, 300.0), cost_fns=("el", "mech"), solver=COARSE)
+
+    def fake_solve_many(problems, *args, **kwargs):  # PEA optima only (a SEA's state has other dimensions)
+        return {p.name: replace(coarse_solution, problem=p) for p in problems if p.actuator == "pea"}
+
+    chained: list[list[str]] = []
+
+    def fake_chain(solutions, targets, options, **kwargs):
+        chained.append(sorted(targets))
+        cheaper = {**coarse_solution.costs_smoothed, "mech": 0.5 * solutions["pea-mech"].cost}
+        return {"pea-mech": replace(solutions["pea-mech"], costs_smoothed=cheaper)}
+
+    monkeypatch.setattr(sweep, "solve_many", fake_solve_many)
+    monkeypatch.setattr(sweep, "chain_many", fake_chain)
+    point = sweep.solve_point(tmp_path, opts, value, {}, fresh=True)
+    assert chained == [["pea-el", "pea-mech"]]
+    saved = sweep.load_points(tmp_path, opts)[0].solutions["pea-mech"]
+    assert point.solutions["pea-mech"].cost == pytest.approx(saved.cost)
+    assert saved.cost == pytest.approx(0.5 * coarse_solution.costs_smoothed["mech"])
+    sweep.solve_point(tmp_path, opts, value, {}, fresh=True)
+    assert chained[1:] == [[]]  # the SEA problems are solved again (the fake leaves them out), no PEA one
