@@ -355,8 +355,9 @@ def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOpt
     the polish's L-BFGS restart (`polish_lbfgs_fallback`) on the same budget.
 
     `design` is the optimum of the same problem with k and n_r held, or (hold True) a sibling's optimum
-    (another cost function), which is first re-solved for this problem's cost with its k and n_r held (one
-    more such call) and released from there; the record sums both calls.
+    (another cost function) or the problem's own optimum on another grid, which is first re-solved for this
+    problem on `grid` with its k and n_r held (one more such call) and released from there; the record sums
+    both calls.
 
     Why (measured before the SEA's motor-side velocity was scaled in the NLP, see
     `collocation.MOTOR_VELOCITY_SCALE`; since then both SEA C_mech problems converge in their own multistart
@@ -434,13 +435,16 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
 def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: int = 1,
                 progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
     """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
-    call at the paper's smoothing on the release budget, see `release`, with k and n_r free). Returns
-    {name: refined solution, its record grown by the attempt} for those that converged there; one that did
-    not is left out (the caller keeps the solution as it was).
+    call at the paper's smoothing on the release budget, see `release`, with k and n_r free); where that
+    fails, once more with its own k and n_r held first on the finer mesh and then set free (`release` with
+    hold). Returns {name: refined solution, its record grown by the attempts} for those that converged
+    there; one that did not is left out (the caller keeps the solution as it was).
 
     Why: where the motor sticks and slips (SEA with gear friction) an optimum on the 48/40/48 polish grid
     can miss the accuracy requirement of its re-integration (ballscrew SEA C_mech: cost -7.1e-3 against
-    0.5 %); re-solved on 72/60/72 it converged in 74 iterations (6 s) with a cost error of -4.4e-3."""
+    0.5 %); re-solved on 72/60/72 it converged in 74 iterations (6 s) with a cost error of -4.4e-3. The
+    sweep's knee SEA C_therm at n_l = 2 (apex -1.004e-3) did not converge directly (CPU limit at 150 and
+    300 s); held first, then set free, it converged (2540 iterations, 396 s): 0.5772, apex -5.6e-4."""
     solutions = [s for s in solutions if s.converged]
     if options.refine_grid is None or options.release_max_cpu_s <= 0 or not solutions:
         return {}
@@ -448,12 +452,18 @@ def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: 
                    grid=options.refine_grid) for s in solutions]  # fmt: skip
     t0 = time.perf_counter()
     with open_pool(min(jobs, len(tasks))) as pool:
-        outcomes = _map(tasks, pool, "accuracy refinement", progress)
+        outcomes = [[o] for o in _map(tasks, pool, "accuracy refinement", progress)]
+        failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
+        held = [replace(tasks[i], hold=True) for i in failed]
+        for i, o in zip(failed, _map(held, pool, "accuracy refinement, held first", progress) if held else [],
+                        strict=True):  # fmt: skip
+            outcomes[i].append(o)
     out = {}
     for old, got in zip(solutions, outcomes, strict=True):
-        if got.record.converged and got.trajectory is not None:
+        last = got[-1]
+        if last.record.converged and last.trajectory is not None:
             solve_s = old.solve_s + time.perf_counter() - t0
-            out[old.name] = finish(old.problem, got, options, (*old.starts, got.record), solve_s)
+            out[old.name] = finish(old.problem, last, options, (*old.starts, *(o.record for o in got)), solve_s)
     return out
 
 
