@@ -758,6 +758,9 @@ def _among(cost: float, costs: Iterable[float], rtol: float = 1e-5) -> bool:
     return any(abs(cost - c) <= rtol * abs(c) for c in costs)
 
 
+_FINE_PREFIXES = ("polish[", "long-polish[", "release[", "hold[", "refine[")  # labels of fine-grid solves
+
+
 def polished_coarse_costs(solution: Solution) -> tuple[float, ...]:
     """The coarse-grid costs in `solution`'s record whose polish converged: a start that reaches one of them
     again polishes to the same optimum. A polish record names its coarse start by label; a label that
@@ -773,9 +776,6 @@ def polished_coarse_costs(solution: Solution) -> tuple[float, ...]:
         if costs and all(_among(c, costs[:1]) for c in costs):
             out.append(costs[0])
     return tuple(out)
-
-
-_FINE_PREFIXES = ("polish[", "long-polish[", "release[", "hold[", "refine[")
 
 
 def _polish_further(problems, outcomes, polished, options: SolverOptions, pool, progress) -> None:
