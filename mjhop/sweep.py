@@ -220,14 +220,29 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
             if p.name in solved:
                 solved[p.name].save(folder)
                 solutions[key] = solved[p.name]
-        chained = chain_many(solutions, [key for key in todo if key in solutions], options.solver, pool=pool)
-        for key, sol in chained.items():
-            sol.save(folder)
-            solutions[key] = sol
+        solutions = _chain(folder, solutions, [key for key in todo if key in solutions], options.solver, pool)
     if options.refine:
         checks = accuracy.check_all(folder, solutions)
         solutions, _ = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)
     return Point(value, solutions)
+
+
+def chain_point(out: Path, options: SweepOptions, value: float, *, pool: cf.Executor | None = None) -> Point:
+    """The chain pass (`optimize.chain_many`) over every converged optimum saved at one point, the cheaper
+    optima saved in place: for points saved before `solve_point` chained what it solved (a resumed sweep
+    loads those as they are). Nothing else is solved."""
+    folder = _folder(out, options.quantity, value)
+    saved = {k: s for k, s in _saved(out, options, value, options.cost_fns)[1].items() if s is not None}
+    return Point(value, _chain(folder, saved, list(saved), options.solver, pool))
+
+
+def _chain(folder: Path, solutions: dict[str, Solution], targets: list[str], solver: SolverOptions,
+           pool: cf.Executor | None) -> dict[str, Solution]:  # fmt: skip
+    """`solutions` with the targets chained (`optimize.chain_many`), each chained one saved in `folder`."""
+    chained = chain_many(solutions, targets, solver, pool=pool)
+    for sol in chained.values():
+        sol.save(folder)
+    return {**solutions, **chained}
 
 
 def _load(path: Path) -> Solution | None:

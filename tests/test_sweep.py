@@ -206,6 +206,8 @@ def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution,
 
     def fake_chain(solutions, targets, options, **kwargs):
         chained.append(sorted(targets))
+        if "pea-mech" not in targets:
+            return {}
         cheaper = {**coarse_solution.costs_smoothed, "mech": 0.5 * solutions["pea-mech"].cost}
         return {"pea-mech": replace(solutions["pea-mech"], costs_smoothed=cheaper)}
 
@@ -218,3 +220,8 @@ def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution,
     assert saved.cost == pytest.approx(0.5 * coarse_solution.costs_smoothed["mech"])
     sweep.solve_point(tmp_path, opts, value, {}, fresh=True)
     assert chained[1:] == [[]]  # the SEA problems are solved again (the fake leaves them out), no PEA one
+    # a point saved before the sweep chained: chain_point chains every saved optimum, solving nothing else
+    monkeypatch.setattr(sweep, "solve_many", None)
+    again = sweep.chain_point(tmp_path, opts, value)
+    assert chained[2:] == [["pea-el", "pea-mech"]] and set(again.solutions) == {"pea-el", "pea-mech"}
+    assert again.cost("pea", "mech") == pytest.approx(0.25 * coarse_solution.costs_smoothed["mech"])
