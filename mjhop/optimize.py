@@ -483,9 +483,9 @@ def chain_many(solutions: dict[str, Solution], targets: Iterable[str], options: 
     todo = {key: s for key, s in todo.items() if warm[s.name]}
     if not todo:
         return {}
+    polished = {s.name: polished_coarse_costs(s, options.grid) for s in todo.values()}
     again = solve_many([s.problem for s in todo.values()], options, jobs=jobs, pool=pool, progress=progress,
-                       warm=warm, warm_only=True,
-                       polished_before={s.name: polished_coarse_costs(s) for s in todo.values()})  # fmt: skip
+                       warm=warm, warm_only=True, polished_before=polished)  # fmt: skip
     out = {}
     for key, old in todo.items():
         new = again.get(old.name)
@@ -758,21 +758,19 @@ def _among(cost: float, costs: Iterable[float], rtol: float = 1e-5) -> bool:
     return any(abs(cost - c) <= rtol * abs(c) for c in costs)
 
 
-_FINE_PREFIXES = ("polish[", "long-polish[", "release[", "hold[", "refine[")  # labels of fine-grid solves
-
-
-def polished_coarse_costs(solution: Solution) -> tuple[float, ...]:
-    """The coarse-grid costs in `solution`'s record whose polish converged: a start that reaches one of them
-    again polishes to the same optimum. A polish record names its coarse start by label; a label that
-    several coarse starts of different costs share is left out (which of them was polished is unknown)."""
-    coarse: dict[str, list[float]] = {}
+def polished_coarse_costs(solution: Solution, coarse: Grid) -> tuple[float, ...]:
+    """The costs of the starts on the `coarse` grid in `solution`'s record whose polish converged: a start
+    that reaches one of them again polishes to the same optimum. A polish record names its coarse start by
+    label; a label that several coarse starts of different costs share is left out (which of them was
+    polished is unknown)."""
+    costs_by_label: dict[str, list[float]] = {}
     for r in solution.starts:
-        if r.converged and not r.label.startswith(_FINE_PREFIXES):
-            coarse.setdefault(r.label, []).append(r.cost)
+        if r.converged and tuple(r.grid) == coarse.intervals:
+            costs_by_label.setdefault(r.label, []).append(r.cost)
     out = []
     for r in solution.starts:
         source = r.label.split("[", 1)[1][:-1] if r.label.startswith(("polish[", "long-polish[")) else None
-        costs = coarse.get(source, []) if r.converged and source else []
+        costs = costs_by_label.get(source, []) if r.converged and source else []
         if costs and all(_among(c, costs[:1]) for c in costs):
             out.append(costs[0])
     return tuple(out)

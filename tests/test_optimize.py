@@ -214,22 +214,24 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
 
 
 def test_the_coarse_costs_a_record_shows_polished():
-    """Polish records name their coarse start by label; a failed polish, a coarse start without a polish and a
-    label shared by coarse starts of different costs give nothing."""
+    """Polish records name their coarse start by label; a failed polish, a coarse start without a polish, a
+    label shared by coarse starts of different costs and a solve on another grid give nothing."""
     from mjhop.optimize import polished_coarse_costs
     from mjhop.solution import StartRecord
 
-    def rec(label, cost, converged=True):
-        return StartRecord(label, "Solve_Succeeded", converged, cost, 1, 0.1, (2, 2, 2))
+    def rec(label, cost, converged=True, grid=(2, 2, 2)):
+        return StartRecord(label, "Solve_Succeeded", converged, cost, 1, 0.1, grid)
 
-    records = (rec("a", 0.3), rec("b", 0.4), rec("c", 0.5), rec("w", 0.6), rec("w", 0.7), rec("polish[a]", 0.29),
-               rec("polish[b]", float("nan"), converged=False), rec("polish[w]", 0.55),
-               rec("refine[polish[a]]", 0.28))  # fmt: skip
+    fine = (4, 4, 4)
+    records = (rec("a", 0.3), rec("b", 0.4), rec("c", 0.5), rec("w", 0.6), rec("w", 0.7),
+               rec("polish[a]", 0.29, grid=fine), rec("polish[b]", float("nan"), converged=False, grid=fine),
+               rec("polish[w]", 0.55, grid=fine), rec("refine[polish[a]]", 0.28, grid=(6, 6, 6)),
+               rec("polish[refine[polish[a]]]", 0.27, grid=fine))  # fmt: skip
 
     class Record:
         starts = records
 
-    assert polished_coarse_costs(Record()) == (0.3,)
+    assert polished_coarse_costs(Record(), Grid((2, 2, 2))) == (0.3,)
 
 
 def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
