@@ -150,13 +150,18 @@ def case_agreement(points: list[Point], quantity: str, reference: str | Path) ->
 def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
     """The points saved so far under `out`: the sweep's values (a point not yet solved has no solutions) and
     every other saved point of the quantity, such as a bisection's. Nothing is solved."""
-    folders = {float(f.name.split("=", 1)[1]) for f in Path(out).glob(f"{options.quantity}=*") if f.is_dir()}
-    extra = [v for v in folders if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]
+    extra = [v for v in saved_values(out, options.quantity)
+             if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]  # fmt: skip
     points = []
     for value in sorted((*options.values, *extra)):
         saved = _saved(Path(out), options, value, options.cost_fns)[1]
         points.append(Point(value, {k: s for k, s in saved.items() if s is not None}))
     return points
+
+
+def saved_values(out: str | Path, quantity: str) -> list[float]:
+    """The values of the point folders <quantity>=<value> under `out`, in order."""
+    return sorted(float(f.name.split("=", 1)[1]) for f in Path(out).glob(f"{quantity}=*") if f.is_dir())
 
 
 def _saved(out: Path, options: SweepOptions, value: float, cost_fns: tuple[str, ...]):

@@ -22,11 +22,6 @@ from mjhop import sweep
 from mjhop.optimize import open_pool
 
 
-def saved_values(out: Path, quantity: str) -> list[float]:
-    """The values of the point folders <quantity>=<value> under `out`."""
-    return sorted(float(f.name.split("=", 1)[1]) for f in out.glob(f"{quantity}=*") if f.is_dir())
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("out", type=Path, help="a sweep folder (the --out of `mjhop sweep`)")
@@ -34,7 +29,7 @@ def main() -> None:
     ap.add_argument("--values", default=None, help="comma-separated point values (default: every saved point)")
     ap.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)))
     args = ap.parse_args()
-    available = saved_values(args.out, args.quantity)
+    available = sweep.saved_values(args.out, args.quantity)
     if not available:
         sys.exit(f"{args.out}: no saved {args.quantity} points ({args.quantity}=<value> folders); give a sweep's --out")
     try:
