@@ -6,6 +6,7 @@ on a finer mesh of a converged optimum that misses the requirement (`integrate.a
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
 import math
 from collections.abc import Callable
@@ -14,16 +15,16 @@ from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
 from mjhop.integrate import accuracy_miss, reintegrate
-from mjhop.optimize import Progress, SolverOptions, local_pool, refine_many
+from mjhop.optimize import Progress, SolverOptions, open_pool, refine_many
 from mjhop.solution import Solution, load, solution_path
 
 
-def check_all(folder: Path, solutions: dict[str, Solution], *, jobs: int = 1, progress: Progress | None = None,
-              force: bool = False) -> dict[str, dict]:  # fmt: skip
+def check_all(folder: Path, solutions: dict[str, Solution], *, jobs: int = 1, pool: cf.Executor | None = None,
+              progress: Progress | None = None, force: bool = False) -> dict[str, dict]:  # fmt: skip
     """{name: re-integration (`integrate.Reintegration` as a dict, or {"error": ...})} of every solution,
     each saved in `folder`; cached in folder/checks.json (`force`: recomputed)."""
     return cached_map(folder / "checks.json", folder, solutions, _check_one, "re-integration", jobs=jobs,
-                      progress=progress, force=force)  # fmt: skip
+                      pool=pool, progress=progress, force=force)  # fmt: skip
 
 
 def miss(check: dict) -> float:
@@ -34,7 +35,7 @@ def miss(check: dict) -> float:
 
 
 def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict[str, dict],
-                      options: SolverOptions, *, jobs: int = 1,
+                      options: SolverOptions, *, jobs: int = 1, pool: cf.Executor | None = None,
                       progress: Progress | None = None) -> tuple[dict[str, Solution], dict[str, dict]]:  # fmt: skip
     """(`solutions`, `checks`) with each converged optimum whose check misses the accuracy requirement (`miss`
     of at least 1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it
@@ -43,7 +44,7 @@ def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict
     todo = [s for name, s in solutions.items() if s.converged and miss(checks.get(name, {})) >= 1]
     by_problem = {s.name: name for name, s in solutions.items()}
     out, out_checks = dict(solutions), dict(checks)
-    for problem_name, new in refine_many(todo, options, jobs=jobs, progress=progress).items():
+    for problem_name, new in refine_many(todo, options, jobs=jobs, pool=pool, progress=progress).items():
         name = by_problem[problem_name]
         check = _check(new)
         if miss(check) < miss(checks.get(name, {})):
@@ -56,27 +57,25 @@ def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict
 
 
 def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Callable[[str], dict], stage: str, *,
-               jobs: int = 1, progress: Progress | None = None, force: bool = False) -> dict[str, dict]:  # fmt: skip
+               jobs: int = 1, pool: cf.Executor | None = None, progress: Progress | None = None,
+               force: bool = False) -> dict[str, dict]:  # fmt: skip
     """{name: fn(path of the solution's file in `folder`)} for every solution, cached in the JSON file `path`
-    against the solution's cost (a solution whose cost changed is computed again); on `jobs` processes."""
+    against the solution's cost (a solution whose cost changed is computed again); on `pool` (left open) or
+    `jobs` local processes."""
     cached = {} if force else read_json_record(path)
     todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
     results = {n: r for n, r in cached.items() if n in solutions}
     if todo:
-        pool = local_pool(jobs)
-        try:
+        with open_pool(jobs, pool) as workers:
             if progress:
                 progress(stage, 0, len(todo))
             paths = [str(solution_path(folder, solutions[n].problem)) for n in todo]
-            it = pool.map(fn, paths) if pool else map(fn, paths)
+            it = workers.map(fn, paths) if workers else map(fn, paths)
             for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
                 results[name] = {**res, "solution_cost": solutions[name].cost}
                 atomic_write_text(path, json.dumps(results, indent=1))
                 if progress:
                     progress(stage, i, len(todo))
-        finally:
-            if pool is not None:
-                pool.shutdown()
     atomic_write_text(path, json.dumps(results, indent=1))
     return results
 

@@ -404,10 +404,12 @@ def release_sources(solution: Solution, designs: Iterable[Solution], *, siblings
 
 
 def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], options: SolverOptions, *,
-                 jobs: int = 1, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+                 jobs: int = 1, pool: cf.Executor | None = None,
+                 progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
     """Each unconverged free solution released from its `release_sources` (siblings as
-    `options.release_siblings` says; in parallel); the cheapest converged release replaces the solution, and
-    every attempt joins its record. Returns {name: solution} for the solutions that were tried."""
+    `options.release_siblings` says; in parallel, on `pool` or `jobs` local processes); the cheapest converged
+    release replaces the solution, and every attempt joins its record. Returns {name: solution} for the
+    solutions that were tried."""
     if options.release_max_cpu_s <= 0:
         return {}
     designs = list(designs)
@@ -419,8 +421,8 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
     if not tasks:
         return {}
     t0 = time.perf_counter()
-    with open_pool(min(jobs, len(tasks))) as pool:
-        outcomes = _group(_map(tasks, pool, "release", progress))
+    with open_pool(min(jobs, len(tasks)), pool) as workers:
+        outcomes = _group(_map(tasks, workers, "release", progress))
     out = {}
     for name, got in outcomes.items():
         old = solutions[name]
@@ -433,7 +435,7 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
 
 
 def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: int = 1,
-                progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+                pool: cf.Executor | None = None, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
     """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
     call at the paper's smoothing on the release budget, see `release`, with k and n_r free); where that
     fails, once more with its own k and n_r held first on the finer mesh and then set free (`release` with
@@ -451,11 +453,11 @@ def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: 
     tasks = [_Task("release", s.problem, replace(s.trajectory, label=f"refine[{s.trajectory.label}]"), options,
                    grid=options.refine_grid) for s in solutions]  # fmt: skip
     t0 = time.perf_counter()
-    with open_pool(min(jobs, len(tasks))) as pool:
-        outcomes = [[o] for o in _map(tasks, pool, "accuracy refinement", progress)]
+    with open_pool(min(jobs, len(tasks)), pool) as workers:
+        outcomes = [[o] for o in _map(tasks, workers, "accuracy refinement", progress)]
         failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
         held = [replace(tasks[i], hold=True) for i in failed]
-        for i, o in zip(failed, _map(held, pool, "accuracy refinement, held first", progress) if held else [],
+        for i, o in zip(failed, _map(held, workers, "accuracy refinement, held first", progress) if held else [],
                         strict=True):  # fmt: skip
             outcomes[i].append(o)
     out = {}
@@ -705,6 +707,7 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
         for i, g in enumerate(cold_guesses(p, options.starts) if cold else [])
     ]
     tasks += [_Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
+    tasks = _unique_starts(tasks)
     outcomes = {p.name: [] for p in problems}
     for name, got in _group(_map(tasks, pool, "cold starts", progress)).items():
         outcomes[name].extend(got)
@@ -734,6 +737,20 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
         for name, got in _group(_map(tasks, pool, "long polish", progress)).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
+
+
+def _unique_starts(tasks: list[_Task]) -> list[_Task]:
+    """The tasks without repeats of a start already among them (same problem and guess label): a solve is
+    deterministic, so a repeat finds nothing new. With k and n_r held, the cold starts' designs collapse onto
+    the held one and some specs coincide (2 of the 8 cold starts of each SEA fixed-design problem)."""
+    seen: set[tuple[str, str]] = set()
+    out = []
+    for t in tasks:
+        key = (t.problem.name, t.guess.label)
+        if key not in seen:
+            seen.add(key)
+            out.append(t)
+    return out
 
 
 def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptions, pool, progress) -> None:

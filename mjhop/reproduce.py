@@ -13,7 +13,9 @@ Directory layout under OUT:
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from mjhop import accuracy
@@ -23,6 +25,7 @@ from mjhop.optimize import (
     SolverOptions,
     best_feasible,
     chain_many,
+    open_pool,
     release_many,
     solve_many,
     warm_guesses,
@@ -82,37 +85,62 @@ def _with_feasible_designs(directory: Path, solutions: dict[str, Solution], desi
     return out
 
 
-def _solve_missing(problems, directory, existing, options, jobs, progress, warm_from=None):
+def _solve_missing(problems, directory, existing, options, pool, progress, warm_from=None):
     missing = [p for p in problems if p.name not in existing]
     if not missing:
         return dict(existing)
     sources = {**existing, **(warm_from or {})}
     warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing}
-    solved = solve_many(missing, options, jobs=jobs, progress=progress, warm=warm, siblings=existing.values())
+    solved = solve_many(missing, options, pool=pool, progress=progress, warm=warm, siblings=existing.values())
     for sol in solved.values():
         sol.save(directory)
     return {**existing, **solved}
 
 
-def _chain(problems, directory, solutions, solved_now, options, jobs, progress) -> dict[str, Solution]:
+def _chain(problems, directory, solutions, solved_now, options, pool, progress) -> dict[str, Solution]:
     """The chain pass (`optimize.chain_many`) over the converged optima solved in this run, each saved.
     Problems loaded on a resume are left as they are, and so are unconverged ones: their failing polishes
     made the pass cost 29 minutes on 2 cores with them, and a resume retries them anyway."""
     targets = [p.name for p in problems if p.name in solved_now]
-    chained = chain_many(solutions, targets, options, jobs=jobs, progress=progress)
+    chained = chain_many(solutions, targets, options, pool=pool, progress=progress)
     for sol in chained.values():
         sol.save(directory)
     return {**solutions, **chained}
 
 
-def _release(directory, solutions, designs, options, jobs, progress) -> dict[str, Solution]:
+def _release(directory, solutions, designs, options, pool, progress) -> dict[str, Solution]:
     """Each unconverged free problem solved again from its converged fixed-design optimum (and, with
     `options.release_siblings`, from its siblings' optima) with k and n_r set free
     (`optimize.release_many`), saved whether it converged or not (its record grows by the attempts)."""
-    released = release_many(solutions, designs, options, jobs=jobs, progress=progress)
+    released = release_many(solutions, designs, options, pool=pool, progress=progress)
     for sol in released.values():
         sol.save(directory)
     return {**solutions, **released}
+
+
+def _fixed_designs(out, problems, solutions, options, pool, progress, *, force, retry_unconverged):
+    """{free problem name: its problem solved with k and n_r held at the paper's values} for the published
+    problems (saved in OUT/fixed, resumable as the free optima), warm-started from the free optima."""
+    pub = published()
+    fixed_dir = out / "fixed"
+    fixed_problems = {
+        p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
+    }
+    existing = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()),
+                                               unconverged=not retry_unconverged)  # fmt: skip
+    existing = _with_feasible_designs(fixed_dir, existing, existing.values())
+    by_name = _solve_missing(
+        list(fixed_problems.values()), fixed_dir, existing, options, pool, progress,
+        warm_from={f"free:{n}": s for n, s in solutions.items()},
+    )  # fmt: skip
+    return {free: by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in by_name}
+
+
+def _accurate(out, solutions, options, pool, progress, force):
+    """(solutions, checks): every optimum re-integrated (`accuracy.check_all`), the inaccurate ones refined
+    (`accuracy.refine_inaccurate`)."""
+    checks = accuracy.check_all(out, solutions, pool=pool, progress=progress, force=force)
+    return accuracy.refine_inaccurate(out, solutions, checks, options, pool=pool, progress=progress)
 
 
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
@@ -122,37 +150,40 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
     each as the cheapest feasible design known (see `_with_feasible_designs`). chain: the chain pass over the
-    optima solved in this run (`_chain`)."""
+    optima solved in this run (`_chain`).
+
+    All of it runs on one pool of `jobs` worker processes, so each worker builds its solvers once (about
+    25 s per worker and pool). The accuracy refinement of the free optima (one long solve where an optimum
+    misses the requirement: 118-151 s on one core) runs beside the fixed-design problems instead of after
+    them: neither depends on the other, since both start from the chained free optima."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     problems = problems or all_problems()
+
+    with open_pool(jobs) as pool:
+        existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
+        existing = _with_feasible_designs(out, existing, existing.values())
+        solutions = _solve_missing(problems, out, existing, options, pool, progress)
+        if chain:
+            solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, pool, progress)
+
+        fixed, (solutions, checks) = _beside(
+            partial(_fixed_designs, out, problems, solutions, options, pool, progress, force=force,
+                    retry_unconverged=retry_unconverged),
+            partial(_accurate, out, solutions, options, pool, progress, force),
+            parallel=pool is not None,
+        )  # fmt: skip
+        settled = solutions
+        solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, pool, progress)
+        solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
+        changed = {n: s for n, s in solutions.items() if s is not settled[n]}
+        if changed:  # released or replaced by a sibling's design: re-integrated (and refined) in turn
+            checks = accuracy.check_all(out, solutions, pool=pool, progress=progress)
+            refined, checks = accuracy.refine_inaccurate(out, changed, checks, options, pool=pool, progress=progress)
+            solutions = {**solutions, **refined}
+        validation = _validations(out, solutions, pool, progress, force)
     pub = published()
-
-    existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
-    existing = _with_feasible_designs(out, existing, existing.values())
-    solutions = _solve_missing(problems, out, existing, options, jobs, progress)
-    if chain:
-        solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, jobs, progress)
-
-    fixed_dir = out / "fixed"
-    fixed_problems = {
-        p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
-    }
-    existing_fixed = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()),
-                                                     unconverged=not retry_unconverged)  # fmt: skip
-    existing_fixed = _with_feasible_designs(fixed_dir, existing_fixed, existing_fixed.values())
-    fixed_by_name = _solve_missing(
-        list(fixed_problems.values()), fixed_dir, existing_fixed, options, jobs, progress,
-        warm_from={f"free:{n}": s for n, s in solutions.items()},
-    )  # fmt: skip
-    fixed = {free: fixed_by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in fixed_by_name}
-    solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, jobs, progress)
-    solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
-
-    checks = accuracy.check_all(out, solutions, jobs=jobs, progress=progress, force=force)
-    solutions, checks = accuracy.refine_inaccurate(out, solutions, checks, options, jobs=jobs, progress=progress)
-    validation = _validations(out, solutions, jobs, progress, force)
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
     atomic_write_text(out / "summary.md", md)
@@ -160,9 +191,20 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     return ReproduceResult(solutions, fixed, checks, rows, md)
 
 
-def _validations(out: Path, solutions: dict[str, Solution], jobs: int, progress, force: bool) -> dict[str, dict]:
+def _beside(main, side, *, parallel: bool):
+    """(main(), side()), with `side` run in a thread beside `main` where `parallel` (both only submit work to a
+    process pool; without one they would share this process's solvers, so they run one after the other)."""
+    if not parallel:
+        second = side()
+        return main(), second
+    with cf.ThreadPoolExecutor(1) as thread:
+        second = thread.submit(side)
+        return main(), second.result()
+
+
+def _validations(out: Path, solutions: dict[str, Solution], pool, progress, force: bool) -> dict[str, dict]:
     """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
-    return accuracy.cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", jobs=jobs,
+    return accuracy.cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", pool=pool,
                                progress=progress, force=force)  # fmt: skip
 
 

@@ -125,6 +125,21 @@ def test_polish_candidates_are_distinct_optima():
     assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a"]
 
 
+def test_repeated_cold_starts_of_a_held_design_are_solved_once():
+    """With k and n_r held, the cold starts' designs collapse onto the held one: the SEA's 8 specs give 6
+    distinct guesses; the repeats (deterministic solves, nothing new to find) are dropped, the rest kept."""
+    from mjhop.optimize import _Task, _unique_starts, cold_guesses
+
+    held = make_problem("sea", "el", "ballscrew", fix_k=23.4, fix_nr=2.5)
+    tasks = [_Task("start", held, g, SolverOptions()) for g in cold_guesses(held, 8)]
+    labels = [t.guess.label for t in tasks]
+    assert len(set(labels)) < len(labels)
+    kept = _unique_starts(tasks)
+    assert sorted(t.guess.label for t in kept) == sorted(set(labels))
+    free = make_problem("sea", "el", "ballscrew")
+    assert len(_unique_starts([_Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
+
+
 def _fake_polish(monkeypatch, fine: dict[str, float | None]):
     """Stands in for the polish: each task's coarse label maps to its fine cost (None: the polish fails).
     Returns the list of coarse labels polished, in order."""

@@ -43,6 +43,37 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
     assert "MuJoCo validation" in md and f"| {coarse_solution.name} | yes | native |" in md
 
 
+def test_the_refinement_runs_beside_the_fixed_design_problems():
+    """`_beside` runs its two jobs at once where there is a pool (the side job here can only finish once the
+    main one has started), and one after the other without one."""
+    import threading
+
+    started = threading.Event()
+    main = lambda: started.set() or "main"  # noqa: E731
+    side = lambda: "side" if started.wait(10) else "alone"  # noqa: E731
+    assert reproduce._beside(main, side, parallel=True) == ("main", "side")
+    started.clear()
+    sequential = reproduce._beside(main, lambda: "side" if started.is_set() else "alone", parallel=False)
+    assert sequential == ("main", "alone")
+
+
+def test_a_converged_study_is_re_integrated_and_refined_once(coarse_solution, tmp_path, monkeypatch):
+    """Only what the release (or a sibling's design) changed goes through the accuracy pass a second time."""
+    from mjhop import accuracy
+
+    seen = []
+    real = accuracy.refine_inaccurate
+
+    def spy(folder, solutions, checks, options, **kw):
+        seen.append(sorted(solutions))
+        return real(folder, solutions, checks, options, **kw)
+
+    monkeypatch.setattr(accuracy, "refine_inaccurate", spy)
+    coarse_solution.save(tmp_path)
+    reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
+    assert seen == [[coarse_solution.name]]
+
+
 def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
     path = coarse_solution.save(tmp_path)
     path.write_text("{ not json")
@@ -130,7 +161,7 @@ def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_so
     fake = replace(coarse_solution, problem=mech, costs_smoothed=dear)
     solutions = {coarse_solution.name: coarse_solution, mech.name: fake}
     problems = [coarse_solution.problem, mech]
-    chained = reproduce._chain(problems, tmp_path, solutions, {mech.name}, COARSE, 1, None)
+    chained = reproduce._chain(problems, tmp_path, solutions, {mech.name}, COARSE, None, None)
     assert chained[coarse_solution.name] is coarse_solution
     best = chained[mech.name]
     assert best.converged and best.cost < fake.cost
@@ -146,7 +177,7 @@ def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(c
     from dataclasses import replace
 
     failed = replace(coarse_solution, converged=False, status="Maximum_CpuTime_Exceeded")
-    got = reproduce._release(tmp_path, {failed.name: failed}, [held_solution], COARSE, 1, None)[failed.name]
+    got = reproduce._release(tmp_path, {failed.name: failed}, [held_solution], COARSE, None, None)[failed.name]
     assert got.converged and got.cost < held_solution.cost
     back = load(solution_path(tmp_path, failed.problem))
     assert back.converged and back.cost == pytest.approx(got.cost) and back.starts[-1].label.startswith("release[")
