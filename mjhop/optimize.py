@@ -71,6 +71,7 @@ class SolverOptions:
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
     max_cpu_s: float = 10.0  # a full run's converged starts took at most 16 s over all 12 stages
+    cold_max_cpu_s: float = 6.0  # the first, cold call of a start (see _attempts)
     polish_max_iter: int = 800
     polish_max_cpu_s: float = 15.0
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
@@ -102,7 +103,7 @@ class SolverOptions:
                 " (all but mumps and spral need the HSL or Pardiso libraries installed)"
             )
         limits = {"max_cpu_s": self.max_cpu_s, "polish_max_cpu_s": self.polish_max_cpu_s,
-                  "step_max_cpu_s": self.step_max_cpu_s}  # fmt: skip
+                  "step_max_cpu_s": self.step_max_cpu_s, "cold_max_cpu_s": self.cold_max_cpu_s}  # fmt: skip
         if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
             raise ValueError(f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
                              f"or more, release_max_iter = {self.release_max_iter!r} at least 1")  # fmt: skip
@@ -191,7 +192,14 @@ def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOption
     at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
     indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s
     CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the
-    first fine stage on it needs hundreds of iterations per stage."""
+    first fine stage on it needs hundreds of iterations per stage.
+
+    The first call of a cold start gets at most `cold_max_cpu_s`: where one fails, it fails there, stalled
+    (every one of the 23 failed cold starts of the six knee problems, 22-305 iterations in the 10 s of
+    max_cpu_s, against 15-20 ms per iteration in a healthy call), while the longest first call of a start
+    that converged took 5.6 s (334 iterations; the other 24 at most 2.9 s)."""
+    if first == "cold" and not warm:
+        options = replace(options, max_cpu_s=min(options.max_cpu_s, options.cold_max_cpu_s))
     kinds = ["warm", "near"] if warm else [first]
     if warm and splittable:
         short = replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s))

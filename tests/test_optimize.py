@@ -333,6 +333,11 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     opts = SolverOptions()
     kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
     assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
+    # a cold start's first call on the shorter budget (a failing one stalls there), the stages after it not
+    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=opts)
+    assert first.max_cpu_s == opts.cold_max_cpu_s < opts.max_cpu_s
+    assert all(o.max_cpu_s == opts.max_cpu_s for _, o in _attempts(first="cold", warm=True, splittable=False,
+                                                                      options=opts))  # fmt: skip
     polish = opts.for_polish()
     assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
     short = _attempts(first="near", warm=True, splittable=True, options=polish)
@@ -341,7 +346,7 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
     with pytest.raises(ValueError, match="max_splits"):
         SolverOptions(polish_max_splits=-1)
-    for bad in ({"step_max_cpu_s": 0.0}, {"max_cpu_s": -1.0}, {"split_cpu_s": float("nan")}):
+    for bad in ({"step_max_cpu_s": 0.0}, {"max_cpu_s": -1.0}, {"split_cpu_s": float("nan")}, {"cold_max_cpu_s": 0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             SolverOptions(**bad)
     with pytest.raises(ValueError, match="linear_solver"):
