@@ -11,11 +11,20 @@ from mjhop.solution import load, solution_path
 from .conftest import COARSE
 
 
-def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tmp_path):
+def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tmp_path, monkeypatch):
+    from mjhop import accuracy
+
+    refined = []  # what goes through the accuracy refinement
+    real = accuracy.refine_inaccurate
+    monkeypatch.setattr(accuracy, "refine_inaccurate", lambda folder, sols, *a, **kw: refined.append(sorted(sols))
+                        or real(folder, sols, *a, **kw))  # fmt: skip
     saved = coarse_solution.save(tmp_path)
     before = saved.stat().st_mtime_ns
     result = reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
     assert saved.stat().st_mtime_ns == before  # resumed: not solved again
+    # converged: re-integrated and refined once; only what the release (or a sibling's design) changed
+    # would go through the accuracy pass a second time
+    assert refined == [[coarse_solution.name]]
     assert result.solutions[coarse_solution.name].cost == coarse_solution.cost
 
     # the fixed-design check at the paper's k = 7.80, n = 103
@@ -55,23 +64,6 @@ def test_the_refinement_runs_beside_the_fixed_design_problems():
     started.clear()
     sequential = reproduce._beside(main, lambda: "side" if started.is_set() else "alone", parallel=False)
     assert sequential == ("main", "alone")
-
-
-def test_a_converged_study_is_re_integrated_and_refined_once(coarse_solution, tmp_path, monkeypatch):
-    """Only what the release (or a sibling's design) changed goes through the accuracy pass a second time."""
-    from mjhop import accuracy
-
-    seen = []
-    real = accuracy.refine_inaccurate
-
-    def spy(folder, solutions, checks, options, **kw):
-        seen.append(sorted(solutions))
-        return real(folder, solutions, checks, options, **kw)
-
-    monkeypatch.setattr(accuracy, "refine_inaccurate", spy)
-    coarse_solution.save(tmp_path)
-    reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
-    assert seen == [[coarse_solution.name]]
 
 
 def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
