@@ -71,7 +71,7 @@ class SolverOptions:
     alpha: float = PAPER_ALPHA
     max_iter: int = 500
     max_cpu_s: float = 10.0  # a full run's converged starts took at most 16 s over all 12 stages
-    cold_max_cpu_s: float = 6.0  # the first, cold call of a start (see _attempts)
+    cold_max_cpu_s: float = 10.0  # the first, cold call of a start (see _attempts)
     polish_max_iter: int = 800
     polish_max_cpu_s: float = 15.0
     long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
@@ -194,10 +194,12 @@ def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOption
     CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the
     first fine stage on it needs hundreds of iterations per stage.
 
-    The first call of a cold start gets at most `cold_max_cpu_s`: where one fails, it fails there, stalled
-    (every one of the 23 failed cold starts of the six knee problems, 22-305 iterations in the 10 s of
-    max_cpu_s, against 15-20 ms per iteration in a healthy call), while the longest first call of a start
-    that converged took 5.6 s (334 iterations; the other 24 at most 2.9 s)."""
+    The first call of a cold start gets at most `cold_max_cpu_s`. Where a cold start fails, it fails there,
+    stalled (every one of the 23 failed cold starts of the six knee problems: 22-305 iterations in the 10 s
+    of max_cpu_s, against 12-20 ms per iteration in a healthy call), but a shorter budget is not safe: at 6 s
+    the longest first call of a converging knee start (5.6 s) fitted, while ballscrew SEA C_therm's cold start
+    7 (417 healthy iterations, 5.8-8.7 s of CPU depending on the machine's speed that day) was cut in a full
+    run; so the default is max_cpu_s."""
     if first == "cold" and not warm:
         options = replace(options, max_cpu_s=min(options.max_cpu_s, options.cold_max_cpu_s))
     kinds = ["warm", "near"] if warm else [first]

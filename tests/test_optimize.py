@@ -334,10 +334,11 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
     assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
     # a cold start's first call on the shorter budget (a failing one stalls there), the stages after it not
-    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=opts)
-    assert first.max_cpu_s == opts.cold_max_cpu_s < opts.max_cpu_s
-    assert all(o.max_cpu_s == opts.max_cpu_s for _, o in _attempts(first="cold", warm=True, splittable=False,
-                                                                      options=opts))  # fmt: skip
+    short_first = SolverOptions(cold_max_cpu_s=4.0)
+    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=short_first)
+    assert first.max_cpu_s == 4.0 < short_first.max_cpu_s
+    assert all(o.max_cpu_s == short_first.max_cpu_s
+               for _, o in _attempts(first="cold", warm=True, splittable=False, options=short_first))  # fmt: skip
     polish = opts.for_polish()
     assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
     short = _attempts(first="near", warm=True, splittable=True, options=polish)
