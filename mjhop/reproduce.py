@@ -118,10 +118,9 @@ def _release(directory, solutions, designs, options, pool, progress) -> dict[str
     return {**solutions, **released}
 
 
-def _fixed_designs(out, problems, solutions, options, pool, progress, *, force, retry_unconverged):
-    """{free problem name: its problem solved with k and n_r held at the paper's values} for the published
-    problems (saved in OUT/fixed, resumable as the free optima), warm-started from the free optima."""
-    pub = published()
+def _fixed_designs(out, problems, solutions, pub, options, pool, progress, *, force, retry_unconverged):
+    """{free problem name: its problem solved with k and n_r held at the paper's values (`pub`)} for the
+    published problems (saved in OUT/fixed, resumable as the free optima), warm-started from the free optima."""
     fixed_dir = out / "fixed"
     fixed_problems = {
         p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
@@ -136,11 +135,13 @@ def _fixed_designs(out, problems, solutions, options, pool, progress, *, force, 
     return {free: by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in by_name}
 
 
-def _accurate(out, solutions, options, pool, progress, force):
-    """(solutions, checks): every optimum re-integrated (`accuracy.check_all`), the inaccurate ones refined
-    (`accuracy.refine_inaccurate`)."""
+def _accurate(out, solutions, options, pool, progress, force, *, among=None):
+    """(solutions, checks): every optimum re-integrated (`accuracy.check_all`, cached against its cost), the
+    inaccurate ones refined (`accuracy.refine_inaccurate`); with `among` (names), only those may be refined."""
     checks = accuracy.check_all(out, solutions, pool=pool, progress=progress, force=force)
-    return accuracy.refine_inaccurate(out, solutions, checks, options, pool=pool, progress=progress)
+    todo = solutions if among is None else {n: solutions[n] for n in among}
+    refined, checks = accuracy.refine_inaccurate(out, todo, checks, options, pool=pool, progress=progress)
+    return {**solutions, **refined}, checks
 
 
 def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
@@ -153,13 +154,15 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
     optima solved in this run (`_chain`).
 
     All of it runs on one pool of `jobs` worker processes, so each worker builds its solvers once (about
-    25 s per worker and pool). The accuracy refinement of the free optima (one long solve where an optimum
-    misses the requirement: 118-151 s on one core) runs beside the fixed-design problems instead of after
-    them: neither depends on the other, since both start from the chained free optima."""
+    17 s per worker for the coarse and polish kinds). The accuracy refinement of the free optima (one long
+    solve where an optimum misses the requirement: 118-264 s on one core) runs beside the fixed-design
+    problems instead of after them: neither depends on the other, since both start from the chained free
+    optima."""
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     problems = problems or all_problems()
+    pub = published()
 
     with open_pool(jobs) as pool:
         existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
@@ -169,7 +172,7 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
             solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, pool, progress)
 
         fixed, (solutions, checks) = _beside(
-            partial(_fixed_designs, out, problems, solutions, options, pool, progress, force=force,
+            partial(_fixed_designs, out, problems, solutions, pub, options, pool, progress, force=force,
                     retry_unconverged=retry_unconverged),
             partial(_accurate, out, solutions, options, pool, progress, force),
             parallel=pool is not None,
@@ -179,11 +182,8 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
         solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
         changed = {n: s for n, s in solutions.items() if s is not settled[n]}
         if changed:  # released or replaced by a sibling's design: re-integrated (and refined) in turn
-            checks = accuracy.check_all(out, solutions, pool=pool, progress=progress)
-            refined, checks = accuracy.refine_inaccurate(out, changed, checks, options, pool=pool, progress=progress)
-            solutions = {**solutions, **refined}
+            solutions, checks = _accurate(out, solutions, options, pool, progress, False, among=changed)
         validation = _validations(out, solutions, pool, progress, force)
-    pub = published()
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
     atomic_write_text(out / "summary.md", md)
