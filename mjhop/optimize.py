@@ -86,6 +86,7 @@ class SolverOptions:
     extra_polishes: int = 3  # further candidates polished where the polish lost its coarse basin (_rounds)
     extra_polish_margin: float = 0.1
     sharp_alpha_start: float = 10.0
+    sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
     lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
     max_splits: int = 0  # a failed continuation step is halved at most this often per start
     polish_lbfgs_fallback: bool = True
@@ -114,6 +115,11 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
         if self.max_splits < 0 or self.polish_max_splits < 0:
             raise ValueError("SolverOptions: max_splits and polish_max_splits must be at least 0")
+        if not 0.0 <= self.sharp_min_efficiency <= 1.0:
+            raise ValueError(
+                f"SolverOptions.sharp_min_efficiency = {self.sharp_min_efficiency!r}: a gearbox "
+                "efficiency, between 0 (every odd cold start sharp) and 1 (only frictionless ones)"
+            )
         if self.extra_polishes < 0 or not self.extra_polish_margin >= 0:
             raise ValueError("SolverOptions: extra_polishes and extra_polish_margin must be at least 0")
 
@@ -122,7 +128,8 @@ class SolverOptions:
 
         sharp: start alpha at `sharp_alpha_start` instead of `alpha_start`. The path matters: a gently
         smoothed friction sign steers some problems (ballscrew PEA C_mech) away from the clamping basin,
-        a sharp one is harder to converge with much friction (knee). Cold starts alternate the two."""
+        a sharp one is harder to converge with much friction (knee). Cold starts alternate the two where the
+        friction is small (`_sharp`)."""
         a0 = self.sharp_alpha_start if sharp else self.alpha_start
         return _geometric((self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages)
 
@@ -712,7 +719,7 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
     Returns (coarse outcomes, polished outcomes) by name."""
     by_name = {p.name: p for p in problems}
     tasks = [
-        _Task("start", p, replace(g, label=g.label + (" alpha0=sharp" if i % 2 else "")), options, sharp=i % 2 == 1)
+        _cold_task(p, g, options, sharp=_sharp(p, g, i, options))
         for p in problems
         for i, g in enumerate(cold_guesses(p, options.starts) if cold else [])
     ]
@@ -747,6 +754,24 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
         for name, got in _group(_map(tasks, pool, "long polish", progress)).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
+
+
+def _sharp(problem: Problem, guess: Trajectory, index: int, options: SolverOptions) -> bool:
+    """Whether cold start `index` takes the sharp path (`SolverOptions.schedule`): every odd one whose guess's
+    gearbox efficiency eps_max (1 when frictionless) is at least `options.sharp_min_efficiency`.
+
+    Why the threshold: the ballscrew's guesses (n_r 1-4, eps_max 0.88-1) need both paths (the gentle one
+    misses ballscrew PEA C_mech's clamping basin), while on the knee (n_r 20-400, eps_max 0.56-0.75) 22 of
+    the 24 sharp cold starts of the six problems stalled at their CPU limit (10 s each) and the other two
+    found nothing new; the same 24 guesses on the gentle path converged in 23 cases (3.3 s CPU median),
+    knee SEA C_therm's cheapest basin from 3 of its 4."""
+    eps = problem.params.with_design(guess.k, guess.n_r).eps_max
+    return index % 2 == 1 and eps >= options.sharp_min_efficiency
+
+
+def _cold_task(problem: Problem, guess: Trajectory, options: SolverOptions, *, sharp: bool) -> _Task:
+    label = guess.label + (" alpha0=sharp" if sharp else "")
+    return _Task("start", problem, replace(guess, label=label), options, sharp=sharp)
 
 
 def _unique_starts(tasks: list[_Task]) -> list[_Task]:

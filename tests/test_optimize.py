@@ -113,6 +113,20 @@ def test_schedule_ends_at_the_paper_smoothing():
     assert opts.polish_schedule(friction=False) == coarse[-opts.polish_sigma_stages :]
 
 
+def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_small():
+    """eps_max = n_r^gamma: the ballscrew's guesses (n_r <= 4) keep the sharp path on every odd start; the
+    knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout."""
+    from mjhop.optimize import _sharp, cold_guesses
+
+    opts = SolverOptions()
+    for transmission, odd_sharp in (("frictionless", True), ("ballscrew", True), ("knee", False)):
+        p = make_problem("sea", "mech", transmission)
+        flags = [_sharp(p, g, i, opts) for i, g in enumerate(cold_guesses(p, 8))]
+        assert flags == [odd_sharp and i % 2 == 1 for i in range(8)], transmission
+    with pytest.raises(ValueError, match="sharp_min_efficiency"):
+        SolverOptions(sharp_min_efficiency=1.5)
+
+
 def test_polish_candidates_are_distinct_optima():
     from mjhop.optimize import StartOutcome, _polish_candidates
     from mjhop.solution import StartRecord
