@@ -54,6 +54,29 @@ def accuracy_miss(apex_error: float, cost_rel_error: float) -> float:
     return max(abs(apex_error) / APEX_TOLERANCE, abs(cost_rel_error) / COST_TOLERANCE)
 
 
+class _Evaluator:
+    """A CasADi Function of dense inputs and one dense output, called through its buffer: about 1 us a call,
+    where the Python call spends about 80 us converting numpy to DM and back (most of a re-integration's
+    time before: 17 s for knee SEA C_therm). Returns a fresh array (the integrator keeps what it gets)."""
+
+    def __init__(self, fn: ca.Function):
+        if fn.n_out() != 1 or not fn.sparsity_out(0).is_dense():
+            raise ValueError(f"_Evaluator: {fn.name()} needs one dense output")
+        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._res = np.zeros(fn.nnz_out(0))
+        self._shape = fn.size_out(0)
+        self._buffer, self._eval = fn.buffer()
+        for i, arg in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(arg))
+        self._buffer.set_res(0, memoryview(self._res))
+
+    def __call__(self, *args) -> np.ndarray:
+        for slot, value in zip(self._args, args, strict=True):
+            slot[:] = value
+        self._eval()
+        return self._res.reshape(self._shape, order="F").copy()
+
+
 @cache
 def _augmented(actuator: str, phase: str):
     """CasADi Functions (rhs, jacobian) of the state augmented with the cost and loss integrals."""
@@ -75,7 +98,7 @@ def _augmented(actuator: str, phase: str):
     f = ca.vertcat(rhs(x, T, p), rates)
     xz = ca.vertcat(x, z)
     fn = ca.Function("f", [xz, T, p, sigma], [f])
-    jac = ca.Function("J", [xz, T, p, sigma], [ca.jacobian(f, xz)])
+    jac = ca.Function("J", [xz, T, p, sigma], [ca.densify(ca.jacobian(f, xz))])
     return fn, jac, nx
 
 
@@ -91,13 +114,13 @@ def reintegrate(solution: Solution, *, rtol: float = 1e-10, atol: float = 1e-12)
     nz = 5
 
     def run(phase, t0, state, event, t_max):
-        fn, jac, _ = _augmented(act, phase)
+        fn, jac = (_Evaluator(g) for g in _augmented(act, phase)[:2])
 
         def f(t, s):
-            return np.asarray(fn(s, torque(t), pv, sigma)).ravel()
+            return fn(s, torque(t), pv, sigma).ravel()
 
         def J(t, s):
-            return np.asarray(jac(s, torque(t), pv, sigma))
+            return jac(s, torque(t), pv, sigma)
 
         event.terminal = True
         # integrate knot to knot so the kinks of the piecewise-linear torque are never stepped over
@@ -120,8 +143,10 @@ def reintegrate(solution: Solution, *, rtol: float = 1e-10, atol: float = 1e-12)
 
     touchdown.direction = -1
 
+    grf = _Evaluator(model.grf)
+
     def liftoff(t, s):
-        return float(model.grf(s[: model.nx_stance], torque(t), pv))
+        return float(grf(s[: model.nx_stance], torque(t), pv)[0, 0])
 
     liftoff.direction = -1
 
