@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -41,67 +43,75 @@ def test_the_paper_cases_are_added_to_the_line():
         pass
 
 
-def test_coarse_sweep_resumes_and_reports_the_crossover(tmp_path):
-    """Two points of C_therm along n_l, coarse; a second run loads every optimum instead of solving."""
+THERM = sweep.SweepOptions("n_l", (200.0, 250.0), cost_fns=("therm",),
+                           solver=replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4), recheck_every=1)  # fmt: skip
+"""Two points of C_therm along n_l on the coarse test grid, the first the ballscrew case (n_l = 200). Only
+iteration limits may stop IPOPT here (a time limit depends on the machine), so every run finds the same optima."""
+
+
+@pytest.fixture(scope="module")
+def therm_sweep(tmp_path_factory) -> tuple[Path, list[sweep.Point]]:
+    """(folder, points) of THERM solved once for this module's tests; a test that writes copies the folder."""
+    out = tmp_path_factory.mktemp("therm_sweep")
+    return out, sweep.run(out, THERM)
+
+
+def test_coarse_sweep_resumes_and_reports_the_crossover(therm_sweep, tmp_path):
+    """A second run in a copy of the sweep's folder loads every optimum instead of solving."""
     out = tmp_path / "sweep" / "n_l"
-    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=COARSE, recheck_every=1)
-    points = sweep.run(out, opts)
-    assert [p.value for p in points] == [150.0, 250.0]
+    shutil.copytree(therm_sweep[0], out)
+    points = therm_sweep[1]
+    assert [p.value for p in points] == [200.0, 250.0]
     assert all(set(p.solutions) == {"pea-therm", "sea-therm"} for p in points)
     files = sorted(out.rglob("*.json"))
     stamps = [f.stat().st_mtime_ns for f in files]
-    again = sweep.run(out, opts)
+    again = sweep.run(out, THERM)
     assert [f.stat().st_mtime_ns for f in files] == stamps
     assert [p.cost("pea", "therm") for p in again] == [p.cost("pea", "therm") for p in points]
-    (cross,) = sweep.crossovers(out, opts, points, max_bisections=0)
+    (cross,) = sweep.crossovers(out, THERM, points, max_bisections=0)
     pea, sea = points[0].cost("pea", "therm"), points[0].cost("sea", "therm")
     if cross.value is None:
         assert "no sign change" in cross.note
     else:
-        assert 150.0 <= cross.value <= 250.0
+        assert 200.0 <= cross.value <= 250.0
     assert math.isfinite(pea) and math.isfinite(sea)
 
     # the CLI resumes the same folder (nothing solved), writes the table, the record and the plot
-    args = ["sweep", "n_l", "--from", "150", "--to", "250", "--points", "2", "--cost", "therm", "--no-cases",
+    args = ["sweep", "n_l", "--from", "200", "--to", "250", "--points", "2", "--cost", "therm", "--no-cases",
             "--no-engine", "--out", str(out)]  # fmt: skip
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     assert [f.stat().st_mtime_ns for f in files] == stamps
     record = json.loads((out / "sweep.json").read_text())
-    assert [p["value"] for p in record["points"]] == [150.0, 250.0]
+    assert [p["value"] for p in record["points"]] == [200.0, 250.0]
     assert record["points"][0]["pea-therm"]["cost"] == pytest.approx(pea)
     assert f"{pea:.4g}" in (out / "sweep.md").read_text() and (out / "sweep.png").stat().st_size > 0
     # --no-solve reports the saved points only: the unsolved middle point shows as missing
     res = CliRunner().invoke(app, [*args[:7], "3", *args[8:], "--no-solve"])
     assert res.exit_code == 0, res.output
-    assert "| 193.6 | - | - |" in (out / "sweep.md").read_text()
+    assert "| 223.6 | - | - |" in (out / "sweep.md").read_text()
     section = _sweep_section(tmp_path)
     assert "## Sweep along n_l" in section and (tmp_path / "sweep/n_l/sweep.png").exists()
 
 
-def test_sweep_agrees_with_a_direct_solve_at_a_paper_case(tmp_path):
+def test_sweep_agrees_with_a_direct_solve_at_a_paper_case(therm_sweep, tmp_path):
     """The sweep's point at n_l = 200 is the ballscrew problem: its optimum equals a direct solve's (1 %)."""
-    opts = sweep.SweepOptions("n_l", (120.0, 200.0), cost_fns=("therm",), solver=COARSE, descending=True)
-    points = sweep.run(tmp_path / "sweep", opts)
     reference = tmp_path / "reproduce"
     for actuator in ("pea", "sea"):
         solve(make_problem(actuator, "therm", "ballscrew"), COARSE).save(reference)
-    rows = sweep.case_agreement(points, "n_l", reference)
+    rows = sweep.case_agreement(therm_sweep[1], "n_l", reference)
     assert {r["problem"] for r in rows} == {"pea-therm", "sea-therm"}
     assert all(r["case"] == "ballscrew" and r["converged"] for r in rows)
     assert max(abs(r["relative"]) for r in rows) < 0.01
 
 
-def test_dask_sweep_equals_the_local_sweep(tmp_path):
-    """Same starts, same optima: only iteration limits may stop IPOPT here (a time limit depends on the machine)."""
+def test_dask_sweep_equals_the_local_sweep(therm_sweep, tmp_path):
+    """Same starts, same optima, on a Dask cluster as on this process."""
     distributed = pytest.importorskip("dask.distributed")
-    solver = replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4)
-    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=solver, recheck_every=1)
-    local = sweep.run(tmp_path / "local", opts)
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
     with cluster, distributed.Client(cluster) as client:
-        remote = sweep.run(tmp_path / "dask", opts, executor="dask", address=client)
-    for a, b in zip(local, remote, strict=True):
+        remote = sweep.run(tmp_path / "dask", THERM, executor="dask", address=client)
+    for a, b in zip(therm_sweep[1], remote, strict=True):
         for key in ("pea-therm", "sea-therm"):
             assert b.solutions[key].converged == a.solutions[key].converged
             assert b.cost(*key.split("-")) == pytest.approx(a.cost(*key.split("-")), rel=1e-9)
@@ -169,7 +179,7 @@ def test_a_saved_unconverged_attempt_loads_as_the_points_feasible_design(coarse_
     assert design.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
 
 
-def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(tmp_path, monkeypatch):
+def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_sweep, tmp_path, monkeypatch):
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
     misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
     grid's optima meet the issue's requirement, so the test asks for an apex within 1e-5 instead."""
@@ -177,12 +187,12 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(tmp_pat
     from mjhop.collocation import Grid
 
     monkeypatch.setattr(integrate, "APEX_TOLERANCE", 1e-5)
-    solver = replace(COARSE, refine_grid=Grid((24, 20, 24)))
-    opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=solver, recheck_every=1)
-    before = sweep.run(tmp_path, opts)
-    misses = [{k: accuracy.miss(c) for k, c in accuracy.check_all(sweep._folder(tmp_path, "n_l", p.value),
-                                                                   p.solutions).items()} for p in before]  # fmt: skip
-    after = sweep.run(tmp_path, replace(opts, refine=True))
+    shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)
+    folders = [sweep._folder(tmp_path, "n_l", p.value) for p in therm_sweep[1]]
+    misses = [{k: accuracy.miss(c) for k, c in accuracy.check_all(folder, p.solutions).items()}
+              for folder, p in zip(folders, therm_sweep[1], strict=True)]  # fmt: skip
+    opts = replace(THERM, solver=replace(THERM.solver, refine_grid=Grid((24, 20, 24))), refine=True)
+    after = sweep.run(tmp_path, opts)
     refined = 0
     for p, old in zip(after, misses, strict=True):
         checks = json.loads((sweep._folder(tmp_path, "n_l", p.value) / "checks.json").read_text())
