@@ -764,9 +764,22 @@ def _sharp(problem: Problem, guess: Trajectory, index: int, options: SolverOptio
     misses ballscrew PEA C_mech's clamping basin), while on the knee (n_r 20-400, eps_max 0.56-0.75) 22 of
     the 24 sharp cold starts of the six problems stalled at their CPU limit (10 s each) and the other two
     found nothing new; the same 24 guesses on the gentle path converged in 23 cases (3.3 s CPU median),
-    knee SEA C_therm's cheapest basin from 3 of its 4."""
-    eps = problem.params.with_design(guess.k, guess.n_r).eps_max
-    return index % 2 == 1 and eps >= options.sharp_min_efficiency
+    knee SEA C_therm's cheapest basin from 3 of its 4.
+
+    Where the gear friction is zero throughout (`_friction_free`) alpha multiplies nothing: both paths are the
+    same sequence of NLPs, so the start is not marked sharp and a repeat of a guess is dropped as one
+    (`_unique_starts`: 2 of the 6 cold starts of each frictionless SEA fixed-design problem)."""
+    if index % 2 == 0 or _friction_free(problem, guess):
+        return False
+    return problem.params.with_design(guess.k, guess.n_r).eps_max >= options.sharp_min_efficiency
+
+
+def _friction_free(problem: Problem, guess: Trajectory) -> bool:
+    """Whether the gear friction torque is zero for every design the solve can reach: a frictionless
+    transmission, or n_r held where eps_max = n_r^gamma = 1 (n_r = 1)."""
+    if not problem.params.transmission.friction:
+        return True
+    return problem.fix_nr is not None and problem.params.with_design(guess.k, problem.fix_nr).T_f == 0.0
 
 
 def _cold_task(problem: Problem, guess: Trajectory, options: SolverOptions, *, sharp: bool) -> _Task:

@@ -115,14 +115,17 @@ def test_schedule_ends_at_the_paper_smoothing():
 
 def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_small():
     """eps_max = n_r^gamma: the ballscrew's guesses (n_r <= 4) keep the sharp path on every odd start; the
-    knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout."""
+    knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout; without friction (frictionless, or n_r
+    held at 1: T_f = 0) alpha multiplies nothing and no start is sharp."""
     from mjhop.optimize import _sharp, cold_guesses
 
     opts = SolverOptions()
-    for transmission, odd_sharp in (("frictionless", True), ("ballscrew", True), ("knee", False)):
-        p = make_problem("sea", "mech", transmission)
+    cases = (("frictionless", None, False), ("ballscrew", None, True), ("ballscrew", 1.0, False),
+             ("ballscrew", 2.5, True), ("knee", None, False))  # fmt: skip
+    for transmission, fix_nr, odd_sharp in cases:
+        p = make_problem("sea", "mech", transmission, fix_nr=fix_nr)
         flags = [_sharp(p, g, i, opts) for i, g in enumerate(cold_guesses(p, 8))]
-        assert flags == [odd_sharp and i % 2 == 1 for i in range(8)], transmission
+        assert flags == [odd_sharp and i % 2 == 1 for i in range(8)], (transmission, fix_nr)
     with pytest.raises(ValueError, match="sharp_min_efficiency"):
         SolverOptions(sharp_min_efficiency=1.5)
 
@@ -152,6 +155,24 @@ def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     assert sorted(t.guess.label for t in kept) == sorted(set(labels))
     free = make_problem("sea", "el", "ballscrew")
     assert len(_unique_starts([_Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
+
+
+def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start(monkeypatch):
+    """Frictionless SEA at the paper's C_el design: its 8 cold specs collapse onto 4 distinct guesses, each
+    solved once (the sharp path would repeat the gentle one exactly: alpha multiplies T_f = 0)."""
+    import mjhop.optimize as optimize
+
+    held = make_problem("sea", "el", "frictionless", fix_k=186.0, fix_nr=797.0)
+    seen = []
+
+    def record(tasks, pool, stage, progress):
+        seen.extend((t.guess.label, t.sharp) for t in tasks)
+        return []
+
+    monkeypatch.setattr(optimize, "_map", record)
+    optimize._rounds([held], SolverOptions(), None, None, {})
+    labels = [label for label, _ in seen]
+    assert len(labels) == len(set(labels)) == 4 and not any(sharp for _, sharp in seen)
 
 
 def _fake_polish(monkeypatch, fine: dict[str, float | None]):
