@@ -52,12 +52,19 @@ class _Progress:
         self._bar.update(self._tasks[stage], completed=done, total=total)
 
 
-def _options(starts: int):
-    from mjhop.optimize import SolverOptions
+def _options(starts: int, linear_solver: str = "mumps"):
+    from mjhop.optimize import SolverOptions, check_linear_solver
 
     if starts < 1:
         _fail(f"--starts {starts}: need at least 1 start")
-    return SolverOptions(starts=starts)
+    try:
+        check_linear_solver(linear_solver)
+    except ValueError as exc:
+        _fail(f"--linear-solver: {exc}")
+    return SolverOptions(starts=starts, linear_solver=linear_solver)
+
+
+LINEAR_SOLVER_HELP = "IPOPT's linear solver: mumps (shipped), or ma27/ma57/... where HSL's libhsl.so is installed"
 
 
 def _check_executor(executor: str, address: str | None) -> None:
@@ -83,6 +90,7 @@ def optimize(
     fix_nr: Annotated[float | None, typer.Option(help="hold the gearbox ratio n_r [-]")] = None,
     out: Annotated[Path, typer.Option(help="directory for the solution files")] = DEFAULT_OUT,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+    linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Optimise one hop; neighbouring solutions already in OUT serve as warm starts."""
     from mjhop import optimize as opt
@@ -93,7 +101,7 @@ def optimize(
         problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
     except ParameterError as exc:
         _fail(str(exc))
-    options = _options(starts)
+    options = _options(starts, linear_solver)
     existing = load_dir(out) if out.exists() else {}
     warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
@@ -139,13 +147,14 @@ def reproduce(
         bool,
         typer.Option(help="re-solve an optimum whose re-integration misses the accuracy requirement on 72/60/72"),
     ] = True,
+    linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
 
     t0 = time.perf_counter()
     with _Progress() as bar:
-        options = _options(starts)
+        options = _options(starts, linear_solver)
         refine_grid = options.refine_grid if refine else None
         options = replace(options, release_siblings=release_siblings, refine_grid=refine_grid)
         result = rep.run(out, options=options, jobs=_jobs(jobs), force=force, progress=bar,

@@ -35,7 +35,29 @@ CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 NOT_POLISHED = "not polished (coarse grid only)"
 LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl")
 """IPOPT's sparse linear solvers. The casadi wheel ships mumps and spral; on the knee polish spral took about
-3x mumps's time per iteration, so mumps is the default."""
+3x mumps's time per iteration, so mumps is the default. The HSL ones (ma27-ma97) are loaded at run time from
+libhsl.so on the library path (not redistributable, so not installed here; about half of a coarse IPOPT
+iteration is MUMPS's factorisation, see BENCHMARKS.md)."""
+
+
+def check_linear_solver(name: str) -> None:
+    """Raise ValueError unless IPOPT can use the linear solver `name` here (it solves a two-variable NLP with
+    it: a solver IPOPT cannot load fails every solve with Invalid_Option, so the study would fail whole)."""
+    if name not in LINEAR_SOLVERS:
+        raise ValueError(f"linear solver {name!r}: use one of {', '.join(LINEAR_SOLVERS)}")
+    x = ca.SX.sym("x", 2)
+    opts = {"ipopt.linear_solver": name, "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
+    try:
+        probe = ca.nlpsol("probe", "ipopt", {"x": x, "f": ca.sumsqr(x - 1), "g": x[0] + x[1]}, opts)
+        probe(x0=[0, 0], lbg=0, ubg=1)
+        status = probe.stats()["return_status"]
+    except RuntimeError as exc:
+        status = str(exc).splitlines()[-1]
+    if status not in CONVERGED:
+        raise ValueError(
+            f"linear solver {name!r} is not available to IPOPT here ({status}): the HSL solvers need HSL's "
+            "libhsl.so on LD_LIBRARY_PATH, pardiso the Pardiso library; mumps (the default) always works"
+        )
 
 
 @dataclass(frozen=True)

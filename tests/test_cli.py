@@ -17,6 +17,10 @@ runner = CliRunner()
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--fix-k", "-3"], "fix_k"),
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--fix-nr", "0.2"], "fix_nr"),
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--starts", "0"], "--starts"),
+        (
+            ["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--linear-solver", "lu"],
+            "use one of mumps",
+        ),
     ],
 )
 def test_bad_arguments(args, message, tmp_path):
@@ -63,7 +67,7 @@ def test_model_bad_input(args, tmp_path):
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("args", [["--jobs", "0"], ["--starts", "0"]])
+@pytest.mark.parametrize("args", [["--jobs", "0"], ["--starts", "0"], ["--linear-solver", "lu"]])
 def test_reproduce_bad_arguments(args, tmp_path):
     res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), *args])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
@@ -155,3 +159,18 @@ def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
     assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": False, "refine": False}
     runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--jobs", "1"])
     assert seen == {"siblings": False, "chain": True, "refine": True}
+
+
+def test_a_linear_solver_ipopt_cannot_load_is_refused_before_the_study(tmp_path):
+    """Without HSL's library, ma27 fails every IPOPT solve (Invalid_Option): the CLI says so, exit 2, at once."""
+    from mjhop.optimize import check_linear_solver
+
+    check_linear_solver("mumps")
+    try:
+        check_linear_solver("ma27")
+    except ValueError:
+        pass
+    else:
+        pytest.skip("HSL is installed here")
+    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--linear-solver", "ma27", "--jobs", "1"])
+    assert res.exit_code == 2 and "libhsl.so" in res.output and len(res.output.strip().splitlines()) == 1
