@@ -405,6 +405,7 @@ def sweep_cmd(
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler address, tcp://host:8786")] = None,
     jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+    linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
     from mjhop import figures, summary, sweep
@@ -412,9 +413,9 @@ def sweep_cmd(
 
     try:
         values = sweep.log_points(start, stop, points)
+        solver = replace(_options(starts, linear_solver), long_polish_max_cpu_s=long_polish_cpu)
         opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
-                                  cost_fns=tuple(cost or COST_FUNCTIONS),
-                                  solver=replace(_options(starts), long_polish_max_cpu_s=long_polish_cpu),
+                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=solver,
                                   descending=descending, retry_unconverged=retry_unconverged,
                                   refine=refine)  # fmt: skip
         if bisections < 0 or long_polish_cpu < 0:

@@ -131,6 +131,7 @@ def test_sweep_bad_arguments():
         (["--bisections", "-1"], "use 0 or more"),
         (["--cost", "energy"], "unknown cost functions"),
         (["--from", "10", "--to", "1"], "0 < from < to"),
+        (["--linear-solver", "lu"], "use one of mumps"),
     ]
     for extra, message in cases:
         res = runner.invoke(app, ["sweep", "n_l", *extra])
