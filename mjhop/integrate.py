@@ -57,7 +57,7 @@ def accuracy_miss(apex_error: float, cost_rel_error: float) -> float:
 class _Evaluator:
     """A CasADi Function of dense inputs and one dense output, called through its buffer: about 1 us a call,
     where the Python call spends about 80 us converting numpy to DM and back (most of a re-integration's
-    time before: 17 s for knee SEA C_therm). Returns a fresh array (the integrator keeps what it gets)."""
+    time before: 9.3 s for knee SEA C_therm, now 4.8 s). Returns a fresh array (the integrator keeps what it gets)."""
 
     def __init__(self, fn: ca.Function):
         if fn.n_out() != 1 or not fn.sparsity_out(0).is_dense():
