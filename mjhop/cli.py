@@ -58,10 +58,11 @@ def _options(starts: int, linear_solver: str = "mumps"):
     if starts < 1:
         _fail(f"--starts {starts}: need at least 1 start")
     try:
+        options = SolverOptions(starts=starts, linear_solver=linear_solver)
         check_linear_solver(linear_solver)
     except ValueError as exc:
         _fail(f"--linear-solver: {exc}")
-    return SolverOptions(starts=starts, linear_solver=linear_solver)
+    return options
 
 
 LINEAR_SOLVER_HELP = "IPOPT's linear solver: mumps (shipped), or ma27/ma57/... where HSL's libhsl.so is installed"

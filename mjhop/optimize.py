@@ -41,10 +41,9 @@ iteration is MUMPS's factorisation, see BENCHMARKS.md)."""
 
 
 def check_linear_solver(name: str) -> None:
-    """Raise ValueError unless IPOPT can use the linear solver `name` here (it solves a two-variable NLP with
-    it: a solver IPOPT cannot load fails every solve with Invalid_Option, so the study would fail whole)."""
-    if name not in LINEAR_SOLVERS:
-        raise ValueError(f"linear solver {name!r}: use one of {', '.join(LINEAR_SOLVERS)}")
+    """Raise ValueError unless IPOPT can use the linear solver `name` (one of LINEAR_SOLVERS, as
+    `SolverOptions` checks) here: it solves a two-variable NLP with it, since a solver IPOPT cannot load fails
+    every solve with Invalid_Option and the study would fail whole."""
     x = ca.SX.sym("x", 2)
     opts = {"ipopt.linear_solver": name, "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
     try:
