@@ -1,7 +1,11 @@
 """Whether an optimum is accurate, and what is done where it is not: the re-integration of every optimum in a
-folder (`mjhop.integrate`, cached in FOLDER/checks.json against each solution's cost), and the refinement
-on a finer mesh of a converged optimum that misses the requirement (`integrate.accuracy_miss`: apex within
-0.1 %, cost within 0.5 %). `mjhop reproduce` and `mjhop sweep --refine` both use it.
+folder (`mjhop.integrate`, cached in FOLDER/checks.json), and the refinement on a finer mesh of a converged
+optimum that misses the requirement (`verdicts.REINTEGRATION`). `mjhop reproduce` and `mjhop sweep --refine`
+both use it.
+
+A cached record carries a `fingerprint`: the solution's content hash and the computation that made it (its
+name and settings). A record whose fingerprint differs from the one the solution and computation give now is
+computed again, so a cache cannot serve a result of another solution or of other settings.
 """
 
 from __future__ import annotations
@@ -13,8 +17,9 @@ from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
+from mjhop import verdicts
 from mjhop.fileio import atomic_write_text, read_json_record
-from mjhop.integrate import accuracy_miss, reintegrate
+from mjhop.integrate import reintegrate
 from mjhop.optimize import Progress, SolverOptions, open_pool, refine_many
 from mjhop.solution import Solution, load, solution_path
 
@@ -24,14 +29,23 @@ def check_all(folder: Path, solutions: dict[str, Solution], *, jobs: int = 1, po
     """{name: re-integration (`integrate.Reintegration` as a dict, or {"error": ...})} of every solution,
     each saved in `folder`; cached in folder/checks.json (`force`: recomputed)."""
     return cached_map(folder / "checks.json", folder, solutions, _check_one, "re-integration", jobs=jobs,
-                      pool=pool, progress=progress, force=force)  # fmt: skip
+                      pool=pool, progress=progress, force=force, computation=CHECK_COMPUTATION)  # fmt: skip
+
+
+CHECK_COMPUTATION = "integrate.reintegrate(rtol=1e-10, atol=1e-12)"
+"""What a cached re-integration was computed by (part of its fingerprint)."""
+
+
+def fingerprint(solution: Solution, computation: str) -> str:
+    """The key of a cached result: the solution's content hash and the computation (name and settings)."""
+    return f"{solution.content_sha256()}:{computation}"
 
 
 def miss(check: dict) -> float:
-    """`integrate.accuracy_miss` of a cached re-integration (inf where it failed or is not there)."""
+    """`verdicts.reintegration_miss` of a cached re-integration (inf where it failed or is not there)."""
     if "apex_error" not in check:
         return math.inf
-    return accuracy_miss(check["apex_error"], check["cost_rel_error"])
+    return verdicts.reintegration_miss(check["apex_error"], check["cost_rel_error"])
 
 
 def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict[str, dict],
@@ -50,21 +64,24 @@ def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict
         if miss(check) < miss(checks.get(name, {})):
             new.save(folder)
             out[name] = new
-            out_checks[name] = {**check, "solution_cost": new.cost}
+            out_checks[name] = {**check, "solution_cost": new.cost,
+                                "fingerprint": fingerprint(new, CHECK_COMPUTATION)}  # fmt: skip
     if out_checks != checks:
         atomic_write_text(folder / "checks.json", json.dumps(out_checks, indent=1))
     return out, out_checks
 
 
 def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Callable[[str], dict], stage: str, *,
-               jobs: int = 1, pool: cf.Executor | None = None, progress: Progress | None = None,
+               computation: str, jobs: int = 1, pool: cf.Executor | None = None, progress: Progress | None = None,
                force: bool = False) -> dict[str, dict]:  # fmt: skip
     """{name: fn(path of the solution's file in `folder`)} for every solution, cached in the JSON file `path`
-    against the solution's cost (a solution whose cost changed is computed again); on `pool` (left open) or
-    `jobs` local processes."""
+    under each record's `fingerprint` (the solution's content hash and `computation`, which names fn and
+    its settings): a record whose fingerprint differs is computed again. On `pool` (left open) or `jobs`
+    local processes."""
     cached = {} if force else read_json_record(path)
-    todo = [n for n, s in solutions.items() if cached.get(n, {}).get("solution_cost") != s.cost]
-    results = {n: r for n, r in cached.items() if n in solutions}
+    keys = {n: fingerprint(s, computation) for n, s in solutions.items()}
+    todo = [n for n in solutions if not isinstance(cached.get(n), dict) or cached[n].get("fingerprint") != keys[n]]
+    results = {n: r for n, r in cached.items() if n in solutions and n not in todo}
     if todo:
         with open_pool(jobs, pool) as workers:
             if progress:
@@ -72,7 +89,7 @@ def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Cal
             paths = [str(solution_path(folder, solutions[n].problem)) for n in todo]
             it = workers.map(fn, paths) if workers else map(fn, paths)
             for i, (name, res) in enumerate(zip(todo, it, strict=True), 1):
-                results[name] = {**res, "solution_cost": solutions[name].cost}
+                results[name] = {**res, "solution_cost": solutions[name].cost, "fingerprint": keys[name]}
                 atomic_write_text(path, json.dumps(results, indent=1))
                 if progress:
                     progress(stage, i, len(todo))

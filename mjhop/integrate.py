@@ -15,13 +15,11 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from mjhop import verdicts
 from mjhop.dynamics import PARAM_NAMES, HybridModel, param_vector, smooth_max0
 from mjhop.solution import Solution
 
 COSTS = ("mech", "therm", "el")
-APEX_TOLERANCE, COST_TOLERANCE = 1e-3, 5e-3
-"""Issue 2's accuracy requirement: the re-integrated hop reaches the apex within 0.1 % and gives the cost
-within 0.5 % of the optimiser's."""
 
 
 @dataclass(frozen=True)
@@ -45,13 +43,9 @@ class Reintegration:
 
     @property
     def miss(self) -> float:
-        """`accuracy_miss` of this re-integration: below 1 the optimum meets the accuracy requirement."""
-        return accuracy_miss(self.apex_error, self.cost_rel_error)
-
-
-def accuracy_miss(apex_error: float, cost_rel_error: float) -> float:
-    """The larger of |apex_error| / APEX_TOLERANCE and |cost_rel_error| / COST_TOLERANCE (below 1: met)."""
-    return max(abs(apex_error) / APEX_TOLERANCE, abs(cost_rel_error) / COST_TOLERANCE)
+        """`verdicts.reintegration_miss` of this re-integration: below 1 the optimum meets the accuracy
+        requirement."""
+        return verdicts.reintegration_miss(self.apex_error, self.cost_rel_error)
 
 
 class _Evaluator:

@@ -17,19 +17,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mjhop import figures
+from mjhop import figures, verdicts
 from mjhop.fileio import atomic_write_text, read_json_record
 from mjhop.params import COST_FUNCTIONS
 from mjhop.problem import all_problems
 from mjhop.solution import Solution, load_dir
 from mjhop.summary import (
     TOLERANCE,
-    cost_errors,
     published,
     summary_markdown,
     summary_rows,
     validation_markdown,
-    validation_passes,
     winners,
 )
 
@@ -157,18 +155,19 @@ def _verdict(rows: list[dict], solutions: dict[str, Solution], validation: dict,
                                + (", by a feasible design)" if w["basis"] == "feasible design" else ")")
                                if w["ours"] else
                                "undecided (an optimum did not converge)") for w in knee) + ".")  # fmt: skip
-    passed = [(n, f) for n in solutions for f in ("callback", "native")
-              if validation_passes(validation.get(n, {}).get(f))]  # fmt: skip
-    total = 2 * len(solutions)
-    misses = []
-    for n in solutions:
-        for f in ("callback", "native"):
-            v = validation.get(n, {}).get(f)
-            if v and "apex_error" in v and not validation_passes(v):
-                worst = max(cost_errors(v).items(), key=lambda kv: abs(kv[1]))
-                misses.append(f"{n} ({f}: apex {v['apex_error']:+.1e}, C_{worst[0]} {worst[1]:+.1%})")
-    lines.append(f"- **MuJoCo**: {len(passed)} of {total} one-hop open-loop replays pass (apex within 0.5 %, "
-                 "every cost within 2 %, energy books closed to 1e-3)"
+    run = [(n, f) for n in solutions for f in ("callback", "native") if validation.get(n, {}).get(f)]
+    if not run:
+        lines.append("- **MuJoCo**: not run for this folder (no validation.json: `mjhop reproduce --out DIR` "
+                     "replays every optimum).")  # fmt: skip
+        return lines
+    verdicts_run = {(n, f): verdicts.replay(validation[n][f], converged=solutions[n].converged) for n, f in run}
+    passed = [key for key, v in verdicts_run.items() if v.passes]
+    misses = [f"{n} ({f}: {'; '.join(v.reasons())})" for (n, f), v in verdicts_run.items() if not v.passes]
+    not_run = 2 * len(solutions) - len(run)
+    lines.append(f"- **MuJoCo**: {len(passed)} of {len(run)} one-hop open-loop replays pass (apex within "
+                 f"{verdicts.REPLAY['apex']:.1%}, every cost within {verdicts.REPLAY['cost']:.0%}, energy books "
+                 f"closed to {verdicts.REPLAY['energy_residual']:g}, converged optimum)"
+                 + (f", {not_run} not run" if not_run else "")
                  + (": misses " + "; ".join(misses) if misses else "")
                  + ". See the validation table for every number.")  # fmt: skip
     return lines

@@ -31,6 +31,7 @@ from mjhop.optimize import (
     warm_guesses,
 )
 from mjhop.problem import Problem, all_problems, make_problem
+from mjhop.replay import ReplayOptions
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
 from mjhop.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
 
@@ -205,11 +206,15 @@ def _beside(main, side, *, parallel: bool):
 def _validations(out: Path, solutions: dict[str, Solution], pool, progress, force: bool) -> dict[str, dict]:
     """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
     return accuracy.cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", pool=pool,
-                               progress=progress, force=force)  # fmt: skip
+                               progress=progress, force=force, computation=VALIDATION_COMPUTATION)  # fmt: skip
+
+
+VALIDATION_COMPUTATION = "replay.replay(hops=1, forms=callback+native, " + repr(ReplayOptions().sim) + ")"
+"""What a cached MuJoCo validation was computed by (part of its fingerprint)."""
 
 
 def _validate_one(path: str) -> dict:
-    from mjhop.replay import ReplayOptions, replay
+    from mjhop.replay import replay
 
     sol = load(path)
     out = {}

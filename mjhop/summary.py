@@ -11,8 +11,10 @@ import io
 import json
 from importlib.resources import files
 
+from mjhop import verdicts
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.solution import Solution, cheaper
+from mjhop.verdicts import REPLAY, cost_errors
 
 TOLERANCE = 1.10  # a free optimum should cost at most 1.10 x the paper's
 
@@ -143,14 +145,13 @@ def _verdict(ratio: float) -> str:
     return "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
 
 
-APEX_TOLERANCE, COST_TOLERANCE, RESIDUAL_TOLERANCE = 5e-3, 0.02, 1e-3  # issue 3's acceptance checks
-
 
 def validation_markdown(solutions: dict[str, Solution], validation: dict[str, dict]) -> str:
     """The MuJoCo validation table: one open-loop hop, callback (smoothed friction) and native actuation."""
     lines = ["", "## MuJoCo validation (one open-loop hop from the optimum's apex)", "",
-             f"Pass: apex within {APEX_TOLERANCE:.1%} of the optimiser's, every cost within {COST_TOLERANCE:.0%}, "
-             f"energy books closed to {RESIDUAL_TOLERANCE:g} of the positive motor work. Cost errors are of the "
+             f"Pass: apex within {REPLAY['apex']:.1%} of the optimiser's, every cost within {REPLAY['cost']:.0%}, "
+             f"energy books closed to {REPLAY['energy_residual']:g} of the positive motor work, and the optimum "
+             "converged (an unconverged one never passes). Cost errors are of the "
              "exact (unsmoothed) costs against the optimiser's exact costs of the same trajectory. An unconverged "
              "optimum's own discretisation error is uncontrolled: see its re-integration error above. The last "
              "column is how far the native form (MuJoCo's Coulomb frictionloss) departs from the callback form "
@@ -169,7 +170,7 @@ def validation_markdown(solutions: dict[str, Solution], validation: dict[str, di
             errs = cost_errors(v)
             own = errs[sol.problem.cost_fn]
             other = max((abs(e) for k, e in errs.items() if k != sol.problem.cost_fn), default=0.0)
-            ok = validation_passes(v)
+            ok = validation_passes(v, converged=sol.converged)
             lines.append("| " + " | ".join([
                 name, _fmt(sol.converged), form, _fmt(v["timestep"], ".2g"), _fmt(v["apex_error"], "+.1e"),
                 _fmt(own, "+.2%"), _fmt(other, ".2%"), _fmt(v["energy_residual"], "+.1e"),
@@ -179,18 +180,9 @@ def validation_markdown(solutions: dict[str, Solution], validation: dict[str, di
     return "\n".join(lines) + "\n"
 
 
-def cost_errors(v: dict) -> dict[str, float]:
-    """Relative error of each simulated cost against the optimiser's, from one validation record."""
-    return {k: (v["costs_sim"][k] - o) / o for k, o in v["costs_opt"].items() if o}
-
-
-def validation_passes(v: dict | None) -> bool:
-    """Issue 3's checks on one validation record (apex, every cost, energy residual)."""
-    if not v or "apex_error" not in v:
-        return False
-    return bool(v["ok"] and abs(v["apex_error"]) < APEX_TOLERANCE
-                and max(abs(e) for e in cost_errors(v).values()) < COST_TOLERANCE
-                and abs(v["energy_residual"]) < RESIDUAL_TOLERANCE)  # fmt: skip
+def validation_passes(v: dict | None, *, converged: bool) -> bool:
+    """`verdicts.replay` on one validation record (apex, every cost, energy residual, convergence)."""
+    return verdicts.replay(v, converged=converged).passes
 
 
 def _departure(entry: dict, form: str) -> str:

@@ -11,16 +11,29 @@ from mjhop.solution import load, solution_path
 from tests.conftest import COARSE
 
 
-def test_checks_are_cached_against_the_cost(coarse_solution, tmp_path):
-    """A check is computed once per solution cost: a second call reads checks.json; a changed cost recomputes."""
+def test_checks_are_cached_against_the_solutions_content(coarse_solution, tmp_path):
+    """A check is computed once per solution content: a second call reads checks.json; a solution whose
+    content changed (here its torque, not its cost) is computed again, and so is a record of another
+    computation (another fingerprint)."""
     coarse_solution.save(tmp_path)
     name = coarse_solution.name
     first = check_all(tmp_path, {name: coarse_solution})[name]
-    assert math.isfinite(miss(first)) and first["solution_cost"] == coarse_solution.cost
+    assert math.isfinite(miss(first)) and first["fingerprint"].startswith(coarse_solution.content_sha256())
     cache = json.loads((tmp_path / "checks.json").read_text())
     cache[name]["apex_error"] = 0.5
     (tmp_path / "checks.json").write_text(json.dumps(cache))
     assert check_all(tmp_path, {name: coarse_solution})[name]["apex_error"] == 0.5  # from the cache
+    traj = replace(coarse_solution.trajectory, control_T=coarse_solution.trajectory.control_T * 1.1)
+    edited = replace(coarse_solution, trajectory=traj)
+    edited.save(tmp_path)
+    assert edited.cost == coarse_solution.cost
+    again = check_all(tmp_path, {name: edited})[name]
+    assert again["apex_error"] != 0.5 and again["fingerprint"].startswith(edited.content_sha256())
+    cache = json.loads((tmp_path / "checks.json").read_text())
+    cache[name]["apex_error"], cache[name]["fingerprint"] = 0.5, edited.content_sha256() + ":other settings"
+    (tmp_path / "checks.json").write_text(json.dumps(cache))
+    assert check_all(tmp_path, {name: edited})[name]["apex_error"] == again["apex_error"]
+    coarse_solution.save(tmp_path)
     assert check_all(tmp_path, {name: coarse_solution}, force=True)[name]["apex_error"] == first["apex_error"]
     assert miss({"error": "diverged"}) == float("inf")
 

@@ -183,10 +183,10 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
     misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
     grid's optima meet the issue's requirement, so the test asks for an apex within 1e-5 instead."""
-    from mjhop import accuracy, integrate
+    from mjhop import accuracy, verdicts
     from mjhop.collocation import Grid
 
-    monkeypatch.setattr(integrate, "APEX_TOLERANCE", 1e-5)
+    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-5)
     shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)
     folders = [sweep._folder(tmp_path, "n_l", p.value) for p in therm_sweep[1]]
     misses = [{k: accuracy.miss(c) for k, c in accuracy.check_all(folder, p.solutions).items()}
@@ -197,7 +197,7 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     for p, old in zip(after, misses, strict=True):
         checks = json.loads((sweep._folder(tmp_path, "n_l", p.value) / "checks.json").read_text())
         for key, s in p.solutions.items():
-            assert accuracy.miss(checks[key]) <= old[key] and checks[key]["solution_cost"] == s.cost
+            assert accuracy.miss(checks[key]) <= old[key] and checks[key]["fingerprint"].startswith(s.content_sha256())
             refined += s.grid == Grid((24, 20, 24))
     assert refined > 0 and any(m >= 1 for old in misses for m in old.values())
 
