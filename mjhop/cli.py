@@ -1,24 +1,72 @@
 """The `mjhop` command line: composes library calls, owns progress bars and exit codes.
 
-Bad arguments exit with code 2 and a one-line message (no traceback).
+Exit codes: 0 when the command did what it was asked and every check it makes passed; 1 when a check failed
+(a verdict below the requirement in `mjhop.verdicts`, an unconverged optimum, a replay that stopped hopping);
+2 for a user error (a bad value, a bad file, an impossible output path, an unreachable scheduler): one line
+on stderr, no traceback, raised from an option or from deep inside a library call alike (`_Commands`).
 """
 
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
+import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperGroup
 
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, ParameterError
+from mjhop.errors import UserInputError
+from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Energy-optimal hopping: PEA vs SEA.")
+
+class _Commands(TyperGroup):
+    """Runs a command so that a user's error ends as one line and exit code 2: `UserInputError` (values,
+    files, output paths, schedulers) and the operating system's refusals (`OSError`: a path that cannot be
+    read or written). Warnings that libraries raise are printed as one line each instead of their stack."""
+
+    def invoke(self, ctx):
+        import numpy as np
+
+        with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
+            warnings.simplefilter("default")
+            try:
+                return super().invoke(ctx)
+            except UserInputError as exc:
+                _fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            except OSError as exc:
+                _fail(f"{exc.filename}: {exc.strerror or exc}" if exc.filename else str(exc))
+            finally:
+                for message in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+                    typer.echo(f"mjhop: warning: {message}", err=True)
+
+
+app = typer.Typer(cls=_Commands, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  context_settings={"help_option_names": ["-h", "--help"]},
+                  help="Energy-optimal hopping: PEA vs SEA.")  # fmt: skip
 
 DEFAULT_OUT = Path("results")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"mjhop {version('mjhop')}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="print the version and exit")
+    ] = False,
+) -> None:
+    """Energy-optimal hopping: PEA vs SEA."""
 
 
 def _fail(message: str, code: int = 2) -> None:
@@ -69,8 +117,12 @@ LINEAR_SOLVER_HELP = "IPOPT's linear solver: mumps (shipped), or ma27/ma57/... w
 
 
 def _check_executor(executor: str, address: str | None) -> None:
+    from mjhop.executor import check_address
+
     if executor not in ("local", "dask") or (executor == "dask" and not address):
         _fail(f"--executor {executor}: use local, or dask with --address tcp://HOST:PORT")
+    if executor == "dask":
+        check_address(address)
 
 
 def _jobs(jobs: int | None) -> int:
@@ -95,14 +147,13 @@ def optimize(
 ) -> None:
     """Optimise one hop; neighbouring solutions already in OUT serve as warm starts."""
     from mjhop import optimize as opt
+    from mjhop.fileio import check_output_folder
     from mjhop.problem import make_problem
     from mjhop.solution import load_dir
 
-    try:
-        problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
-    except ParameterError as exc:
-        _fail(str(exc))
+    problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
     options = _options(starts, linear_solver)
+    check_output_folder(out)
     existing = load_dir(out) if out.exists() else {}
     warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
@@ -152,7 +203,9 @@ def reproduce(
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
     from mjhop import reproduce as rep
+    from mjhop.fileio import check_output_folder
 
+    check_output_folder(out)
     t0 = time.perf_counter()
     with _Progress() as bar:
         options = _options(starts, linear_solver)
@@ -172,61 +225,90 @@ def reproduce(
         raise typer.Exit(1)
 
 
+SOLUTIONS_HELP = "solution .json files (each checked whole before any is simulated)"
+
+
+def _load_all(paths: list[Path]):
+    """Every solution, loaded and checked before any work starts (a bad file stops the command at once)."""
+    from mjhop.solution import load
+
+    return [load(p) for p in paths]
+
+
+def _state(sol) -> str:
+    return "" if sol.converged else f" [NOT CONVERGED ({sol.status}): not an optimum]"
+
+
 @app.command()
 def check(
-    solution: Annotated[Path, typer.Argument(help="a solution .json")],
-    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    solutions: Annotated[list[Path], typer.Argument(help=SOLUTIONS_HELP)],
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
 ) -> None:
-    """Re-integrate an optimum with an adaptive stiff integrator and compare apex and cost."""
-    from dataclasses import asdict
-
+    """Re-integrate optima with an adaptive stiff integrator; exit 1 unless each one converged and meets the
+    re-integration requirement (`mjhop.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
+    from mjhop import verdicts
+    from mjhop.fileio import dumps
     from mjhop.integrate import reintegrate
-    from mjhop.solution import SolutionFileError, load
 
-    try:
-        sol = load(solution)
-    except SolutionFileError as exc:
-        _fail(str(exc))
-    res = reintegrate(sol)
-    if as_json:
-        typer.echo(json.dumps(asdict(res)))
-    else:
-        cost = res.costs_smoothed[sol.problem.cost_fn]
-        typer.echo(f"{sol.name}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), "
-                   f"cost {cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e})")  # fmt: skip
+    failed = 0
+    for path, sol in zip(solutions, _load_all(solutions), strict=True):
+        try:
+            res = reintegrate(sol)
+        except RuntimeError as exc:
+            res, verdict = None, verdicts.Verdict("re-integration", sol.converged, (str(exc),),
+                                                  verdicts.REINTEGRATION)  # fmt: skip
+        else:
+            verdict = verdicts.reintegration(res.apex_error, res.cost_rel_error, converged=sol.converged)
+        failed += not verdict.passes
+        if as_json:
+            typer.echo(dumps({"name": sol.name, "file": str(path), **(asdict(res) if res else {}),
+                              **verdict.to_dict()}))  # fmt: skip
+        elif res is None:
+            typer.echo(f"{sol.name}{_state(sol)}: {verdict.line()}")
+        else:
+            cost = res.costs_smoothed[sol.problem.cost_fn]
+            typer.echo(f"{sol.name}{_state(sol)}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), cost "
+                       f"{cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e}); {verdict.line()}")  # fmt: skip
+    if failed:
+        raise typer.Exit(1)
 
 
 @app.command()
 def validate(
-    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    solutions: Annotated[list[Path], typer.Argument(help=SOLUTIONS_HELP)],
     hops: Annotated[int, typer.Option(help="hops to replay open loop")] = 1,
     actuation: Annotated[str, typer.Option(help="callback (the optimiser's smoothed friction) or native")] = "callback",
     timestep: Annotated[float, typer.Option(help="largest time step [time units]")] = 1e-4,
-    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
 ) -> None:
-    """Replay an optimum open loop in MuJoCo and compare apex, period, costs and energy books."""
+    """Replay optima open loop in MuJoCo and compare apex, period, costs and energy books; exit 1 unless each
+    one converged, completed every hop, and its first hop meets the MuJoCo requirement (`mjhop.verdicts.REPLAY`:
+    apex within 0.5 %, every cost within 2 %, energy books closed to 1e-3)."""
+    from mjhop import verdicts
+    from mjhop.fileio import dumps
     from mjhop.mjcf import SimOptions
     from mjhop.replay import ReplayOptions, replay
-    from mjhop.solution import SolutionFileError, load
 
-    try:
-        sol = load(solution)
-        options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
-    except (SolutionFileError, ValueError) as exc:
-        _fail(str(exc))
-    summary = replay(sol, options).summary()
-    if as_json:
-        typer.echo(json.dumps(summary))
-    else:
-        typer.echo(_validation_text(sol.name, summary))
-    if not summary["ok"]:
+    options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
+    failed = 0
+    for path, sol in zip(solutions, _load_all(solutions), strict=True):
+        summary = replay(sol, options).summary()
+        verdict = verdicts.replay(summary, converged=sol.converged)
+        failed += not verdict.passes
+        if as_json:
+            typer.echo(dumps({**summary, "file": str(path), "converged": sol.converged, "status": sol.status,
+                              **verdict.to_dict()}))  # fmt: skip
+        else:
+            typer.echo(_validation_text(sol.name + _state(sol), summary))
+            typer.echo(f"  {verdict.line()}")
+    if failed:
         raise typer.Exit(1)
 
 
 def _validation_text(name: str, s: dict) -> str:
     lines = [f"{name} ({s['actuation']} actuation, dt {s['timestep']:.3g}):"]
     for hop in s["hops"]:
-        errs = " ".join(f"{k} {v:+.2%}" for k, v in hop["cost_rel_errors"].items())
+        errs = " ".join(f"{k} {v:+.2%}" for k, v in hop["cost_rel_errors"].items() if v is not None)
         lines.append(f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
                      f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
                      f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}")  # fmt: skip
@@ -245,17 +327,17 @@ def _validation_text(name: str, s: dict) -> str:
 
 
 def _replay_for_show(solution: Path, hops: int, mode: str, actuation: str):
+    """(solution, replay, verdict) of an open-loop replay for a recording or a video."""
+    from mjhop import verdicts
     from mjhop.replay import ReplayOptions, replay
-    from mjhop.solution import SolutionFileError, load
 
     if mode != "open-loop":
-        _fail(f"--mode {mode!r}: only open-loop replay exists so far (tracking control is issue 4, not built)")
-    try:
-        sol = load(solution)
-        options = ReplayOptions(hops=hops, form=actuation)
-    except (SolutionFileError, ValueError) as exc:
-        _fail(str(exc))
-    return sol, replay(sol, options)
+        _fail(f"--mode {mode!r}: recordings and videos are of open-loop replays (tracking control runs in "
+              "`mjhop robustness --mode tracking`)")  # fmt: skip
+    options = ReplayOptions(hops=hops, form=actuation)
+    (sol,) = _load_all([solution])
+    result = replay(sol, options)
+    return sol, result, verdicts.replay(result.summary(), converged=sol.converged)
 
 
 @app.command("replay")
@@ -266,15 +348,19 @@ def replay_cmd(
     actuation: Annotated[str, typer.Option(help="callback or native")] = "callback",
     rerun: Annotated[Path | None, typer.Option(help="write a Rerun recording (.rrd) here")] = None,
 ) -> None:
-    """Replay an optimum in MuJoCo and log it (3-D scene, time series, energies, costs) to Rerun."""
+    """Replay an optimum in MuJoCo and log it (3-D scene, time series, energies, costs) to Rerun; exit 1
+    unless the replay passes as in `mjhop validate` (the recording is written either way)."""
+    from mjhop.fileio import check_output_file
     from mjhop.viz import log_replay
 
-    sol, result = _replay_for_show(solution, hops, mode, actuation)
-    path = rerun or Path(f"{sol.name}.rrd")
+    if rerun is not None:
+        check_output_file(rerun)
+    sol, result, verdict = _replay_for_show(solution, hops, mode, actuation)
+    path = check_output_file(rerun or Path(f"{sol.name}.rrd"))
     log_replay(result, sol, path)
-    state = "ok" if result.ok else f"FAILED: {result.failure}"
-    typer.echo(f"{sol.name}: {len(result.hops)} hops ({state}) -> {path} (open with `rerun {path}`)")
-    if not result.ok:
+    typer.echo(f"{sol.name}{_state(sol)}: {len(result.hops)} of {hops} hops, {verdict.line()} -> {path} "
+               f"(open with `rerun {path}`)")  # fmt: skip
+    if not verdict.passes:
         raise typer.Exit(1)
 
 
@@ -289,8 +375,11 @@ def video(
     speed: Annotated[float, typer.Option(help="simulated time units per second of video")] = 1.0,
     gl: Annotated[str, typer.Option(help="MuJoCo's off-screen OpenGL backend: egl or osmesa")] = "egl",
 ) -> None:
-    """Render an open-loop replay of an optimum off-screen to an mp4."""
+    """Render an open-loop replay (native actuation) of an optimum off-screen to an mp4; exit 1 unless the
+    replay passes as in `mjhop validate --actuation native` (the video is written either way)."""
     import os
+
+    from mjhop.fileio import check_output_file
 
     if gl not in ("egl", "osmesa"):
         _fail(f"--gl {gl!r}: use egl or osmesa")
@@ -298,16 +387,16 @@ def video(
         os.environ["MUJOCO_GL"] = gl  # read by MuJoCo when it is first imported, just below
     from mjhop import video as vid
 
-    try:
-        options = vid.VideoOptions(width=width, height=height, fps=fps, speed=speed)
-    except ValueError as exc:
-        _fail(str(exc))
-    sol, result = _replay_for_show(solution, hops, "open-loop", "native")
+    check_output_file(out)
+    options = vid.VideoOptions(width=width, height=height, fps=fps, speed=speed)
+    sol, result, verdict = _replay_for_show(solution, hops, "open-loop", "native")
     try:
         path = vid.write(result, sol, out, options)
     except vid.RenderingError as exc:
-        _fail(str(exc), code=1)
-    typer.echo(f"{sol.name}: {len(result.hops)} hops -> {path}")
+        _fail(str(exc))
+    typer.echo(f"{sol.name}{_state(sol)}: {len(result.hops)} of {hops} hops, {verdict.line()} -> {path}")
+    if not verdict.passes:
+        raise typer.Exit(1)
 
 
 @app.command()
@@ -316,10 +405,12 @@ def report(
     media: Annotated[bool, typer.Option(help="render videos and a Rerun recording")] = True,
 ) -> None:
     """Rebuild DIR/report.md (figures, tables, videos) from saved results, without re-solving."""
+    from mjhop.fileio import check_output_folder
     from mjhop.report import build
 
     if not directory.is_dir():
         _fail(f"{directory}: no such folder (run `mjhop reproduce --out {directory}` first)")
+    check_output_folder(directory)
     try:
         files = build(directory, media=media)
     except FileNotFoundError as exc:
@@ -344,43 +435,74 @@ def robustness(
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler, e.g. tcp://host:8786")] = None,
     out: Annotated[Path | None, typer.Option(help="folder for resumable chunks and the table")] = None,
+    require_survival: Annotated[
+        float | None, typer.Option(help="exit 1 unless at least this fraction of runs survives every hop")
+    ] = None,
+    require_on_target: Annotated[
+        float | None, typer.Option(help="exit 1 unless at least this fraction of runs stays on target")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
-    """Robustness of an optimum to parameter errors, open loop or under tracking control."""
+    """Robustness of an optimum to parameter errors, open loop or under tracking control; with a
+    --require-* option, a verdict: exit 1 when the study misses it."""
     import numpy as np
 
     from mjhop import robustness as rb
-    from mjhop.solution import SolutionFileError, load
+    from mjhop.fileio import atomic_write_text, check_output_folder, dumps
 
     _check_executor(executor, address)
-    try:
-        sol = load(solution)
-        options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
-        grids = dict(rb.parse_grid(p) for p in (param or []))
-        parts = [rb.one_at_a_time(grids)] if grids else []
-        if samples:
-            parts.append(rb.monte_carlo(samples, seed, rb.DEFAULT_SPREAD))
-    except (SolutionFileError, ValueError) as exc:
-        _fail(str(exc))
+    requirements = {k: v for k, v in (("survival", require_survival), ("on_target", require_on_target))
+                    if v is not None}  # fmt: skip
+    for name, value in requirements.items():
+        if not 0 <= value <= 1:
+            _fail(f"--require-{name.replace('_', '-')} {value}: give a fraction in [0, 1]")
+    if samples < 0:
+        _fail(f"--samples {samples}: give 0 or more")
+    if out is not None:
+        check_output_folder(out)
+    (sol,) = _load_all([solution])
+    options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
+    grids = rb.parse_grids(param or [])
+    rb.check_study_size(sum(len(v) for v in grids.values()) + samples, hops, sol.problem.actuator)
+    parts = [rb.one_at_a_time(grids)] if grids else []
+    if samples:
+        parts.append(rb.monte_carlo(samples, seed, rb.DEFAULT_SPREAD))
     errors = np.vstack(parts) if parts else rb.errors_matrix([{}])
+    rb.check_errors(errors, sol.params, options)
     with _Progress() as bar:
         runs = rb.run_study(solution, errors, options, out, executor=executor, address=address, progress=bar)
-    summary = {"name": sol.name, "mode": mode, "hops": hops, **rb.summary(runs, sol, hops)}
+    summary = {"name": sol.name, "converged": sol.converged, "mode": mode, "hops": hops,
+               **rb.summary(runs, sol, hops)}  # fmt: skip
+    misses = [f"{k} {summary[k]:.1%} below {v:.1%}" for k, v in requirements.items() if not summary[k] >= v]
+    if requirements:
+        summary.update(passes=not misses and sol.converged, requirements=requirements, misses=misses)
     rows = rb.table(runs, sol, hops)
     if out is not None:
-        from mjhop.fileio import atomic_write_text
-
-        atomic_write_text(out / "summary.json", json.dumps({**summary, "runs_table": rows}, indent=1))
+        atomic_write_text(out / "summary.json", dumps({**summary, "runs_table": rows}, indent=1))
     if as_json:
-        typer.echo(json.dumps(summary))
-        return
-    typer.echo(f"{sol.name} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex error p95 "
-               f"{summary['apex_error_p95']:.2%}, median cost increase {summary['cost_increase_median']:+.2%}, "
-               f"{summary['steps_per_s']:.3g} steps/s")  # fmt: skip
-    if len(rows) <= 60:
-        for r in rows:
-            typer.echo(f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max {r['apex_error_max']:.2%}, "
-                       f"cost {r['cost_increase']:+.2%}, at torque limit {r['saturated']:.0%}")  # fmt: skip
+        typer.echo(dumps(summary))
+    else:
+        typer.echo(f"{sol.name}{_state(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex "
+                   f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "
+                   f"{_pct(summary['cost_increase_median'], '+.2%')}, "
+                   f"{summary['steps_per_s']:.3g} steps/s")  # fmt: skip
+        if len(rows) <= 60:
+            for r in rows:
+                typer.echo(f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max "
+                           f"{_pct(r['apex_error_max'])}, cost {_pct(r['cost_increase'], '+.2%')}, at torque "
+                           f"limit {r['saturated']:.0%}")  # fmt: skip
+        if requirements:
+            typer.echo("PASS" if summary["passes"] else "FAIL: " + "; ".join(
+                misses + ([] if sol.converged else ["not converged, not an optimum"])))  # fmt: skip
+    if requirements and not summary["passes"]:
+        raise typer.Exit(1)
+
+
+def _pct(value: float, spec: str = ".2%") -> str:
+    """A fraction as a percentage, or "–" where it is not a number (a run that made no hop)."""
+    import math
+
+    return format(value, spec) if isinstance(value, float) and math.isfinite(value) else "–"
 
 
 @app.command("sweep")
@@ -410,7 +532,7 @@ def sweep_cmd(
 ) -> None:
     """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
     from mjhop import figures, summary, sweep
-    from mjhop.fileio import atomic_write_text, jsonable
+    from mjhop.fileio import atomic_write_text, check_output_folder, jsonable
 
     try:
         values = sweep.log_points(start, stop, points)
@@ -424,7 +546,7 @@ def sweep_cmd(
     except ValueError as exc:
         _fail(str(exc))
     _check_executor(executor, address)
-    out = out or Path("results/sweep") / quantity
+    out = check_output_folder(out or Path("results/sweep") / quantity)
     where = {"jobs": _jobs(jobs), "executor": executor, "address": address}
     if solve:
         with _Progress() as bar:
@@ -470,34 +592,34 @@ def model(
     out: Annotated[Path, typer.Option(help="MJCF file to write")] = Path("hopper.xml"),
 ) -> None:
     """Write the MuJoCo model (MJCF) of a design or of an optimum."""
-    from mjhop.fileio import atomic_write_text
+    from mjhop.fileio import atomic_write_text, check_output_file
     from mjhop.mjcf import build_spec
     from mjhop.params import HopperParams
     from mjhop.params import transmission as tr
-    from mjhop.solution import SolutionFileError, load
 
-    try:
-        if solution is not None:
-            sol = load(solution)
-            act, params = sol.problem.actuator, sol.params
-        else:
-            if actuator is None or k is None or n_r is None:
-                _fail("give a SOLUTION.json, or all of --actuator, --k and --n-r")
-            act, params = actuator, HopperParams(k=k, n_r=n_r, transmission=tr(transmission))
-        xml = build_spec(act, params).to_xml()
-    except (SolutionFileError, ParameterError) as exc:
-        _fail(str(exc))
+    check_output_file(out)
+    if solution is not None:
+        (sol,) = _load_all([solution])
+        act, params = sol.problem.actuator, sol.params
+    else:
+        if actuator is None or k is None or n_r is None:
+            _fail("give a SOLUTION.json, or all of --actuator, --k and --n-r")
+        act, params = actuator, HopperParams(k=k, n_r=n_r, transmission=tr(transmission))
+    xml = build_spec(act, params).to_xml()
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, xml)
     typer.echo(f"wrote {out}")
 
 
 def main() -> None:  # pragma: no cover - console entry
-    try:
-        app()
-    except ParameterError as exc:
-        typer.echo(f"mjhop: error: {exc}", err=True)
-        sys.exit(2)
+    """The installed `mjhop` command: the app, with SIGTERM turned into an orderly exit so that a killed run
+    removes its temporary files and leaves every previous output as it was."""
+    signal.signal(signal.SIGTERM, _terminate)
+    app()
+
+
+def _terminate(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
 
 
 if __name__ == "__main__":  # pragma: no cover

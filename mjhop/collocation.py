@@ -36,7 +36,7 @@ import numpy as np
 
 from mjhop.costs import Breakdown, integrand
 from mjhop.dynamics import PARAM_NAMES, HybridModel, P, param_vector, smooth_max0
-from mjhop.params import Bounds, HopperParams
+from mjhop.params import Bounds, HopperParams, ParameterError
 
 DEGREE = 3
 COST_WEIGHTS = {"mech": (1.0, 0.0, 0.0), "therm": (0.0, 1.0, 0.0), "el": (0.0, 0.0, 1.0)}
@@ -62,7 +62,7 @@ class Grid:
 
     def __post_init__(self) -> None:
         if len(self.intervals) != 3 or min(self.intervals) < 2:
-            raise ValueError(f"Grid.intervals = {self.intervals}: need three phases of at least 2 intervals")
+            raise ParameterError(f"Grid.intervals = {self.intervals}: need three phases of at least 2 intervals")
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,7 @@ import mujoco
 import numpy as np
 
 from mjhop import mjcf
-from mjhop.params import HopperParams
+from mjhop.params import HopperParams, ParameterError
 from mjhop.solution import Solution
 
 MODES = ("open-loop", "tracking")
@@ -75,7 +75,7 @@ class TrackingGains:
 
     def __post_init__(self) -> None:
         if (self.bandwidth or 0.0) < 0 or self.damping_ratio < 0 or (self.apex_gain or 0.0) < 0:
-            raise ValueError(f"TrackingGains {self}: gains must be >= 0")
+            raise ParameterError(f"TrackingGains {self}: gains must be >= 0")
 
     def pd(self, actuator: str, params: HopperParams) -> tuple[float, float]:
         """(kp, kd) in actuator units: T_m per rad and per rad/time of motor angle."""

@@ -164,13 +164,17 @@ def figure_overlay(result, solution):
 
 
 def save(fig, path: str | Path) -> Path:
-    """PNG with fixed metadata (byte-stable); closes the figure."""
+    """PNG with fixed metadata (byte-stable), written atomically; closes the figure."""
     import matplotlib.pyplot as plt
 
+    from mjhop.fileio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, metadata={"Software": None})
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, metadata={"Software": None}, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 

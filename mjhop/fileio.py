@@ -1,12 +1,68 @@
-"""Atomic file writes: a reader sees the old file or the new one, never half of one."""
+"""Output files: written atomically (a reader sees the old file or the new one, never half of one), and their
+places checked before any work is done for them.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
+
+from mjhop.errors import UserInputError
+
+
+class OutputPathError(UserInputError):
+    """An output file or folder cannot be written where it was asked for; the message says why."""
+
+
+def check_output_file(path: str | Path) -> Path:
+    """`path` if a file can be written there, else OutputPathError: its folder is made if missing and a probe
+    file is created and removed in it, so a refusal comes before the work whose result goes there."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputPathError(f"{path}: is a folder; give a file name")
+    _probe(path.parent, f"{path}: cannot be written")
+    return path
+
+
+def check_output_folder(path: str | Path) -> Path:
+    """`path` if it is, or can be made, a folder that files can be written in; else OutputPathError."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{path}: exists and is not a folder")
+    _probe(path, f"{path}: cannot be written")
+    return path
+
+
+def _probe(folder: Path, what: str) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".mjhop-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputPathError(f"{what} ({exc.strerror or exc})") from None
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside `path` (same suffix, so writers that go by the suffix pick the same format) for
+    a writer that wants a file name; renamed over `path` when the block ends, removed when it raises (an
+    interrupt included), so `path` is either the previous file or the complete new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".partial{path.suffix}")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
@@ -51,6 +107,13 @@ def jsonable(value):
     if isinstance(value, np.integer):
         return int(value)
     return value
+
+
+def dumps(value, **kwargs) -> str:
+    """JSON text of `value` with non-finite floats as null (`jsonable`): never the NaN that JSON lacks."""
+    import json
+
+    return json.dumps(jsonable(value), allow_nan=False, **kwargs)
 
 
 def read_json_record(path: Path) -> dict:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mjhop.params import ACTUATORS, HopperParams, check_choice
+from mjhop.params import ACTUATORS, HopperParams, ParameterError, check_choice
 
 FOOT_RADIUS = 0.02  # [l0]; the sphere is offset so its lowest point is the foot point
 MOTOR_BODY_MASS = 1e-9  # [m0] MuJoCo needs a mass on a moving body; armature carries the inertia
@@ -48,9 +48,9 @@ class SimOptions:
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep <= 0.01:
-            raise ValueError(f"SimOptions.timestep = {self.timestep!r} must be in (0, 0.01] time units")
+            raise ParameterError(f"SimOptions.timestep = {self.timestep!r} must be in (0, 0.01] time units")
         if self.integrator not in ("euler", "implicitfast", "implicit", "rk4"):
-            raise ValueError(f"SimOptions.integrator {self.integrator!r}: use euler, implicitfast, implicit or rk4")
+            raise ParameterError(f"SimOptions.integrator {self.integrator!r}: use euler, implicitfast, implicit or rk4")
 
 
 def build_spec(actuator: str, params: HopperParams, options: SimOptions | None = None,

@@ -28,6 +28,7 @@ import numpy as np
 from mjhop import guesses
 from mjhop.collocation import Grid, Trajectory, Transcription
 from mjhop.dynamics import PAPER_ALPHA, PAPER_SIGMA
+from mjhop.params import ParameterError
 from mjhop.problem import Problem
 from mjhop.solution import Solution, StartRecord
 
@@ -53,7 +54,7 @@ def check_linear_solver(name: str) -> None:
     except RuntimeError as exc:
         status = str(exc).splitlines()[-1]
     if status not in CONVERGED:
-        raise ValueError(
+        raise ParameterError(
             f"linear solver {name!r} is not available to IPOPT here ({status}): the HSL solvers need HSL's "
             "libhsl.so on LD_LIBRARY_PATH, pardiso the Pardiso library; mumps (the default) always works"
         )
@@ -118,31 +119,31 @@ class SolverOptions:
 
     def __post_init__(self) -> None:
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
-            raise ValueError("SolverOptions: starts, stages and polish_stages must be at least 1")
+            raise ParameterError("SolverOptions: starts, stages and polish_stages must be at least 1")
         if self.linear_solver not in LINEAR_SOLVERS:
-            raise ValueError(
+            raise ParameterError(
                 f"SolverOptions.linear_solver = {self.linear_solver!r}: use one of {', '.join(LINEAR_SOLVERS)}"
                 " (all but mumps and spral need the HSL or Pardiso libraries installed)"
             )
         limits = {"max_cpu_s": self.max_cpu_s, "polish_max_cpu_s": self.polish_max_cpu_s,
                   "step_max_cpu_s": self.step_max_cpu_s, "cold_max_cpu_s": self.cold_max_cpu_s}  # fmt: skip
         if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
-            raise ValueError(f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
+            raise ParameterError(f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
                              f"or more, release_max_iter = {self.release_max_iter!r} at least 1")  # fmt: skip
         for name, value in limits.items():
             if not value > 0:
-                raise ValueError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
+                raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
         if not self.split_cpu_s >= 0:
-            raise ValueError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
+            raise ParameterError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
         if self.max_splits < 0 or self.polish_max_splits < 0:
-            raise ValueError("SolverOptions: max_splits and polish_max_splits must be at least 0")
+            raise ParameterError("SolverOptions: max_splits and polish_max_splits must be at least 0")
         if not 0.0 <= self.sharp_min_efficiency <= 1.0:
-            raise ValueError(
+            raise ParameterError(
                 f"SolverOptions.sharp_min_efficiency = {self.sharp_min_efficiency!r}: a gearbox "
                 "efficiency, between 0 (every odd cold start sharp) and 1 (only frictionless ones)"
             )
         if self.extra_polishes < 0 or not self.extra_polish_margin >= 0:
-            raise ValueError("SolverOptions: extra_polishes and extra_polish_margin must be at least 0")
+            raise ParameterError("SolverOptions: extra_polishes and extra_polish_margin must be at least 0")
 
     def schedule(self, *, sharp: bool = False) -> list[tuple[float, float]]:
         """(sigma, alpha) of each multistart continuation stage.

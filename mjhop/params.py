@@ -15,11 +15,13 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from mjhop.errors import UserInputError
+
 ACTUATORS = ("pea", "sea")
 COST_FUNCTIONS = ("mech", "therm", "el")
 
 
-class ParameterError(ValueError):
+class ParameterError(UserInputError):
     """A parameter is out of its allowed range or names something unknown."""
 
 

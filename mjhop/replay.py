@@ -34,6 +34,7 @@ from mjhop.dynamics import PAPER_ALPHA
 from mjhop.energy import EnergyBooks, books, compare, costs
 from mjhop.fileio import jsonable
 from mjhop.mjcf import SimOptions, set_state
+from mjhop.params import ParameterError
 from mjhop.solution import Solution
 from mjhop.trace import Trace, record
 
@@ -51,9 +52,9 @@ class ReplayOptions:
 
     def __post_init__(self) -> None:
         if self.hops < 1:
-            raise ValueError(f"ReplayOptions.hops = {self.hops}: replay at least 1 hop")
+            raise ParameterError(f"ReplayOptions.hops = {self.hops}: replay at least 1 hop")
         if self.form not in actuation.FORMS:
-            raise ValueError(f"ReplayOptions.form {self.form!r}: use one of {', '.join(actuation.FORMS)}")
+            raise ParameterError(f"ReplayOptions.form {self.form!r}: use one of {', '.join(actuation.FORMS)}")
 
 
 @dataclass(frozen=True)

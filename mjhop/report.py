@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mjhop import figures, verdicts
-from mjhop.fileio import atomic_write_text, read_json_record
+from mjhop.fileio import atomic_path, atomic_write_text, read_json_record
 from mjhop.params import COST_FUNCTIONS
 from mjhop.problem import all_problems
 from mjhop.solution import Solution, load_dir
@@ -225,8 +225,11 @@ def _first_frame(result, solution, path: Path) -> None:
     from mjhop.video import frames
 
     gen = frames(result, solution)
-    mediapy.write_image(path, next(gen))
-    gen.close()
+    try:
+        with atomic_path(path) as tmp:
+            mediapy.write_image(tmp, next(gen))
+    finally:
+        gen.close()
 
 
 def _media_lines(videos, recordings, notes) -> list[str]:

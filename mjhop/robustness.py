@@ -28,14 +28,16 @@ import mujoco
 import numpy as np
 
 from mjhop import control
+from mjhop.executor import dask_client
 from mjhop.fileio import atomic_write
 from mjhop.mjcf import SimOptions, motor_dof
-from mjhop.params import COST_FUNCTIONS
+from mjhop.params import COST_FUNCTIONS, ParameterError
 from mjhop.solution import Solution, load
 
 PARAMETERS = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
 FALL_HEIGHT = 0.3  # [l0]: a body this low has fallen
 TIME = mujoco.mjtState.mjSTATE_TIME
+TIMESTEP_MAX = 0.005  # [time]: the largest step that still resolves a stance
 CHUNK_STEPS = 10  # substeps per batch call; events re-index the reference at this resolution at worst
 
 
@@ -50,13 +52,13 @@ class StudyOptions:
 
     def __post_init__(self) -> None:
         if self.mode not in control.MODES:
-            raise ValueError(f"mode {self.mode!r}: use one of {', '.join(control.MODES)}")
+            raise ParameterError(f"mode {self.mode!r}: use one of {', '.join(control.MODES)}")
         if self.hops < 1:
-            raise ValueError(f"hops = {self.hops}: need at least 1")
-        if not 0 < self.timestep <= 0.005:
-            raise ValueError(f"timestep = {self.timestep}: use (0, 0.005] time units")
+            raise ParameterError(f"hops = {self.hops}: need at least 1")
+        if not 0 < self.timestep <= TIMESTEP_MAX:
+            raise ParameterError(f"timestep = {self.timestep}: use (0, {TIMESTEP_MAX:g}] time units")
         if self.chunk_runs < 1:
-            raise ValueError(f"chunk_runs = {self.chunk_runs}: need at least 1")
+            raise ParameterError(f"chunk_runs = {self.chunk_runs}: need at least 1")
 
 
 @dataclass(frozen=True)
@@ -86,9 +88,9 @@ def errors_matrix(rows: list[dict[str, float]]) -> np.ndarray:
     for i, row in enumerate(rows):
         for name, value in row.items():
             if name not in PARAMETERS:
-                raise ValueError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+                raise ParameterError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
             if not value > -1.0:
-                raise ValueError(f"{name} error {value}: must be above -1 (the value x (1 + error) > 0)")
+                raise ParameterError(f"{name} error {value}: must be above -1 (the value x (1 + error) > 0)")
             out[i, PARAMETERS.index(name)] = value
     return out
 
@@ -101,20 +103,58 @@ def one_at_a_time(grids: dict[str, np.ndarray]) -> np.ndarray:
 def monte_carlo(samples: int, seed: int, spread: dict[str, tuple[str, float]]) -> np.ndarray:
     """`samples` runs with joint errors: spread[name] = ("normal", sd) or ("uniform", half-width), relative."""
     if samples < 1:
-        raise ValueError(f"samples = {samples}: need at least 1")
+        raise ParameterError(f"samples = {samples}: need at least 1")
     rng = np.random.default_rng(seed)
     out = np.zeros((samples, len(PARAMETERS)))
     for name, (kind, width) in sorted(spread.items()):
         if name not in PARAMETERS:
-            raise ValueError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+            raise ParameterError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
         if kind not in ("normal", "uniform"):
-            raise ValueError(f"{name}: distribution {kind!r}; use normal or uniform")
+            raise ParameterError(f"{name}: distribution {kind!r}; use normal or uniform")
         col = rng.normal(0.0, width, samples) if kind == "normal" else rng.uniform(-width, width, samples)
         out[:, PARAMETERS.index(name)] = np.clip(col, -0.9, None)
     return out
 
 
 DEFAULT_SPREAD = {name: ("normal", 0.05) for name in ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K")}
+
+MEMORY_SHARE = 0.5  # a study may hold at most this share of the machine's memory in its results
+
+
+def study_bytes(runs: int, hops: int, actuator: str) -> int:
+    """Memory the results of a study hold [bytes]: per run its errors, and per hop its apex, three costs and
+    apex state (float64)."""
+    nstate = 4 if actuator == "pea" else 6
+    return 8 * runs * (len(PARAMETERS) + 3 + hops * (1 + 3 + nstate))
+
+
+def check_study_size(runs: int, hops: int, actuator: str) -> None:
+    """Refuse, before anything is allocated, a study whose results would not fit in MEMORY_SHARE of memory."""
+    need = study_bytes(runs, hops, actuator)
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > MEMORY_SHARE * have:
+        raise ParameterError(f"{runs} runs x {hops} hops need about {need / 2**30:.3g} GiB for their results, "
+                             f"more than {MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB: use fewer "
+                             "runs or hops, or split the study")  # fmt: skip
+
+
+_DESIGN_FIELDS = {"k": "k", "zeta": "zeta", "m1": "m1", "m2": "m2", "j_rot": "j_rot", "K": "K", "apex": "apex_height"}
+
+
+def check_errors(errors: np.ndarray, params, options: StudyOptions) -> None:
+    """Refuse errors that give a design outside the parameters' own bounds (`HopperParams`) or a time step
+    outside StudyOptions' range, naming the parameter and the error; checked at each column's extremes."""
+    for name, field_name in _DESIGN_FIELDS.items():
+        col = errors[:, PARAMETERS.index(name)]
+        for e in {float(col.min()), float(col.max())} if len(col) else ():
+            try:
+                params.replace(**{field_name: getattr(params, field_name) * (1.0 + e)})
+            except ParameterError as exc:
+                raise ParameterError(f"{name} error {e:+.4g}: {exc}") from None
+    col = errors[:, PARAMETERS.index("timestep")]
+    if len(col) and not 0 < options.timestep * (1.0 + col.max()) <= TIMESTEP_MAX:
+        raise ParameterError(f"timestep error {col.max():+.4g}: the time step {options.timestep * (1 + col.max()):.4g} "
+                             f"is outside (0, {TIMESTEP_MAX:g}] time units")  # fmt: skip
 
 
 # --- running ---------------------------------------------------------------------------------------------
@@ -125,12 +165,16 @@ def run_study(solution_path: str | Path, errors: np.ndarray, options: StudyOptio
 
     executor "dask": `address` is a scheduler address ("tcp://host:8786") or a `dask.distributed.Client`.
     """
+    solution = load(solution_path)
+    check_study_size(len(errors), options.hops, solution.problem.actuator)
+    check_errors(errors, solution.params, options)
+    key = study_fingerprint(solution, options)
     chunks = [errors[i : i + options.chunk_runs] for i in range(0, len(errors), options.chunk_runs)]
     results: list[Runs | None] = [None] * len(chunks)
     out = Path(out) if out is not None else None
     todo = []
     for i, chunk in enumerate(chunks):
-        saved = _load_chunk(out, i, chunk) if out else None
+        saved = _load_chunk(out, i, chunk, key) if out else None
         if saved is None:
             todo.append(i)
         results[i] = saved
@@ -140,7 +184,7 @@ def run_study(solution_path: str | Path, errors: np.ndarray, options: StudyOptio
     for i, runs in _execute(str(solution_path), [(i, chunks[i]) for i in todo], options, executor, address):
         results[i] = runs
         if out is not None:
-            _save_chunk(out, i, runs)
+            _save_chunk(out, i, runs, key)
         done += 1
         if progress:
             progress("runs", min(done * options.chunk_runs, len(errors)), len(errors))
@@ -154,10 +198,10 @@ def _execute(path: str, chunks: list[tuple[int, np.ndarray]], options: StudyOpti
             yield i, simulate(solution, chunk, options)
         return
     if executor != "dask":
-        raise ValueError(f"executor {executor!r}: use local or dask")
-    from dask.distributed import Client, as_completed
+        raise ParameterError(f"executor {executor!r}: use local or dask")
+    from dask.distributed import as_completed
 
-    client = Client(address) if isinstance(address, str) else address
+    client = dask_client(address)
     try:
         futures = {client.submit(_simulate_file, path, chunk, options, pure=False): i for i, chunk in chunks}
         for future in as_completed(futures):
@@ -175,19 +219,33 @@ def _chunk_path(out: Path, i: int) -> Path:
     return out / f"chunk-{i:05d}.npz"
 
 
-def _save_chunk(out: Path, i: int, runs: Runs) -> None:
+def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
+    """What a chunk's runs were computed from, besides their errors: the solution's content hash, the mode,
+    hops, time step and gains. A saved chunk with another fingerprint (or other errors) is computed again."""
+    import hashlib
+    import json
+    from dataclasses import asdict
+
+    what = {"solution": solution.content_sha256(), "mode": options.mode, "hops": options.hops,
+            "timestep": options.timestep, "gains": asdict(options.gains)}  # fmt: skip
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
+
+
+def _save_chunk(out: Path, i: int, runs: Runs, fingerprint: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
     arrays = {f: getattr(runs, f) for f in ("errors", "hops", "apex", "costs", "saturated")}
-    arrays.update(steps=np.array(runs.steps), wall_s=np.array(runs.wall_s))
+    arrays.update(steps=np.array(runs.steps), wall_s=np.array(runs.wall_s), fingerprint=np.array(fingerprint))
     atomic_write(_chunk_path(out, i), lambda f: np.savez(f, **arrays))
 
 
-def _load_chunk(out: Path, i: int, errors: np.ndarray) -> Runs | None:
+def _load_chunk(out: Path, i: int, errors: np.ndarray, fingerprint: str) -> Runs | None:
     path = _chunk_path(out, i)
     if not path.exists():
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
+            if "fingerprint" not in z.files or str(z["fingerprint"]) != fingerprint:
+                return None  # computed from another solution or with other settings: recompute
             if z["errors"].shape != errors.shape or not np.array_equal(z["errors"], errors):
                 return None  # another study's chunk: recompute
             return Runs(z["errors"], z["hops"], z["apex"], z["costs"], z["saturated"], int(z["steps"]),
@@ -388,7 +446,7 @@ def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
     c = COST_FUNCTIONS.index(solution.problem.cost_fn)
     nominal = solution.costs_exact[solution.problem.cost_fn]
     apex_err = np.abs(runs.apex - solution.problem.params.apex_height) / solution.problem.params.apex_height
-    per_run = np.nanmean(runs.costs[:, :, c], axis=1) / nominal - 1.0
+    per_run = _finite_mean(runs.costs[:, :, c]) / nominal - 1.0
     finite = apex_err[np.isfinite(apex_err)]
     worst = np.max(np.where(np.isfinite(apex_err), apex_err, np.inf), axis=1)
     return {
@@ -396,12 +454,16 @@ def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
         "survival": float(np.mean(runs.hops >= hops)),
         "on_target": float(np.mean((runs.hops >= hops) & (worst <= ON_TARGET))),
         "apex_error_p95": float(np.percentile(finite, 95)) if len(finite) else math.nan,
-        "cost_increase_median": float(np.nanmedian(per_run)) if np.isfinite(per_run).any() else math.nan,
-        "saturation_median": float(np.median(runs.saturated)),
+        "cost_increase_median": float(np.median(per_run[np.isfinite(per_run)])) if np.isfinite(per_run).any()
+        else math.nan,
+        "saturation_median": float(np.median(runs.saturated)) if len(runs.saturated) else math.nan,
         "steps_per_s": runs.steps / max(runs.wall_s, 1e-12),
         "steps": int(runs.steps),
         "wall_s": float(runs.wall_s),
     }
+
+
+MAX_GRID = 100_000  # values in one --param grid
 
 
 def parse_grid(text: str) -> tuple[str, np.ndarray]:
@@ -409,14 +471,35 @@ def parse_grid(text: str) -> tuple[str, np.ndarray]:
     name, _, spec = text.partition("=")
     parts = spec.split(":")
     if name not in PARAMETERS or len(parts) != 3:
-        raise ValueError(f"--param {text!r}: write NAME=FROM:TO:COUNT with NAME one of {', '.join(PARAMETERS)}")
+        raise ParameterError(f"--param {text!r}: write NAME=FROM:TO:COUNT with NAME one of {', '.join(PARAMETERS)}")
     try:
         lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError as exc:
-        raise ValueError(f"--param {text!r}: FROM and TO are numbers, COUNT an integer") from exc
-    if count < 1 or lo <= -1 or hi <= -1:
-        raise ValueError(f"--param {text!r}: COUNT >= 1 and errors above -1")
+        raise ParameterError(f"--param {text!r}: FROM and TO are numbers, COUNT an integer") from exc
+    if not (math.isfinite(lo) and math.isfinite(hi)) or count < 1 or lo <= -1 or hi <= -1:
+        raise ParameterError(f"--param {text!r}: COUNT >= 1 and finite errors above -1")
+    if count > MAX_GRID:
+        raise ParameterError(f"--param {text!r}: COUNT at most {MAX_GRID} (use --samples for large studies)")
     return name, np.linspace(lo, hi, count)
+
+
+def _finite_mean(a: np.ndarray) -> np.ndarray:
+    """Mean over the last axis of each row's finite values; NaN for a row with none (and no warning)."""
+    ok = np.isfinite(a)
+    count = ok.sum(axis=-1)
+    total = np.where(ok, a, 0.0).sum(axis=-1)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def parse_grids(texts: list[str]) -> dict[str, np.ndarray]:
+    """Several --param grids by name; a parameter given twice is refused (one grid each)."""
+    grids: dict[str, np.ndarray] = {}
+    for text in texts:
+        name, values = parse_grid(text)
+        if name in grids:
+            raise ParameterError(f"--param {name} given twice: give one grid per parameter")
+        grids[name] = values
+    return grids
 
 
 def table(runs: Runs, solution: Solution, hops: int) -> list[dict[str, float | str]]:

@@ -35,6 +35,7 @@ import numpy as np
 from mjhop.collocation import Grid, PhaseArrays, Trajectory
 from mjhop.costs import Breakdown
 from mjhop.dynamics import LAYOUTS
+from mjhop.errors import UserInputError
 from mjhop.fileio import atomic_write, jsonable
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.problem import Problem
@@ -50,7 +51,7 @@ REQUIRED_KEYS = (
 )  # fmt: skip
 
 
-class SolutionFileError(ValueError):
+class SolutionFileError(UserInputError):
     """A solution file is missing, corrupt, or not an mjhop solution."""
 
 
@@ -261,6 +262,8 @@ def load(path: str | Path) -> Solution:
     three positive numbers summing to the period, a non-finite value, a parameter out of its bounds, or
     content that does not match its recorded `content_sha256` (a file edited, or mixed with another's)."""
     path = Path(path)
+    if path.is_dir():
+        raise SolutionFileError(f"{path}: is a folder, not a solution file (give DIR/<name>.json)")
     stem = path.name[: -len(path.suffix)] if path.suffix in (".json", ".npz") else path.name  # names may hold dots
     json_path, npz_path = path.parent / f"{stem}.json", path.parent / f"{stem}.npz"
     meta = _read_json(json_path)

@@ -27,8 +27,17 @@ from pathlib import Path
 import numpy as np
 
 from mjhop import accuracy
+from mjhop.executor import dask_client
 from mjhop.optimize import SolverOptions, adapt, best_feasible, chain_many, open_pool, solve_many
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS, HopperParams, motor_params, transmission
+from mjhop.params import (
+    ACTUATORS,
+    COST_FUNCTIONS,
+    TRANSMISSIONS,
+    HopperParams,
+    ParameterError,
+    motor_params,
+    transmission,
+)
 from mjhop.problem import Problem
 from mjhop.solution import Solution, SolutionFileError, cheaper, load
 
@@ -50,18 +59,23 @@ class SweepOptions:
 
     def __post_init__(self) -> None:
         if self.quantity not in QUANTITIES:
-            raise ValueError(f"sweep quantity {self.quantity!r}: use one of {', '.join(QUANTITIES)}")
+            raise ParameterError(f"sweep quantity {self.quantity!r}: use one of {', '.join(QUANTITIES)}")
         if len(self.values) < 2 or any(not (math.isfinite(v) and v > 0) for v in self.values):
-            raise ValueError(f"sweep values {self.values}: need at least 2 positive numbers")
+            raise ParameterError(f"sweep values {self.values}: need at least 2 positive numbers")
         unknown = set(self.cost_fns) - set(COST_FUNCTIONS)
         if unknown:
-            raise ValueError(f"unknown cost functions {sorted(unknown)}: use {', '.join(COST_FUNCTIONS)}")
+            raise ParameterError(f"unknown cost functions {sorted(unknown)}: use {', '.join(COST_FUNCTIONS)}")
+        for value in self.values:  # every point's parameters are valid, before any point is solved
+            try:
+                params_at(self.quantity, value)
+            except ParameterError as exc:
+                raise ParameterError(f"sweep {self.quantity} = {value:g}: {exc}") from None
 
 
 def log_points(lo: float, hi: float, count: int) -> tuple[float, ...]:
     """`count` log-spaced values from lo to hi (both included)."""
     if not (0 < lo < hi) or count < 2:
-        raise ValueError(f"sweep from {lo} to {hi} in {count} points: need 0 < from < to and at least 2 points")
+        raise ParameterError(f"sweep from {lo} to {hi} in {count} points: need 0 < from < to and at least 2 points")
     return tuple(float(v) for v in np.geomspace(lo, hi, count))
 
 
@@ -188,12 +202,10 @@ def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Execu
             yield pool
         return
     if executor != "dask":
-        raise ValueError(f"executor {executor!r}: use local or dask")
+        raise ParameterError(f"executor {executor!r}: use local or dask")
     if address is None:
-        raise ValueError("executor dask needs an address (tcp://host:8786) or a dask.distributed.Client")
-    from dask.distributed import Client
-
-    client = Client(address) if isinstance(address, str) else address
+        raise ParameterError("executor dask needs an address (tcp://host:8786) or a dask.distributed.Client")
+    client = dask_client(address)
     try:
         yield client.get_executor(pure=False)  # pure=True would merge tasks that dask tokenizes alike
     finally:

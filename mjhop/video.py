@@ -21,7 +21,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjhop.fileio import atomic_path
 from mjhop.mjcf import build_spec
+from mjhop.params import ParameterError
 from mjhop.replay import ReplayResult
 from mjhop.solution import Solution
 
@@ -42,11 +44,11 @@ class VideoOptions:
 
     def __post_init__(self) -> None:
         if not (16 <= self.width <= 4096 and 16 <= self.height <= 4096):
-            raise ValueError(f"video size {self.width}x{self.height}: use 16 to 4096 pixels each way")
+            raise ParameterError(f"video size {self.width}x{self.height}: use 16 to 4096 pixels each way")
         if not 1 <= self.fps <= 240:
-            raise ValueError(f"fps {self.fps}: use 1 to 240")
+            raise ParameterError(f"fps {self.fps}: use 1 to 240")
         if not self.speed > 0:
-            raise ValueError(f"speed {self.speed}: must be positive")
+            raise ParameterError(f"speed {self.speed}: must be positive")
 
 
 def display_model(solution: Solution) -> mujoco.MjModel:
@@ -119,7 +121,8 @@ def frames(result: ReplayResult, solution: Solution, options: VideoOptions | Non
 
 
 def write(result: ReplayResult, solution: Solution, path: str | Path, options: VideoOptions | None = None) -> Path:
-    """Render the replay to an mp4 at `path`; returns the path."""
+    """Render the replay to an mp4 at `path` (atomically: an interrupted or failed render leaves the previous
+    file as it was and no partial file); returns the path."""
     import imageio_ffmpeg
     import mediapy
 
@@ -127,11 +130,9 @@ def write(result: ReplayResult, solution: Solution, path: str | Path, options: V
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
-    with mediapy.VideoWriter(tmp, shape=(opt.height, opt.width), fps=opt.fps) as writer:
+    with atomic_path(path) as tmp, mediapy.VideoWriter(tmp, shape=(opt.height, opt.width), fps=opt.fps) as writer:
         for frame in frames(result, solution, opt):
             writer.add_image(frame)
-    os.replace(tmp, path)
     return path
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from mjhop.costs import integrand
 from mjhop.energy import flows
+from mjhop.fileio import atomic_path
 from mjhop.params import COST_FUNCTIONS
 from mjhop.replay import ReplayResult
 from mjhop.solution import Solution
@@ -30,12 +31,19 @@ TIMELINE = "sim_time"
 
 
 def log_replay(result: ReplayResult, solution: Solution, path: str | Path, *, max_rows: int = 4000) -> Path:
-    """Write `result` (a replay of `solution`) as a Rerun recording at `path` (.rrd); returns the path."""
+    """Write `result` (a replay of `solution`) as a Rerun recording at `path` (.rrd); returns the path.
+
+    The recording goes to a temporary file that replaces `path` once Rerun has flushed it: an interrupted
+    run leaves the previous recording as it was and no partial file."""
+    with atomic_path(path) as tmp:
+        _record(result, solution, tmp, max_rows)
+    return Path(path)
+
+
+def _record(result: ReplayResult, solution: Solution, path: Path, max_rows: int) -> None:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("mjhop", recording_id=f"{solution.name}-{result.form}")
     rec.save(str(path))
     trace, params = result.trace, solution.params
@@ -92,7 +100,6 @@ def log_replay(result: ReplayResult, solution: Solution, path: str | Path, *, ma
     )))  # fmt: skip
     rec.flush()
     rec.disconnect()
-    return path
 
 
 def _log_static(rec, rr, params) -> None:
