@@ -23,11 +23,23 @@ from typer.core import TyperGroup
 from mjhop.errors import UserInputError
 from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 
+try:
+    from typer import _click as _click_lib  # the click that Typer runs on: its own copy in newer Typer
+except ImportError:  # pragma: no cover - Typer on the click package
+    import click as _click_lib
+
 
 class _Commands(TyperGroup):
     """Runs a command so that a user's error ends as one line and exit code 2: `UserInputError` (values,
-    files, output paths, schedulers) and the operating system's refusals (`OSError`: a path that cannot be
-    read or written). Warnings that libraries raise are printed as one line each instead of their stack."""
+    files, output paths, schedulers), the operating system's refusals (`OSError`: a path that cannot be
+    read or written) and the command line's own usage errors (an unknown option, a value of the wrong type).
+    Warnings that libraries raise are printed as one line each instead of their stack."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except _click_lib.exceptions.UsageError as exc:
+            _fail(f"{exc.format_message()} (see mjhop -h)")
 
     def invoke(self, ctx):
         import numpy as np
@@ -36,6 +48,9 @@ class _Commands(TyperGroup):
             warnings.simplefilter("default")
             try:
                 return super().invoke(ctx)
+            except _click_lib.exceptions.UsageError as exc:
+                where = f"mjhop {ctx.invoked_subcommand} -h" if ctx.invoked_subcommand else "mjhop -h"
+                _fail(f"{exc.format_message()} (see {where})")
             except UserInputError as exc:
                 _fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
             except OSError as exc:

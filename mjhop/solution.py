@@ -271,7 +271,8 @@ def load(path: str | Path) -> Solution:
     try:
         sol = _from_files(meta, arrays)
     except _FieldError as exc:
-        raise SolutionFileError(f"{json_path}: {exc}; re-run the optimiser") from None
+        where = npz_path if str(exc).startswith("array ") else json_path
+        raise SolutionFileError(f"{where}: {exc}; re-run the optimiser") from None
     except ParameterError as exc:
         raise SolutionFileError(f"{json_path}: {exc}; re-run the optimiser") from None
     recorded = meta.get("content_sha256")

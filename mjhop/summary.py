@@ -106,7 +106,8 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
             _fmt(r["n"], ".4g"), _fmt(r["period"], ".3f"), _fmt(r["damping_share"], ".0%"),
             _fmt(r["friction_share"], ".0%"), _fmt(r["impact_share"], ".0%"),
             _fmt(r["energy_residual_rel"], ".1e"), f"{r['starts_converged']}/{r['starts']}",
-            _fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"),
+            *(("not run", "not run") if r["reint_apex_error"] is None and r["reint_cost_error"] is None else
+              (_fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"))),
         ]) + " |")  # fmt: skip
     lines += ["", "## Against the paper (12 published problems)", ""]
     head = ["problem", "cost", "paper", "ratio", "k (paper)", "n (paper)", "cost at paper's k, n", "ratio", "verdict"]
@@ -164,8 +165,8 @@ def validation_markdown(solutions: dict[str, Solution], validation: dict[str, di
         for form in ("callback", "native"):
             v = entry.get(form)
             if not v or "apex_error" not in v:
-                lines.append(f"| {name} | {_fmt(sol.converged)} | {form} | – | failed: {v and v.get('failure')} |"
-                             + " |" * (len(head) - 5))  # fmt: skip
+                what = f"failed: {v.get('failure')}" if v else "not run"
+                lines.append(f"| {name} | {_fmt(sol.converged)} | {form} | – | {what} |" + " |" * (len(head) - 5))
                 continue
             errs = cost_errors(v)
             own = errs[sol.problem.cost_fn]

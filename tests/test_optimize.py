@@ -544,7 +544,7 @@ def test_sticking_motor_converges_with_the_scaled_motor_velocity():
     (tanh(alpha n ud / 2), alpha 100), with k and n_r held at the knee SEA C_el optimum's design and started
     from that optimum (a feasible hop) at the paper's smoothing on its 48/40/48 grid: it converges to a C_mech
     optimum below that hop's C_mech (11 s). Without the motor velocity scaling the same solve stopped at a CPU
-    limit of 120 s after 4406 iterations (session 8)."""
+    limit of 120 s after 4406 iterations."""
     from dataclasses import replace
 
     from mjhop.optimize import solve_start

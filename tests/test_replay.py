@@ -1,4 +1,4 @@
-"""Open-loop replays of the optima in MuJoCo agree with the optimiser (issue 3's acceptance checks).
+"""Open-loop replays of the optima in MuJoCo agree with the optimiser (`mjhop.verdicts.REPLAY`).
 
 The optima come from models/optima (written by tools/make_models.py from a `mjhop reproduce` run). The
 default run replays one optimum per transmission and actuator; `pytest -m slow` replays all 18.

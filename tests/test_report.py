@@ -21,6 +21,7 @@ def test_report_rebuilds_from_saved_results(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "Where we agree with the paper" in text and "Which actuator wins" in text
     assert "knee-sea-mech" in text and "not converged" in text  # the unconverged optimum is named as such
+    assert "**MuJoCo**: not run" in text and "| not run |" in text  # no validation.json, no checks.json here
     for link in [line.split("](")[1].split(")")[0] for line in text.splitlines() if "](" in line]:
         assert (tmp_path / link).exists(), link
     assert (tmp_path / "media" / "frictionless-sea-el.mp4").stat().st_size > 0

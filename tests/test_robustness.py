@@ -61,6 +61,22 @@ def test_study_resumes_without_recomputing_finished_chunks(tmp_path):
     np.testing.assert_array_equal(first.costs, again.costs)
 
 
+def test_a_reused_folder_recomputes_for_another_solution_or_other_hops(tmp_path):
+    """A saved chunk is reused only for the study it came from: the same errors with another solution or
+    another number of hops are simulated again, and give what a fresh folder gives."""
+    from dataclasses import replace
+
+    errors = _errors()[:2]
+    pea, sea = OPTIMA / "frictionless-pea-el.json", OPTIMA / "frictionless-sea-el.json"
+    rb.run_study(pea, errors, SMALL, tmp_path)
+    other = rb.run_study(sea, errors, SMALL, tmp_path)
+    fresh = rb.run_study(sea, errors, SMALL, tmp_path / "fresh")
+    np.testing.assert_array_equal(other.costs, fresh.costs)
+    longer = rb.run_study(sea, errors, replace(SMALL, hops=4), tmp_path)
+    assert longer.apex.shape == (2, 4) and np.all(longer.hops == 4)
+    np.testing.assert_array_equal(longer.apex[:, :3], fresh.apex)  # the same first hops, from scratch
+
+
 def test_dask_local_cluster_gives_the_local_result_exactly():
     distributed = pytest.importorskip("dask.distributed")
     path = OPTIMA / "frictionless-pea-el.json"

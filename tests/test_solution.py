@@ -101,3 +101,83 @@ def test_a_file_without_max_violation_loads_as_not_known_feasible(coarse_solutio
     path.write_text(json.dumps(meta))
     back = load(path)
     assert np.isnan(back.max_violation) and not back.feasible
+
+
+def _edited(tmp_path, edit_json=None, edit_arrays=None):
+    """A copy of a shipped optimum with its .json and/or .npz edited; returns its path."""
+    import shutil
+
+    from tests.conftest import OPTIMA
+
+    name = "knee-sea-el"
+    for suffix in (".npz", ".json"):
+        shutil.copyfile(OPTIMA / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    path = tmp_path / f"{name}.json"
+    if edit_json:
+        meta = json.loads(path.read_text())
+        edit_json(meta)
+        path.write_text(json.dumps(meta))
+    if edit_arrays:
+        with np.load(path.with_suffix(".npz")) as z:
+            arrays = dict(z)
+        edit_arrays(arrays)
+        np.savez(path.with_suffix(".npz"), **arrays)
+    return path
+
+
+def _drop_content_hash(meta):
+    meta["schema"] = "mjhop.solution/1"  # an older file: checked field by field, without the hash
+    del meta["content_sha256"]
+
+
+@pytest.mark.parametrize(
+    ("edit_json", "edit_arrays", "message"),
+    [
+        (lambda m: m.update(transmission="ballscrew"), None, "transmission = 'ballscrew', but params.transmission"),
+        (lambda m: m.update(actuator="pea"), None, "x_0"),
+        (lambda m: m.update(k=-5.0), None, "HopperParams.k"),
+        (lambda m: m.update(n_r=0.0), None, "HopperParams.n_r"),
+        (lambda m: m.update(k="27"), None, "k = '27', expected a finite number"),
+        (lambda m: m.update(converged="yes"), None, "converged"),
+        (lambda m: m.update(phase_durations=[0.5, -0.1, 0.5]), None, "phase_durations"),
+        (lambda m: m.update(period=m["period"] * 1.01), None, "phase_durations sum to"),
+        (lambda m: m.update(grid={"intervals": [48, 40], "degree": 3}), None, "grid"),
+        (lambda m: m.update(params={**m["params"], "m2": -0.05}), None, "HopperParams.m2"),
+        (lambda m: m.update(cost=m["cost"] * 0.5), None, "cost = "),
+        (_drop_content_hash, lambda a: a.update(control_t=a["control_t"][::-1].copy()), "control_t is not strictly"),
+        (_drop_content_hash, lambda a: a.update(control_t=a["control_t"] * 0.9), "expected 0 to the period"),
+        (_drop_content_hash, lambda a: a.update(tau_1=a["tau_1"][:-1]), "tau_1 has shape"),
+        (_drop_content_hash, lambda a: a.update(x_1=a["x_1"][:, :3]), "x_1 has shape"),
+        (_drop_content_hash, lambda a: a.update(x_0=a["x_0"][0]), "x_0 has shape"),
+        (_drop_content_hash, lambda a: a.update(control_T=np.array(["a"] * len(a["control_T"]))), "dtype"),
+        (_drop_content_hash, lambda a: a.update(control_T=np.array([])), "control_T has shape"),
+        (None, lambda a: a.update(x_1=a["x_1"][::-1].copy()), "content_sha256 does not match"),
+        (lambda m: m.update(content_sha256="0" * 64), None, "content_sha256 does not match"),
+        (lambda m: m.pop("content_sha256"), None, "missing keys ['content_sha256']"),
+    ],
+)
+def test_a_bad_field_is_named_on_load(tmp_path, edit_json, edit_arrays, message):
+    """Every field is checked on load; the one-line error names the file and the field."""
+    path = _edited(tmp_path, edit_json, edit_arrays)
+    with pytest.raises(SolutionFileError) as info:
+        load(path)
+    text = str(info.value)
+    assert message in text and str(path.with_suffix("")) in text and "\n" not in text, text
+
+
+def test_an_older_file_without_the_content_hash_still_loads(tmp_path):
+    from tests.conftest import OPTIMA
+
+    path = _edited(tmp_path, _drop_content_hash)
+    assert load(path).content_sha256() == json.loads((OPTIMA / path.name).read_text())["content_sha256"]
+
+
+def test_the_content_hash_follows_what_the_solution_is(coarse_solution):
+    """Anything that changes the hop changes the hash; how long it took to find it does not."""
+    from dataclasses import replace
+
+    base = coarse_solution.content_sha256()
+    assert replace(coarse_solution, solve_s=coarse_solution.solve_s + 1).content_sha256() == base
+    traj = replace(coarse_solution.trajectory, k=coarse_solution.k * (1 + 1e-12))
+    assert replace(coarse_solution, trajectory=traj).content_sha256() != base
+    assert replace(coarse_solution, converged=False).content_sha256() != base

@@ -182,7 +182,7 @@ def test_a_saved_unconverged_attempt_loads_as_the_points_feasible_design(coarse_
 def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_sweep, tmp_path, monkeypatch):
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
     misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
-    grid's optima meet the issue's requirement, so the test asks for an apex within 1e-5 instead."""
+    grid's optima meet the re-integration requirement, so the test asks for an apex within 1e-5 instead."""
     from mjhop import accuracy, verdicts
     from mjhop.collocation import Grid
 

@@ -1,4 +1,4 @@
-"""Issue 4's nominal check: every optimum under tracking control, no parameter error, for many hops.
+"""The nominal check: every optimum under tracking control, no parameter error, for many hops.
 
 python tools/nominal_tracking.py [--optima models/optima] [--hops 100] [--timestep 2e-4] [--only NAME ...]
     [--out FILE.md]

@@ -1,4 +1,4 @@
-"""Issue 4's study over the 18 optima: nominal tracking, +-10 % errors, Monte Carlo, return-map multipliers.
+"""The robustness study over the 18 optima: nominal tracking, +-10 % errors, Monte Carlo, return-map multipliers.
 
 python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200]
 
