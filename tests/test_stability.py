@@ -1,0 +1,56 @@
+"""The apex-to-apex return map of an optimum: the optimiser's variational equations against MuJoCo's
+finite differences, and the laws the map must obey."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjhop import stability
+from mjhop.solution import load
+from tests.conftest import OPTIMA
+
+
+@pytest.mark.parametrize("name", ["frictionless-pea-el", "ballscrew-pea-mech"])
+def test_variational_and_mujoco_multipliers_agree(name):
+    """Two independent measurements of one map: the largest multiplier within 5 % (one optimum that
+    self-stabilises open loop, |mu| < 1, and one that does not)."""
+    sol = load(OPTIMA / f"{name}.json")
+    exact, engine = stability.variational_map(sol), stability.mujoco_map(sol)
+    assert exact.coordinates == engine.coordinates == ("y", "l", "ld", "theta")
+    assert engine.largest == pytest.approx(exact.largest, rel=0.05)
+
+
+def test_the_variational_map_matches_finite_differences_of_its_own_model():
+    """The saltation matrices and the section's projection are right: differences of whole hops of the same
+    model (integrated with events, no variational equations) give the same map. The optimum's events sit
+    on knots of its piecewise-linear torque and its apex where the clock wraps, so the map has one-sided
+    derivatives: along the state the variational equations give the forward one (to 1e-4 here); along the
+    clock phase the two sides differ by 2 %, so there the test compares the multipliers of the central
+    differences (to 1 %)."""
+    sol = load(OPTIMA / "frictionless-pea-el.json")
+    exact = stability.variational_map(sol)
+    nf = len(sol.trajectory.phases[0].x[0])
+    keep = [i for i in range(nf + 1) if i != nf // 2]
+    z0 = np.append(sol.trajectory.phases[0].x[0], 0.0)
+
+    def hop(dz):
+        end = stability._hop(sol, z0 + dz, np.zeros((nf + 1, 0)), rtol=1e-12, atol=1e-14)[0]
+        return end[keep]
+
+    h, base = 1e-6, hop(0.0)
+    forward = np.column_stack([(hop(h * np.eye(nf + 1)[i]) - base) / h for i in keep])
+    central = np.column_stack([(hop(h * np.eye(nf + 1)[i]) - hop(-h * np.eye(nf + 1)[i])) / (2 * h) for i in keep])
+    np.testing.assert_allclose(exact.jacobian[:, :-1], forward[:, :-1], atol=1e-4 * np.abs(forward).max())
+    fd = stability.ReturnMap(sol.name, "central differences", exact.coordinates, central)
+    assert exact.largest == pytest.approx(fd.largest, rel=0.01)
+
+
+def test_the_free_motor_of_a_frictionless_sea_is_a_neutral_pair():
+    """Without gear friction the SEA's motor side coasts in flight with no force on it: a shift of its
+    position or speed is carried from hop to hop, two multipliers of modulus 1. The inelastic touchdown
+    stops the foot, so the map loses a dimension there: at least one multiplier is 0."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    mult = np.abs(stability.variational_map(sol).multipliers)
+    assert np.sum(np.abs(mult - 1.0) < 2e-3) >= 2
+    assert mult[-1] < 1e-6
