@@ -51,8 +51,6 @@ from mjhop import mjcf
 from mjhop.params import HopperParams, ParameterError
 from mjhop.solution import Solution
 
-MODES = ("open-loop", "tracking")
-
 
 @dataclass(frozen=True)
 class TrackingGains:

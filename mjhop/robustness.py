@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjhop import control
+from mjhop import control, lqr
 from mjhop.executor import dask_client
 from mjhop.fileio import atomic_write
 from mjhop.mjcf import SimOptions, motor_dof
@@ -37,6 +37,9 @@ from mjhop.solution import Solution, load
 PARAMETERS = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
 FALL_HEIGHT = 0.3  # [l0]: a body this low has fallen
 TIME = mujoco.mjtState.mjSTATE_TIME
+MODES = ("open-loop", "tracking", "lqr")
+"""open-loop: T_m(t) on the clock; tracking: the baselines of `mjhop.control` (SEA: PD with re-indexing,
+PEA: feed-forward on the clock with the stance energy pump); lqr: `mjhop.lqr`'s periodic hybrid LQR."""
 TIMESTEP_MAX = 0.005  # [time]: the largest step that still resolves a stance
 CHUNK_STEPS = 10  # substeps per batch call; events re-index the reference at this resolution at worst
 
@@ -47,12 +50,13 @@ class StudyOptions:
     hops: int = 20
     timestep: float = 1e-3
     gains: control.TrackingGains = field(default_factory=control.TrackingGains)
+    weights: lqr.Weights = field(default_factory=lqr.Weights)  # the LQR's (mode "lqr")
     chunk_runs: int = 250
     threads: int = 0  # 0: one per core
 
     def __post_init__(self) -> None:
-        if self.mode not in control.MODES:
-            raise ParameterError(f"mode {self.mode!r}: use one of {', '.join(control.MODES)}")
+        if self.mode not in MODES:
+            raise ParameterError(f"mode {self.mode!r}: use one of {', '.join(MODES)}")
         if self.hops < 1:
             raise ParameterError(f"hops = {self.hops}: need at least 1")
         if not 0 < self.timestep <= TIMESTEP_MAX:
@@ -73,6 +77,7 @@ class Runs:
     steps: int
     wall_s: float
     apex_state: np.ndarray | None = field(default=None, repr=False)  # (n, H, 2 nq) state at each apex
+    first_events: np.ndarray | None = field(default=None, repr=False)  # (n, 2) first touchdown, lift-off
 
     @classmethod
     def concat(cls, parts: list[Runs]) -> Runs:
@@ -227,7 +232,7 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     from dataclasses import asdict
 
     what = {"solution": solution.content_sha256(), "mode": options.mode, "hops": options.hops,
-            "timestep": options.timestep, "gains": asdict(options.gains)}  # fmt: skip
+            "timestep": options.timestep, "gains": asdict(options.gains), "weights": asdict(options.weights)}
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
@@ -263,6 +268,10 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
 
     actuator, params = solution.problem.actuator, solution.params
     gains = options.gains if options.mode == "tracking" else control.OPEN_LOOP
+    law = None
+    if options.mode == "lqr":
+        law = lqr.BatchLaw(lqr.design(solution, options.weights), solution,
+                           latency=detection_latency(solution, options.timestep))  # fmt: skip
     model = control.batch_model(actuator, params, gains, SimOptions(timestep=options.timestep))
     ref = control.reference(solution)
     n, H = len(errors), options.hops
@@ -287,26 +296,52 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
     K = params.K * (1.0 + col["K"])
     dt = model.opt.timestep * (1.0 + col["timestep"])
     state = _RunState.start(n, H, 2 * nq)
+    pump_gain = gains.pump_gain(actuator)
+
+    def pump(apex, c, saturated):
+        return c + control.pump_step(ref, apex, pump_gain)
+
+    on_apex = law.correction_step if law is not None else pump
     t0 = time.perf_counter()
     steps, max_time = 0, 3.0 * H * ref.period
     control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
     while state.alive.any():
         ids = np.flatnonzero(state.alive)
         sim_t = b.bind("time")[ids][:, None] + dt[ids, None] * np.arange(CHUNK_STEPS)[None, :]
-        tau = state.clock(ids, sim_t, ref.events, options.mode == "open-loop" or not gains.reindexes(actuator))
-        rq, rqd, ff = ref.at(tau)
-        stance = state.phase[ids] == 1
-        on = np.ones(len(ids)) if stance_fb else (~stance).astype(float)
-        bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
-        ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
+        if law is not None:
+            x_now = np.hstack([qpos[ids, :nq], qvel[ids, :nq]])
+            tau = law.clock(state.phase[ids], sim_t, state.t_event[ids], x_now)
+            ctrl, kq, kv = law.control(state.phase[ids], tau, x_now, state.pump[ids])
+            bias[ids, 0, 1], bias[ids, 0, 2] = -kq / gear, -kv / gear
+            ctrl = ctrl[..., None]
+        else:
+            tau = state.clock(ids, sim_t, ref.events, options.mode == "open-loop" or not gains.reindexes(actuator))
+            rq, rqd, ff = ref.at(tau)
+            stance = state.phase[ids] == 1
+            on = np.ones(len(ids)) if stance_fb else (~stance).astype(float)
+            bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
+            ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
         rec = b.rollout(CHUNK_STEPS, control=ctrl, control_spec=control_spec,
                         record=("qpos", "qvel", "actuator_force", TIME), ids=ids)  # fmt: skip
         steps += len(ids) * CHUNK_STEPS
-        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, gains.pump_gain(actuator))
+        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, on_apex)
         state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0
     return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
-                steps, wall, state.apex_state)  # fmt: skip
+                steps, wall, state.apex_state, state.first_events)  # fmt: skip
+
+
+def detection_latency(solution: Solution, timestep: float) -> tuple[float, float]:
+    """How late this simulation detects touchdown and lift-off (the foot crossing the floor) against the
+    optimiser's events [time], measured on one nominal open-loop hop at `timestep`. The soft contact lets
+    the foot sink under load, so lift-off is seen a few ms after the ground force has vanished; an
+    event-indexed controller subtracts the latency so its reference stays on the hop's own timing."""
+    nominal = StudyOptions(mode="open-loop", hops=1, timestep=timestep, threads=1)
+    runs = simulate(solution, errors_matrix([{}]), nominal)
+    if runs.hops[0] < 1:
+        return 0.0, 0.0
+    events = solution.phase_bounds()
+    return float(runs.first_events[0, 0] - events[1]), float(runs.first_events[0, 1] - events[2])
 
 
 def _perturb(b, model: mujoco.MjModel, col: dict[str, np.ndarray]) -> None:
@@ -342,13 +377,16 @@ class _RunState:
     phase: np.ndarray  # 0 flight down, 1 stance, 2 flight up
     t_event: np.ndarray
     hops: np.ndarray
-    pump: np.ndarray  # stance velocity gain c_h [T_m per rad / time]
+    pump: np.ndarray  # per-hop controller state: stance velocity gain c_h (pump), or the LQR's correction
     apex: np.ndarray
     costs: np.ndarray
     hop_cost: np.ndarray
     sat_time: np.ndarray
     sim_time: np.ndarray
     apex_state: np.ndarray  # (n, H, 2 nq)
+    stance_sat: np.ndarray  # time at the torque limit in the current or last stance
+    stance_time: np.ndarray  # time in that stance
+    first_events: np.ndarray  # (n, 2) the first touchdown and lift-off as detected [time]
 
     @classmethod
     def start(cls, n: int, H: int, nstate: int) -> _RunState:
@@ -356,7 +394,7 @@ class _RunState:
         nan = np.nan
         return cls(np.ones(n, bool), zi.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
                    np.full((n, H, 3), nan), np.zeros((n, 3)), z.copy(), z.copy(),
-                   np.full((n, H, nstate), nan))  # fmt: skip
+                   np.full((n, H, nstate), nan), z.copy(), z.copy(), np.full((n, 2), nan))  # fmt: skip
 
     def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
         """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
@@ -367,7 +405,9 @@ class _RunState:
         start, end = events[ph], events[ph + 1]
         return np.clip(start[:, None] + (sim_t - self.t_event[ids, None]), start[:, None], end[:, None])
 
-    def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, apex_gain) -> None:
+    def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, on_apex) -> None:
+        """Books and events of the chunk just simulated; at each apex the per-hop controller state (`pump`)
+        becomes on_apex(apex heights, pump, whether the last stance sat at the torque limit)."""
         q, v, force, t = rec["qpos"], rec["qvel"], rec["actuator_force"][..., 0], rec[TIME][..., 0]
         H = self.apex.shape[1]
         for j in range(q.shape[1]):
@@ -375,7 +415,11 @@ class _RunState:
             omega = gear * v[:, j, dof]
             mech, therm = torque * omega, torque**2 / K
             self.hop_cost[ids] += np.stack([np.maximum(mech, 0), therm, np.maximum(mech + therm, 0)], 1) * dt[:, None]
-            self.sat_time[ids] += (np.abs(torque) >= tmax * (1 - 1e-9)) * dt
+            at_limit = np.abs(torque) >= tmax * (1 - 1e-9)
+            self.sat_time[ids] += at_limit * dt
+            in_stance = self.phase[ids] == 1
+            self.stance_sat[ids] += at_limit * in_stance * dt
+            self.stance_time[ids] += in_stance * dt
             self.sim_time[ids] += dt
             foot = q[:, j, 0] - q[:, j, 1]
             ph = self.phase[ids]
@@ -386,6 +430,9 @@ class _RunState:
             for mask, new in ((touchdown, 1), (liftoff, 2)):
                 self.phase[ids[mask]] = new
                 self.t_event[ids[mask]] = t[mask, j]
+                if self.first_events[ids[mask], new - 1].size:
+                    first = ids[mask][np.isnan(self.first_events[ids[mask], new - 1])]
+                    self.first_events[first, new - 1] = self.t_event[first]
             if apex.any():
                 a = ids[apex]
                 h = self.hops[a]
@@ -401,7 +448,9 @@ class _RunState:
                 fall = ref.events[1] * np.sqrt(np.maximum(q[apex, j, 0] - ref.touchdown_height, 0.0)
                                                / (ref.apex_height - ref.touchdown_height))  # fmt: skip
                 self.t_event[a] = t[apex, j] + fall - ref.events[1]
-                self.pump[a] += control.pump_step(ref, q[apex, j, 0], apex_gain)
+                saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
+                self.pump[a] = on_apex(q[apex, j, 0], self.pump[a], saturated)
+                self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
                 self.alive[a[self.hops[a] >= H]] = False
 
     def stop_failed(self, ids, rec, warnings, max_time, period) -> None:

@@ -1,0 +1,299 @@
+"""A periodic, event-indexed LQR along an optimum: one feedback design for PEA and SEA from the optimiser's model.
+
+The design model is the optimiser's hybrid model (`mjhop.dynamics`, gear friction smoothed as optimised),
+linearised along the optimum on a uniform grid of each phase (flight down, stance, flight up) and
+discretised exactly (matrix exponential, zero-order hold on T_m). The reference is indexed by phase, not
+by the clock: stance by the time since touchdown, flight up by the time since lift-off, flight down by the
+predicted time to touchdown (a ballistic fall of the centre of mass to its touchdown height, recomputed as
+it falls). So at touchdown and lift-off the deviation jumps by the reset map's Jacobian applied to the
+deviation slid along the flow onto the guard,
+
+    J = DR (I - f- grad(g)^T / (grad(g) . f- + dg/dt)),
+
+(the saltation matrix of a re-indexed reference: the timing error is absorbed, not carried), the lift-off
+guard being the ground force, which moves with T_m(t). The periodic Riccati equation is solved backwards
+over `cycles` periods with these jumps, until the gains repeat.
+
+Weights: R = 1/K per unit time (the thermal cost's own weight on torque); Q = scale x the flow-projected
+diag(1 / position_scale^2, 1 / velocity_scale^2) per unit time, projected off the flow direction so that
+the gains do not fight a timing error the re-indexing already absorbs. `scale` trades cost against
+robustness (larger: stiffer tracking, more torque).
+
+Frames and units: states in each phase's layout (`dynamics.LAYOUTS`), lengths [l0], velocities [l0 / time],
+T_m [m0 g l0 / rad]; the gains K [T_m per state unit] give T_m = T_ref - K (x - x_ref), clamped to +-T_mmax
+by the motor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from mjhop.dynamics import LAYOUTS, HybridModel, param_vector
+from mjhop.params import ParameterError
+from mjhop.solution import Solution
+from mjhop.stability import _dense, _functions
+
+
+@dataclass(frozen=True)
+class Weights:
+    """scale [-] of the state weight; position_scale [l0] and velocity_scale [l0 / time]: the deviations that
+    weigh as much as a torque of sqrt(K) [m0 g l0 / rad] (R = 1 / K)."""
+
+    scale: float = 1.0
+    position_scale: float = 0.01
+    velocity_scale: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("scale", "position_scale", "velocity_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"Weights.{name} = {value!r}: give a positive number")
+
+
+@dataclass(frozen=True)
+class PhaseTable:
+    """One phase on its grid of the optimum's clock: tau (N,) [time], reference states x (N, nx) in the phase's
+    layout, feed-forward T (N,), gains K (N, nx)."""
+
+    tau: np.ndarray
+    x: np.ndarray
+    T: np.ndarray
+    K: np.ndarray
+
+
+@dataclass(frozen=True)
+class HybridLQR:
+    """The design: per phase its table, the optimum's event times [0, t_td, t_lo, period], the weights, and
+    the closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first)."""
+
+    name: str
+    actuator: str
+    phases: tuple[PhaseTable, PhaseTable, PhaseTable]
+    events: np.ndarray
+    weights: Weights
+    multipliers: np.ndarray = field(repr=False)
+
+    @property
+    def largest_multiplier(self) -> float:
+        return float(np.abs(self.multipliers[0]))
+
+
+def design(solution: Solution, weights: Weights | None = None, *, step: float = 2e-3, cycles: int = 8) -> HybridLQR:
+    """The periodic event-indexed LQR of `solution` on grids of about `step` [time] (module doc)."""
+    w = weights or Weights()
+    act = solution.problem.actuator
+    model = HybridModel(act)
+    fns = _functions(act)
+    pv = param_vector(solution.params, solution.alpha)
+    events = solution.phase_bounds()
+    grids = [np.linspace(events[ph], events[ph + 1], max(8, math.ceil((events[ph + 1] - events[ph]) / step)) + 1)
+             for ph in range(3)]  # fmt: skip
+    refs = [_reference(solution, ph, grids[ph]) for ph in range(3)]
+    names = ("flight", "stance", "flight")
+    steps = []  # per phase: [(A_d, B_d, Q_d)] for each interval
+    for ph in range(3):
+        tau, x = grids[ph], refs[ph]
+        h = np.diff(tau)
+        phase_steps = []
+        for k in range(len(h)):
+            f, A, B = _dense(*fns[names[ph]](x[k], solution.torque(tau[k]), pv))
+            phase_steps.append((*_discretise(A, B, h[k]), _state_weight(act, names[ph], f[:, 0], w) * h[k]))
+        steps.append(phase_steps)
+    R = 1.0 / solution.params.K
+    jumps = _jumps(solution, refs, grids, fns, pv, model)  # jumps[ph]: from the end of phase ph to the next
+    gains, P = [None, None, None], None
+    for _ in range(cycles):
+        for ph in (2, 1, 0):
+            nx = refs[ph].shape[1]
+            P = np.zeros((nx, nx)) if P is None else jumps[ph].T @ P @ jumps[ph]
+            K = np.zeros((len(steps[ph]) + 1, nx))
+            for k in range(len(steps[ph]) - 1, -1, -1):
+                A, B, Q = steps[ph][k]
+                S = R * (grids[ph][k + 1] - grids[ph][k]) + (B.T @ P @ B).item()
+                K[k] = (B.T @ P @ A)[0] / S
+                P = Q + A.T @ P @ (A - B @ K[k : k + 1])
+                P = 0.5 * (P + P.T)
+            K[-1] = K[-2]
+            gains[ph] = K
+    tables = tuple(PhaseTable(grids[ph], refs[ph], solution.torque(grids[ph]), gains[ph]) for ph in range(3))
+    mult = _closed_loop_multipliers(steps, gains, jumps, model.nx_flight)
+    return HybridLQR(solution.name, act, tables, events, w, mult)  # type: ignore[arg-type]
+
+
+def _reference(solution: Solution, phase: int, tau: np.ndarray) -> np.ndarray:
+    """The optimum's state on the clock values `tau` of one phase, in that phase's layout (linear between
+    collocation points)."""
+    arr = solution.trajectory.phases[phase]
+    start = solution.phase_bounds()[phase]
+    s = (tau - start) / solution.trajectory.durations[phase]
+    return np.column_stack([np.interp(s, arr.tau, arr.x[:, j]) for j in range(arr.x.shape[1])])
+
+
+def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation over h: (expm(A h), int_0^h expm(A s) ds B)."""
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * h)
+    return E[:n, :n], E[:n, n:]
+
+
+def _state_weight(actuator: str, phase: str, f: np.ndarray, w: Weights) -> np.ndarray:
+    """Q per unit time: scale x diag(1/s^2) with the flow direction projected out (in scaled coordinates)."""
+    layout = LAYOUTS[actuator]
+    names = layout.flight if phase == "flight" else layout.stance
+    s = np.array([w.velocity_scale if n.endswith("d") else w.position_scale for n in names])
+    fs = f / s
+    proj = np.eye(len(s)) - np.outer(fs, fs) / max(fs @ fs, 1e-300)
+    return w.scale * np.diag(1 / s) @ proj @ np.diag(1 / s)
+
+
+def _jumps(solution, refs, grids, fns, pv, model) -> list[np.ndarray]:
+    """Re-indexed jump matrices: touchdown (end of flight down), lift-off (end of stance), apex (identity)."""
+    nf, ns = model.nx_flight, model.nx_stance
+    x_td, t_td = refs[0][-1], grids[0][-1]
+    f_minus = _dense(fns["flight"](x_td, solution.torque(t_td), pv)[0])[0][:, 0]
+    DR = _dense(fns["touchdown"](x_td, pv)[1])[0]
+    grad = np.zeros(nf)
+    grad[0], grad[1] = 1.0, -1.0
+    J_td = DR @ (np.eye(nf) - np.outer(f_minus, grad) / (grad @ f_minus))
+    x_lo, t_lo = refs[1][-1], grids[1][-1]
+    f_minus = _dense(fns["stance"](x_lo, solution.torque(t_lo), pv)[0])[0][:, 0]
+    _, lam_x, lam_T = _dense(*fns["grf"](x_lo, solution.torque(t_lo), pv))
+    eps = 1e-6
+    slope = (solution.torque(t_lo) - solution.torque(t_lo - eps)) / eps
+    grad = lam_x[0]
+    DL = _dense(fns["liftoff"](x_lo)[1])[0]
+    J_lo = DL @ (np.eye(ns) - np.outer(f_minus, grad) / (grad @ f_minus + lam_T[0, 0] * slope))
+    return [J_td, J_lo, np.eye(nf)]
+
+
+def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
+    """Eigenvalues of the closed loop's linear map over one cycle from the apex, largest modulus first."""
+    M = np.eye(nf)
+    for ph in range(3):
+        for k, (A, B, _) in enumerate(steps[ph]):
+            M = (A - B @ gains[ph][k : k + 1]) @ M
+        M = jumps[ph] @ M
+    eig = np.linalg.eigvals(M)
+    return eig[np.argsort(-np.abs(eig), kind="stable")]
+
+
+# --- the law, for many simulations at once -----------------------------------------------------------------------
+MOTOR_COORDINATE = {"pea": "l", "sea": "u"}  # the coordinate the motor drives (MuJoCo's actuated joint)
+MAX_CORRECTION = 0.5  # the per-hop correction's bound, a fraction of the stance feed-forward (anti-windup)
+
+
+class BatchLaw:
+    """The design applied to a batch of MuJoCo hoppers (states in MuJoCo's flight layout, one row per run).
+
+    Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref) + c T_ref in
+    stance (`control`). The gains on the motor coordinate and its rate go into MuJoCo's affine actuator bias
+    and act at every step; the others act on the state at the chunk's start. c is the per-hop correction:
+    after each apex it moves by -apex_gain x (the apex's potential-energy error) / (the stance feed-forward's
+    work), bounded by MAX_CORRECTION, and does not grow while the stance torque sits at its limit."""
+
+    def __init__(self, lqr: HybridLQR, solution: Solution, *, apex_gain: float = 1.0,
+                 latency: tuple[float, float] = (0.0, 0.0)):  # fmt: skip
+        act = solution.problem.actuator
+        model = HybridModel(act)
+        layout = LAYOUTS[act]
+        self.nq = model.nx_flight // 2
+        self.motor = layout.flight.index(MOTOR_COORDINATE[act])
+        self.events = lqr.events
+        self.g = solution.params.g
+        self.mass = solution.params.m1 + solution.params.m2
+        self.foot_share = solution.params.m2 / self.mass
+        self.apex_height = solution.params.apex_height
+        self.apex_gain = apex_gain
+        self.latency = latency  # how late the simulation sees touchdown and lift-off [time]
+        self.tau, self.X, self.T, self.K = [], [], [], []
+        for ph, table in enumerate(lqr.phases):
+            X, K = (table.x, table.K) if ph != 1 else self._embed_stance(act, model, table)
+            self.tau.append(table.tau)
+            self.X.append(X)
+            self.T.append(table.T)
+            self.K.append(K)
+        x_td = lqr.phases[0].x[-1]
+        self.com_td = x_td[0] - self.foot_share * x_td[1]
+        stance = lqr.phases[1]
+        omega = solution.params.n * stance.x[:, layout.stance.index(MOTOR_COORDINATE[act] + "d")
+                                                if act == "sea" else layout.stance.index("yd")]  # fmt: skip
+        self.stance_work = float(np.trapezoid(stance.T * omega, stance.tau))
+
+    def _embed_stance(self, act: str, model: HybridModel, table: PhaseTable) -> tuple[np.ndarray, np.ndarray]:
+        """Stance reference and gains in the flight layout. The reference: the lift-off map (l = y, ld = yd).
+        The gains act on the stance coordinates themselves (for PEA the body's (y, yd), not the leg's (l, ld),
+        which a soft floor lets differ by the foot's sink under load)."""
+        X = np.asarray(model.liftoff.map(len(table.tau))(table.x.T)).T
+        stance, flight = LAYOUTS[act].stance, LAYOUTS[act].flight
+        K = np.zeros((len(table.tau), len(flight)))
+        for j, name in enumerate(stance):
+            K[:, flight.index(name)] = table.K[:, j]
+        return X, K
+
+    def clock(self, phase: np.ndarray, sim_t: np.ndarray, t_event: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Phase time on the optimum's clock (n x steps): since the last event in stance and flight up (plus the
+        simulation's detection latency; held at the phase's end); in flight down the predicted time to
+        touchdown from the centre of mass's height and velocity (x at the chunk's start, at sim_t[:, 0])."""
+        ev = self.events
+        since = sim_t - t_event[:, None]
+        tau = np.where(phase[:, None] == 1, np.clip(ev[1] + self.latency[0] + since, ev[1], ev[2]),
+                       np.clip(ev[2] + self.latency[1] + since, ev[2], ev[3]))  # fmt: skip
+        down = phase == 0
+        if down.any():
+            nq = self.nq
+            yc = x[down, 0] - self.foot_share * x[down, 1]
+            vc = x[down, nq] - self.foot_share * x[down, nq + 1]
+            fall = (vc + np.sqrt(np.maximum(vc**2 + 2 * self.g * (yc - self.com_td), 0.0))) / self.g
+            start = ev[1] - fall
+            tau[down] = np.clip(start[:, None] + (sim_t[down] - sim_t[down, :1]), 0.0, ev[1])
+        return tau
+
+    def control(self, phase: np.ndarray, tau: np.ndarray, x: np.ndarray, correction: np.ndarray):
+        """(ctrl (n x steps), kq (n,), kv (n,)): the affine actuator's ctrl per step and the gains on the motor
+        coordinate and rate [T_m per l0, per l0 / time] for its bias (module doc of `BatchLaw`)."""
+        n, steps = tau.shape
+        nf = 2 * self.nq
+        ctrl = np.empty((n, steps))
+        kq, kv = np.empty(n), np.empty(n)
+        m, mv = self.motor, self.motor + self.nq
+        for ph in range(3):
+            rows = np.flatnonzero(phase == ph)
+            if not len(rows):
+                continue
+            grid = self.tau[ph]
+            at = lambda values, t, grid=grid: _interp_rows(grid, values, t)  # noqa: E731
+            x_ref0 = at(self.X[ph], tau[rows, 0])  # (r, nf)
+            K0 = at(self.K[ph], tau[rows, 0])
+            others = [j for j in range(nf) if j not in (m, mv)]
+            held = -np.sum(K0[:, others] * (x[rows][:, others] - x_ref0[:, others]), axis=1)
+            T_ref = at(self.T[ph][:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
+            X_ref = at(self.X[ph], tau[rows].ravel()).reshape(len(rows), steps, nf)
+            boost = (1.0 + correction[rows])[:, None] if ph == 1 else 1.0
+            ctrl[rows] = (T_ref * boost + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv]
+                          + held[:, None])  # fmt: skip
+            kq[rows], kv[rows] = K0[:, m], K0[:, mv]
+        return ctrl, kq, kv
+
+    def correction_step(self, apex: np.ndarray, correction: np.ndarray, saturated: np.ndarray) -> np.ndarray:
+        """The per-hop correction after apexes at heights `apex` [l0]; `saturated`: the runs whose last stance
+        sat at the torque limit, whose correction does not grow further (anti-windup)."""
+        if not self.apex_gain or abs(self.stance_work) < 1e-9:
+            return correction
+        step = -self.apex_gain * self.mass * self.g * (apex - self.apex_height) / self.stance_work
+        grow = np.sign(step) == np.sign(correction + step)
+        step = np.where(saturated & grow, 0.0, step)
+        return np.clip(correction + step, -MAX_CORRECTION, MAX_CORRECTION)
+
+
+def _interp_rows(grid: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """values (N, d) on a uniform grid, linearly interpolated at t (m,) -> (m, d); held at the ends."""
+    idx = np.clip((t - grid[0]) / (grid[1] - grid[0]), 0.0, len(grid) - 1.000001)
+    i = idx.astype(int)
+    w = (idx - i)[:, None]
+    return (1 - w) * values[i] + w * values[i + 1]
