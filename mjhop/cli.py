@@ -439,10 +439,10 @@ def report(
 @app.command()
 def robustness(
     solution: Annotated[Path, typer.Argument(help="a solution .json")],
-    mode: Annotated[str, typer.Option(help="open-loop or tracking")] = "tracking",
+    mode: Annotated[str, typer.Option(help="open-loop, tracking (the baselines) or lqr")] = "tracking",
     param: Annotated[list[str] | None, typer.Option(help="one-at-a-time grid NAME=FROM:TO:COUNT (relative)")] = None,
     samples: Annotated[
-        int, typer.Option(help="Monte Carlo samples (5 % normal errors on k, zeta, m1, m2, j_rot, T_f, K)")
+        int, typer.Option(help="Monte Carlo samples (5 % normal errors on k, zeta, m1, m2, j_rot, T_f)")
     ] = 0,
     hops: Annotated[int, typer.Option(help="hops per run")] = 20,
     seed: Annotated[int, typer.Option(help="Monte Carlo seed")] = 0,

@@ -255,14 +255,16 @@ def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[di
 
 
 def robustness_bars(ax, results: dict[str, dict]) -> None:
-    """Monte Carlo survival per optimum, open loop and tracking (from tools/robustness_study.py's json)."""
+    """Monte Carlo share of runs on target (every apex of hops 3-H within 5 % of the fall height) per optimum,
+    for each controller (from tools/robustness_study.py's json)."""
     names = list(results)
     x = np.arange(len(names))
-    for i, (mode, color) in enumerate((("open-loop", "#8c8c8c"), ("tracking", "#2ca02c"))):
-        values = [results[n][f"mc_{mode}"]["survival"] for n in names]
-        ax.bar(x + (i - 0.5) * 0.4, values, 0.38, color=color, label=mode)
+    modes = (("open-loop", "#8c8c8c"), ("tracking", "#2ca02c"), ("lqr", "#1f77b4"))
+    for i, (mode, color) in enumerate(modes):
+        values = [results[n]["monte_carlo"][mode]["on_target_fall_steady"] for n in names]
+        ax.bar(x + (i - 1) * 0.27, values, 0.26, color=color, label={"tracking": "baseline"}.get(mode, mode))
     ax.set_xticks(x, names, rotation=70, fontsize=7, ha="right")
-    ax.set_ylabel("Monte Carlo survival (all hops)")
+    ax.set_ylabel("Monte Carlo: on target")
     ax.set_ylim(0, 1.05)
     _legend(ax, fontsize=8)
 

@@ -43,7 +43,7 @@ class Weights:
     """scale [-] of the state weight; position_scale [l0] and velocity_scale [l0 / time]: the deviations that
     weigh as much as a torque of sqrt(K) [m0 g l0 / rad] (R = 1 / K)."""
 
-    scale: float = 1.0
+    scale: float = 0.1
     position_scale: float = 0.01
     velocity_scale: float = 0.1
 
@@ -68,7 +68,9 @@ class PhaseTable:
 @dataclass(frozen=True)
 class HybridLQR:
     """The design: per phase its table, the optimum's event times [0, t_td, t_lo, period], the weights, and
-    the closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first)."""
+    the closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first), and how
+    much the next apex rises per unit of the per-hop correction c (the stance torque T_ref + c shape, the
+    shape `_correction_shape`), in the same closed-loop linear model."""
 
     name: str
     actuator: str
@@ -76,6 +78,8 @@ class HybridLQR:
     events: np.ndarray
     weights: Weights
     multipliers: np.ndarray = field(repr=False)
+    correction_shape: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))  # on the stance grid
+    correction_sensitivity: float = 0.0  # d(next apex height) / dc [l0] for the stance torque T_ref + c shape
 
     @property
     def largest_multiplier(self) -> float:
@@ -121,7 +125,9 @@ def design(solution: Solution, weights: Weights | None = None, *, step: float = 
             gains[ph] = K
     tables = tuple(PhaseTable(grids[ph], refs[ph], solution.torque(grids[ph]), gains[ph]) for ph in range(3))
     mult = _closed_loop_multipliers(steps, gains, jumps, model.nx_flight)
-    return HybridLQR(solution.name, act, tables, events, w, mult)  # type: ignore[arg-type]
+    shape = _correction_shape(solution, refs[1])
+    sensitivity = _correction_sensitivity(steps, gains, jumps, model.nx_flight, shape)
+    return HybridLQR(solution.name, act, tables, events, w, mult, shape, sensitivity)  # type: ignore[arg-type]
 
 
 def _reference(solution: Solution, phase: int, tau: np.ndarray) -> np.ndarray:
@@ -172,6 +178,28 @@ def _jumps(solution, refs, grids, fns, pv, model) -> list[np.ndarray]:
     return [J_td, J_lo, np.eye(nf)]
 
 
+def _correction_shape(solution: Solution, stance: np.ndarray) -> np.ndarray:
+    """The per-hop correction's stance torque per unit c [m0 g l0 / rad]: T_mmax along the reference's motor
+    speed (omega_ref / max |omega_ref|), so c > 0 pushes energy in (power c T_mmax |omega| / max |omega|)
+    wherever the motor moves, and c = 1 asks for the whole torque at the fastest point."""
+    act = solution.problem.actuator
+    rate = LAYOUTS[act].stance.index("ud" if act == "sea" else "yd")
+    omega = stance[:, rate]
+    return solution.params.T_mmax * omega / max(np.abs(omega).max(), 1e-12)
+
+
+def _correction_sensitivity(steps, gains, jumps, nf: int, stance_torque: np.ndarray) -> float:
+    """The next apex's height change [l0] per unit correction c, from the apex through the closed-loop linear
+    model with the stance torque T_ref + c stance_torque (the LQR acting on what the correction does)."""
+    dx = np.zeros(nf)
+    for ph in range(3):
+        for k, (A, B, _) in enumerate(steps[ph]):
+            push = B[:, 0] * stance_torque[k] if ph == 1 else 0.0
+            dx = (A - B @ gains[ph][k : k + 1]) @ dx + push
+        dx = jumps[ph] @ dx
+    return float(dx[0])
+
+
 def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
     """Eigenvalues of the closed loop's linear map over one cycle from the apex, largest modulus first."""
     M = np.eye(nf)
@@ -186,18 +214,28 @@ def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
 # --- the law, for many simulations at once -----------------------------------------------------------------------
 MOTOR_COORDINATE = {"pea": "l", "sea": "u"}  # the coordinate the motor drives (MuJoCo's actuated joint)
 MAX_CORRECTION = 0.5  # the per-hop correction's bound, a fraction of the stance feed-forward (anti-windup)
+CORRECTION_RATE = 0.5  # the share of an apex error the correction removes per hop (in the linear model)
+DEFAULT_APEX_GAIN = {"pea": 0.0, "sea": 1.0}
+"""Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3, BENCHMARKS.md "Robustness"): the SEA's
+apex drifts off target under the proportional LQR alone (frictionless-sea-el: 60 % of runs within 5 % of the
+fall height over hops 3-20) and the correction brings it back (92 %); the PEA's LQR alone holds the apex
+(frictionless-pea-mech, ballscrew-pea-mech: 100 %) and the correction only costs (ballscrew-pea-mech's median
+cost +65 % against +28 %; frictionless-pea-therm's oscillation ran away)."""
 
 
 class BatchLaw:
     """The design applied to a batch of MuJoCo hoppers (states in MuJoCo's flight layout, one row per run).
 
-    Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref) + c T_ref in
-    stance (`control`). The gains on the motor coordinate and its rate go into MuJoCo's affine actuator bias
-    and act at every step; the others act on the state at the chunk's start. c is the per-hop correction:
-    after each apex it moves by -apex_gain x (the apex's potential-energy error) / (the stance feed-forward's
-    work), bounded by MAX_CORRECTION, and does not grow while the stance torque sits at its limit."""
+    Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref), plus c times
+    the correction's shape in stance (`control`). The gains on the motor coordinate and its rate go into
+    MuJoCo's affine actuator bias and act at every step; the others act on the state at the chunk's start.
+    c is the per-hop correction (integral action on the apex height, which a proportional LQR leaves off
+    target under a parameter error): after each apex it moves by -apex_gain x CORRECTION_RATE x (apex
+    error) / sensitivity (the next apex's rise per unit c: the design's linear prediction, or a measurement
+    in the simulation it runs in), bounded by MAX_CORRECTION, and does not grow while the stance torque sits
+    at its limit."""
 
-    def __init__(self, lqr: HybridLQR, solution: Solution, *, apex_gain: float = 1.0,
+    def __init__(self, lqr: HybridLQR, solution: Solution, *, apex_gain: float | None = None,
                  latency: tuple[float, float] = (0.0, 0.0)):  # fmt: skip
         act = solution.problem.actuator
         model = HybridModel(act)
@@ -209,7 +247,7 @@ class BatchLaw:
         self.mass = solution.params.m1 + solution.params.m2
         self.foot_share = solution.params.m2 / self.mass
         self.apex_height = solution.params.apex_height
-        self.apex_gain = apex_gain
+        self.apex_gain = DEFAULT_APEX_GAIN[act] if apex_gain is None else apex_gain
         self.latency = latency  # how late the simulation sees touchdown and lift-off [time]
         self.tau, self.X, self.T, self.K = [], [], [], []
         for ph, table in enumerate(lqr.phases):
@@ -220,10 +258,19 @@ class BatchLaw:
             self.K.append(K)
         x_td = lqr.phases[0].x[-1]
         self.com_td = x_td[0] - self.foot_share * x_td[1]
-        stance = lqr.phases[1]
-        omega = solution.params.n * stance.x[:, layout.stance.index(MOTOR_COORDINATE[act] + "d")
-                                                if act == "sea" else layout.stance.index("yd")]  # fmt: skip
-        self.stance_work = float(np.trapezoid(stance.T * omega, stance.tau))
+        self.sensitivity = lqr.correction_sensitivity
+        self.shape = lqr.correction_shape
+
+    def replaced(self, **changes) -> BatchLaw:
+        """A copy with some attributes changed (apex_gain, sensitivity, latency)."""
+        import copy
+
+        other = copy.copy(self)
+        for name, value in changes.items():
+            if not hasattr(other, name):
+                raise AttributeError(f"BatchLaw has no {name!r}")
+            setattr(other, name, value)
+        return other
 
     def _embed_stance(self, act: str, model: HybridModel, table: PhaseTable) -> tuple[np.ndarray, np.ndarray]:
         """Stance reference and gains in the flight layout. The reference: the lift-off map (l = y, ld = yd).
@@ -274,8 +321,10 @@ class BatchLaw:
             held = -np.sum(K0[:, others] * (x[rows][:, others] - x_ref0[:, others]), axis=1)
             T_ref = at(self.T[ph][:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
             X_ref = at(self.X[ph], tau[rows].ravel()).reshape(len(rows), steps, nf)
-            boost = (1.0 + correction[rows])[:, None] if ph == 1 else 1.0
-            ctrl[rows] = (T_ref * boost + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv]
+            if ph == 1:
+                shape = at(self.shape[:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
+                T_ref = T_ref + correction[rows, None] * shape
+            ctrl[rows] = (T_ref + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv]
                           + held[:, None])  # fmt: skip
             kq[rows], kv[rows] = K0[:, m], K0[:, mv]
         return ctrl, kq, kv
@@ -283,9 +332,9 @@ class BatchLaw:
     def correction_step(self, apex: np.ndarray, correction: np.ndarray, saturated: np.ndarray) -> np.ndarray:
         """The per-hop correction after apexes at heights `apex` [l0]; `saturated`: the runs whose last stance
         sat at the torque limit, whose correction does not grow further (anti-windup)."""
-        if not self.apex_gain or abs(self.stance_work) < 1e-9:
+        if not self.apex_gain or abs(self.sensitivity) < 1e-9:
             return correction
-        step = -self.apex_gain * self.mass * self.g * (apex - self.apex_height) / self.stance_work
+        step = -self.apex_gain * CORRECTION_RATE * (apex - self.apex_height) / self.sensitivity
         grow = np.sign(step) == np.sign(correction + step)
         step = np.where(saturated & grow, 0.0, step)
         return np.clip(correction + step, -MAX_CORRECTION, MAX_CORRECTION)

@@ -1,7 +1,8 @@
-"""Robustness of an optimum to the errors a designer makes: many MuJoCo hoppers at once, open loop or tracking.
+"""Robustness of an optimum to the errors a designer makes: many MuJoCo hoppers at once, under a controller.
 
 A run is the optimum's hopper with relative parameter errors e (value x (1 + e)), started from its apex state
-and driven by `mjhop.control` for H hops. Parameters (PARAMETERS): k (spring stiffness), zeta (spring damping,
+and driven for H hops open loop, by a baseline of `mjhop.control`, or by the periodic hybrid LQR of
+`mjhop.lqr` (MODES). Parameters (PARAMETERS): k (spring stiffness), zeta (spring damping,
 b), m1, m2, j_rot (reflected inertia j_o), T_f (gear friction), K (motor constant: the thermal cost only),
 contact (the floor's time constant; MuJoCo clamps it to at least 2 time steps, so only softer has an effect),
 timestep, and apex (initial apex height). Per run: hops sustained out of H, apex height per hop, C_mech,
@@ -21,7 +22,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -78,6 +79,8 @@ class Runs:
     wall_s: float
     apex_state: np.ndarray | None = field(default=None, repr=False)  # (n, H, 2 nq) state at each apex
     first_events: np.ndarray | None = field(default=None, repr=False)  # (n, 2) first touchdown, lift-off
+    apex_time: np.ndarray | None = field(default=None, repr=False)  # (n, H) [time]
+    apex_controller: np.ndarray | None = field(default=None, repr=False)  # (n, H) per-hop controller state
 
     @classmethod
     def concat(cls, parts: list[Runs]) -> Runs:
@@ -121,7 +124,9 @@ def monte_carlo(samples: int, seed: int, spread: dict[str, tuple[str, float]]) -
     return out
 
 
-DEFAULT_SPREAD = {name: ("normal", 0.05) for name in ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K")}
+DEFAULT_SPREAD = {name: ("normal", 0.05) for name in ("k", "zeta", "m1", "m2", "j_rot", "T_f")}
+"""The Monte Carlo's errors on the dynamics. K (the motor constant) is left out: it changes no motion, only
+the thermal cost (C_therm scales as 1 / K exactly), so its effect is reported apart (`motor_constant_effect`)."""
 
 MEMORY_SHARE = 0.5  # a study may hold at most this share of the machine's memory in its results
 
@@ -261,17 +266,37 @@ def _load_chunk(out: Path, i: int, errors: np.ndarray, fingerprint: str) -> Runs
 
 # --- the batch simulation ------------------------------------------------------------------------------
 def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
-             state_offsets: np.ndarray | None = None) -> Runs:  # fmt: skip
+             state_offsets: np.ndarray | None = None, *, clock_offsets: np.ndarray | None = None,
+             controller_state: np.ndarray | None = None) -> Runs:  # fmt: skip
     """Run every row of `errors` (see module doc) in one `mujoco.batch`; `state_offsets` (n, 2 nq), if given,
-    are added to each run's initial apex state (flight layout)."""
+    are added to each run's initial apex state (flight layout), `clock_offsets` (n,) [time] to where each
+    run's clock starts (open loop and the clock-driven baseline), `controller_state` (n,) is each run's
+    initial per-hop controller state (the pump's gain, or the LQR's correction)."""
+    law = lqr_law(solution, options) if options.mode == "lqr" else None
+    return _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state)
+
+
+def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
+    """The LQR's batch law for this simulation: the design (`lqr.design`), the soft contact's detection
+    latency at the study's time step (`detection_latency`), and the per-hop correction's sensitivity as
+    this simulation measures it (the next apex's rise per unit correction, by central differences of one
+    nominal hop), so that its gain is set on the plant it acts on rather than on the design model."""
+    law = lqr.BatchLaw(lqr.design(solution, options.weights), solution,
+                       latency=detection_latency(solution, options.timestep))  # fmt: skip
+    probe = 0.05
+    one_hop = replace(options, hops=1, threads=1)
+    runs = _simulate(solution, errors_matrix([{}, {}]), one_hop, law.replaced(apex_gain=0.0), None, None,
+                     np.array([probe, -probe]))  # fmt: skip
+    if np.all(runs.hops >= 1):
+        law = law.replaced(sensitivity=float((runs.apex[0, 0] - runs.apex[1, 0]) / (2 * probe)))
+    return law
+
+
+def _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state) -> Runs:
     from mujoco import batch
 
     actuator, params = solution.problem.actuator, solution.params
     gains = options.gains if options.mode == "tracking" else control.OPEN_LOOP
-    law = None
-    if options.mode == "lqr":
-        law = lqr.BatchLaw(lqr.design(solution, options.weights), solution,
-                           latency=detection_latency(solution, options.timestep))  # fmt: skip
     model = control.batch_model(actuator, params, gains, SimOptions(timestep=options.timestep))
     ref = control.reference(solution)
     n, H = len(errors), options.hops
@@ -296,6 +321,11 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
     K = params.K * (1.0 + col["K"])
     dt = model.opt.timestep * (1.0 + col["timestep"])
     state = _RunState.start(n, H, 2 * nq)
+    if clock_offsets is not None:
+        state.clock_offset[:] = clock_offsets
+    if controller_state is not None:
+        state.pump[:] = controller_state
+    state.previous[:] = np.concatenate([qpos[:, :nq], qvel[:, :nq], np.zeros((n, 1))], axis=1)
     pump_gain = gains.pump_gain(actuator)
 
     def pump(apex, c, saturated):
@@ -328,7 +358,8 @@ def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
         state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0
     return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
-                steps, wall, state.apex_state, state.first_events)  # fmt: skip
+                steps, wall, state.apex_state, state.first_events, state.apex_time,
+                state.apex_controller)  # fmt: skip
 
 
 def detection_latency(solution: Solution, timestep: float) -> tuple[float, float]:
@@ -387,6 +418,10 @@ class _RunState:
     stance_sat: np.ndarray  # time at the torque limit in the current or last stance
     stance_time: np.ndarray  # time in that stance
     first_events: np.ndarray  # (n, 2) the first touchdown and lift-off as detected [time]
+    clock_offset: np.ndarray  # (n,) where each run's clock starts on the optimum's [time]
+    previous: np.ndarray  # (n, 2 nq + 1) the state and time at the last step (apex interpolation)
+    apex_time: np.ndarray  # (n, H) [time]
+    apex_controller: np.ndarray  # (n, H) the per-hop controller state after each apex
 
     @classmethod
     def start(cls, n: int, H: int, nstate: int) -> _RunState:
@@ -394,13 +429,14 @@ class _RunState:
         nan = np.nan
         return cls(np.ones(n, bool), zi.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
                    np.full((n, H, 3), nan), np.zeros((n, 3)), z.copy(), z.copy(),
-                   np.full((n, H, nstate), nan), z.copy(), z.copy(), np.full((n, 2), nan))  # fmt: skip
+                   np.full((n, H, nstate), nan), z.copy(), z.copy(), np.full((n, 2), nan), z.copy(),
+                   np.full((n, nstate + 1), nan), np.full((n, H), nan), np.full((n, H), nan))  # fmt: skip
 
     def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
         """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
         loop), or restarted at the run's own events and held at a phase's end (tracking)."""
         if on_clock:
-            return np.mod(sim_t, events[-1])
+            return np.mod(sim_t + self.clock_offset[ids, None], events[-1])
         ph = self.phase[ids]
         start, end = events[ph], events[ph + 1]
         return np.clip(start[:, None] + (sim_t - self.t_event[ids, None]), start[:, None], end[:, None])
@@ -436,9 +472,14 @@ class _RunState:
             if apex.any():
                 a = ids[apex]
                 h = self.hops[a]
-                self.apex[a, h] = q[apex, j, 0]
                 nq = self.apex_state.shape[2] // 2
-                self.apex_state[a, h] = np.concatenate([q[apex, j, :nq], v[apex, j, :nq]], axis=1)
+                now = np.concatenate([q[apex, j, :nq], v[apex, j, :nq], t[apex, j, None]], axis=1)
+                before = self.previous[a]
+                frac = (before[:, nq] / np.maximum(before[:, nq] - now[:, nq], 1e-300))[:, None]
+                at = before + np.clip(frac, 0.0, 1.0) * (now - before)  # between the two steps, where yd = 0
+                self.apex[a, h] = at[:, 0]
+                self.apex_state[a, h] = at[:, : 2 * nq]
+                self.apex_time[a, h] = at[:, 2 * nq]
                 self.costs[a, h] = self.hop_cost[a]
                 self.hop_cost[a] = 0.0
                 self.hops[a] += 1
@@ -449,9 +490,12 @@ class _RunState:
                                                / (ref.apex_height - ref.touchdown_height))  # fmt: skip
                 self.t_event[a] = t[apex, j] + fall - ref.events[1]
                 saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
-                self.pump[a] = on_apex(q[apex, j, 0], self.pump[a], saturated)
+                self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
+                self.apex_controller[a, h] = self.pump[a]
                 self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
                 self.alive[a[self.hops[a] >= H]] = False
+            nq = self.apex_state.shape[2] // 2
+            self.previous[ids] = np.concatenate([q[:, j, :nq], v[:, j, :nq], t[:, j, None]], axis=1)
 
     def stop_failed(self, ids, rec, warnings, max_time, period) -> None:
         """Stop runs that fell, diverged, warned, or stayed in one phase longer than a whole hop."""
@@ -462,54 +506,78 @@ class _RunState:
         self.alive[ids[bad]] = False
 
 
-# --- stability ---------------------------------------------------------------------------------------------
-def return_map_multipliers(solution: Solution, options: StudyOptions, step: float = 1e-3) -> np.ndarray:
-    """Eigenvalues of the apex-to-apex return map, by central differences in MuJoCo (largest modulus first).
-
-    The section is the apex (body velocity 0): the map acts on the other coordinates of the apex state, each
-    perturbed by +-`step` [l0 or l0/time]; a map with every |multiplier| < 1 is self-stabilising.
-    """
-    nq = 2 if solution.problem.actuator == "pea" else 3
-    coords = [i for i in range(2 * nq) if i != nq]  # all but yd
-    offsets = np.zeros((2 * len(coords), 2 * nq))
-    for k, i in enumerate(coords):
-        offsets[2 * k, i], offsets[2 * k + 1, i] = step, -step
-    one_hop = StudyOptions(mode=options.mode, hops=1, timestep=options.timestep, gains=options.gains,
-                           threads=options.threads)  # fmt: skip
-    runs = simulate(solution, errors_matrix([{}] * len(offsets)), one_hop, offsets)
-    if np.any(runs.hops < 1):
-        return np.full(len(coords), np.nan)
-    after = runs.apex_state[:, 0, coords]
-    jac = np.column_stack([(after[2 * k] - after[2 * k + 1]) / (2 * step) for k in range(len(coords))])
-    eig = np.linalg.eigvals(jac)
-    return eig[np.argsort(-np.abs(eig))]
-
-
 # --- summaries -------------------------------------------------------------------------------------------
 ON_TARGET = 0.05  # a run is on target when every apex is within 5 % of the optimum's
 
 
+STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after the per-hop correction has acted
+
+
 def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
-    """survival (all hops, of any height), on_target (all hops, every apex within ON_TARGET),
-    apex_error_p95, cost_increase_median (of the optimum's cost function), steps_per_s."""
+    """A study's numbers, each over the runs.
+
+    survival: all hops, of any height. on_target: all hops, every apex within ON_TARGET of the apex height.
+    on_target_fall / on_target_fall_steady: every apex within ON_TARGET of the fall height (apex minus the
+    optimum's touchdown body height: the same band for a PEA, which touches down near y = 1.00, and a SEA,
+    near 1.13), over all hops / over hops STEADY_FROM + 1 to H. apex_error_p95 (all apexes) and
+    apex_error_p95_steady (hops STEADY_FROM + 1 to H), relative to the apex height. cost_increase_median:
+    the mean per-hop cost against the optimiser's; cost_per_energy_increase_median: the same for the cost per
+    hop divided by the hop's fall energy m g (apex - touchdown height), so a lower hop is not counted as
+    cheaper. saturation_median: the fraction of time at the torque limit."""
+    params = solution.problem.params
     c = COST_FUNCTIONS.index(solution.problem.cost_fn)
     nominal = solution.costs_exact[solution.problem.cost_fn]
-    apex_err = np.abs(runs.apex - solution.problem.params.apex_height) / solution.problem.params.apex_height
+    y_td = float(solution.trajectory.phases[0].x[-1, 0])
+    fall = params.apex_height - y_td
+    apex_err = np.abs(runs.apex - params.apex_height) / params.apex_height
+    fall_err = np.abs(runs.apex - params.apex_height) / fall
+    energy = (params.m1 + params.m2) * params.g * (runs.apex - y_td)
     per_run = _finite_mean(runs.costs[:, :, c]) / nominal - 1.0
-    finite = apex_err[np.isfinite(apex_err)]
-    worst = np.max(np.where(np.isfinite(apex_err), apex_err, np.inf), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_energy = _finite_mean(runs.costs[:, :, c] / energy) / (nominal / ((params.m1 + params.m2) * params.g
+                                                                              * fall)) - 1.0  # fmt: skip
+    survived = runs.hops >= hops
+
+    def within(err, first=0):
+        worst = np.max(np.where(np.isfinite(err[:, first:]), err[:, first:], np.inf), axis=1, initial=0.0)
+        return float(np.mean(survived & (worst <= ON_TARGET)))
+
     return {
         "runs": len(runs.hops),
-        "survival": float(np.mean(runs.hops >= hops)),
-        "on_target": float(np.mean((runs.hops >= hops) & (worst <= ON_TARGET))),
-        "apex_error_p95": float(np.percentile(finite, 95)) if len(finite) else math.nan,
-        "cost_increase_median": float(np.median(per_run[np.isfinite(per_run)])) if np.isfinite(per_run).any()
-        else math.nan,
+        "survival": float(np.mean(survived)),
+        "on_target": within(apex_err),
+        "on_target_fall": within(fall_err),
+        "on_target_fall_steady": within(fall_err, STEADY_FROM),
+        "apex_error_p95": _p95(apex_err),
+        "apex_error_p95_steady": _p95(apex_err[:, STEADY_FROM:]),
+        "cost_increase_median": _median(per_run),
+        "cost_per_energy_increase_median": _median(per_energy),
         "saturation_median": float(np.median(runs.saturated)) if len(runs.saturated) else math.nan,
         "steps_per_s": runs.steps / max(runs.wall_s, 1e-12),
         "steps": int(runs.steps),
         "wall_s": float(runs.wall_s),
     }
+
+
+def _p95(a: np.ndarray) -> float:
+    finite = a[np.isfinite(a)]
+    return float(np.percentile(finite, 95)) if len(finite) else math.nan
+
+
+def _median(a: np.ndarray) -> float:
+    finite = a[np.isfinite(a)]
+    return float(np.median(finite)) if len(finite) else math.nan
+
+
+def motor_constant_effect(solution: Solution, error: float) -> dict[str, float]:
+    """The relative change of each cost when K is off by `error` (K x (1 + error)) and nothing else: K enters
+    only the thermal loss T_m^2 / K, so C_therm scales by 1 / (1 + error) and C_el by its thermal share."""
+    from mjhop.integrate import reintegrate
+
+    base = reintegrate(solution)
+    other = reintegrate(replace(solution, problem=replace(solution.problem, params=solution.problem.params.replace(
+        K=solution.problem.params.K * (1.0 + error)))))  # fmt: skip
+    return {k: other.costs_exact[k] / base.costs_exact[k] - 1.0 for k in COST_FUNCTIONS if base.costs_exact[k]}
 
 
 MAX_GRID = 100_000  # values in one --param grid

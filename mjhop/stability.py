@@ -19,7 +19,7 @@ stroboscopic time-T map.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 
 import casadi as ca
@@ -289,3 +289,57 @@ def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", ti
     x = state[j - 1] + frac * (state[j] - state[j - 1])
     t_apex = trace.t[j - 1] + frac * (trace.t[j] - trace.t[j - 1])
     return np.append(x, t_apex + z0[nf] - period)
+
+
+def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> ReturnMap:
+    """The return map of `solution` in MuJoCo under a study's controller (`robustness.StudyOptions`: open
+    loop, the baselines or the LQR, at its time step, native friction), by central differences of one hop.
+
+    The coordinates: the apex state without yd, the clock phase theta where the controller runs on the clock
+    (open loop, the PEA baseline), and the per-hop controller state c where it has one (the baseline's pump,
+    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it."""
+    from mjhop import control, lqr
+    from mjhop import robustness as rb
+
+    act, mode = solution.problem.actuator, options.mode
+    gains = options.gains
+    on_clock = mode == "open-loop" or (mode == "tracking" and not gains.reindexes(act))
+    ref = control.reference(solution)
+    apex = solution.problem.params.apex_height
+    if mode == "lqr":
+        law = lqr.BatchLaw(lqr.design(solution, options.weights), solution)
+        c_step = abs(float(law.correction_step(np.array([apex + step]), np.zeros(1), np.zeros(1, bool))[0]))
+    elif mode == "tracking" and gains.pump_gain(act) > 0:
+        c_step = abs(float(control.pump_step(ref, np.array([apex + step]), gains.pump_gain(act))[0]))
+    else:
+        c_step = 0.0
+    nf = len(LAYOUTS[act].flight)
+    nq = nf // 2
+    state_coords = [i for i in range(nf) if i != nq]
+    names = [LAYOUTS[act].flight[i] for i in state_coords] + (["theta"] if on_clock else []) + (
+        ["c"] if c_step else [])  # fmt: skip
+    dim = len(names)
+    offsets, clocks, cs = np.zeros((2 * dim, nf)), np.zeros(2 * dim), np.zeros(2 * dim)
+    steps = [step] * len(state_coords) + ([step] if on_clock else []) + ([c_step] if c_step else [])
+    for k in range(dim):
+        for r, sign in ((2 * k, 1.0), (2 * k + 1, -1.0)):
+            if k < len(state_coords):
+                offsets[r, state_coords[k]] = sign * steps[k]
+            elif names[k] == "theta":
+                clocks[r] = sign * steps[k]
+            else:
+                cs[r] = sign * steps[k]
+    one_hop = replace(options, hops=1)
+    runs = rb.simulate(solution, rb.errors_matrix([{}] * (2 * dim)), one_hop, offsets, clock_offsets=clocks,
+                       controller_state=cs)  # fmt: skip
+    if np.any(runs.hops < 1):
+        raise RuntimeError(f"{solution.name}: a perturbed hop failed under {mode}")
+    ends = [runs.apex_state[:, 0, state_coords]]
+    if on_clock:
+        ends.append((runs.apex_time[:, 0] + clocks - solution.period)[:, None])
+    if c_step:
+        ends.append(runs.apex_controller[:, 0, None])
+    end = np.hstack(ends)
+    jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / (2 * steps[k]) for k in range(dim)])
+    return ReturnMap(solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})",
+                     tuple(names), jac)  # fmt: skip

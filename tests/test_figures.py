@@ -56,10 +56,11 @@ def test_saved_figures_are_byte_stable(tmp_path):
 
 
 def test_robustness_bars_show_each_mode():
-    results = {n: {"mc_open-loop": {"survival": 0.25}, "mc_tracking": {"survival": 1.0}} for n in ("a", "b")}
+    mc = {"open-loop": 0.25, "tracking": 0.5, "lqr": 1.0}
+    results = {n: {"monte_carlo": {m: {"on_target_fall_steady": v} for m, v in mc.items()}} for n in ("a", "b")}
     fig, ax = plt.subplots()
     figures.robustness_bars(ax, results)
-    assert sorted(b.get_height() for b in ax.patches) == [0.25, 0.25, 1.0, 1.0]
+    assert sorted(b.get_height() for b in ax.patches) == [0.25, 0.25, 0.5, 0.5, 1.0, 1.0]
     plt.close(fig)
 
 

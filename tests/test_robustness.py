@@ -104,7 +104,9 @@ def test_monte_carlo_is_seeded_and_bad_input_is_refused():
 def test_return_map_multiplier_predicts_open_loop_error_growth(name):
     """|lambda_max| < 1: a perturbed apex state returns to the orbit; > 1: it leaves it (hops 5 to 10)."""
     sol = load(OPTIMA / f"{name}.json")
-    lam = abs(rb.return_map_multipliers(sol, rb.StudyOptions(mode="open-loop"))[0])
+    from mjhop.stability import closed_loop_map
+
+    lam = closed_loop_map(sol, rb.StudyOptions(mode="open-loop")).largest
     opts = rb.StudyOptions(mode="open-loop", hops=10)
     nominal = rb.simulate(sol, rb.errors_matrix([{}]), opts)
     offset = np.zeros((1, 4))
@@ -112,3 +114,12 @@ def test_return_map_multiplier_predicts_open_loop_error_growth(name):
     shifted = rb.simulate(sol, rb.errors_matrix([{}]), opts, offset)
     deviation = np.linalg.norm(shifted.apex_state[0] - nominal.apex_state[0], axis=1)
     assert (lam > 1) == (deviation[9] > deviation[4]), (lam, deviation)
+
+
+def test_the_motor_constant_changes_only_the_thermal_cost():
+    """K enters only the copper loss T_m^2 / K: at K x 1.05 the same hop's C_therm is exactly 1 / 1.05 of
+    what it was and C_mech does not change."""
+    sol = load(OPTIMA / "knee-sea-el.json")
+    effect = rb.motor_constant_effect(sol, 0.05)
+    assert effect["therm"] == pytest.approx(1 / 1.05 - 1, abs=1e-12)
+    assert abs(effect["mech"]) < 1e-12 and effect["therm"] < effect["el"] < 0

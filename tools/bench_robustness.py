@@ -1,8 +1,8 @@
 """Speed of a Monte Carlo robustness study against a bare `mujoco.rollout` of the same model, one run.
 
-python tools/bench_robustness.py [SOLUTION.json] [--samples 1000] [--hops 20] [--mode tracking]
+python tools/bench_robustness.py [SOLUTION.json] [--samples 1000] [--hops 20] [--mode tracking|lqr|open-loop]
 
-The study: `mjhop.robustness` with SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f, K),
+The study: `mjhop.robustness` with SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f),
 HOPS hops each, dt 1e-3, on every core. The baseline: `mujoco.rollout.rollout` of the same compiled model
 (open loop, a fixed control array, as many threads), SAMPLES simulations of one period x HOPS steps.
 """

@@ -1,0 +1,69 @@
+"""The periodic hybrid LQR: its design on the optimiser's model, and the law in MuJoCo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjhop import lqr
+from mjhop import robustness as rb
+from mjhop.solution import load
+from tests.conftest import OPTIMA
+
+
+@pytest.mark.parametrize("name", ["frictionless-pea-el", "knee-sea-el"])
+def test_the_design_stabilises_its_own_linear_model(name):
+    """Along the optimum, with the re-indexed jumps, the closed-loop linear apex-to-apex map contracts: every
+    multiplier well inside the unit circle (the open loop's largest: 0.73 and 1.29), at soft and stiff
+    weights alike."""
+    from mjhop.stability import variational_map
+
+    sol = load(OPTIMA / f"{name}.json")
+    open_loop = variational_map(sol).largest
+    for scale in (0.1, 10.0):
+        design = lqr.design(sol, lqr.Weights(scale=scale))
+        assert design.largest_multiplier < min(0.5, open_loop)
+    for table in design.phases:
+        assert np.all(np.isfinite(table.K)) and table.K.shape == table.x.shape
+
+
+def test_the_jump_at_touchdown_absorbs_a_timing_error():
+    """A deviation along the flow just before touchdown is only a timing error: the re-indexed reference
+    restarts at the actual touchdown, so the deviation after the jump is zero (J f- = 0)."""
+    from mjhop.dynamics import HybridModel, param_vector
+    from mjhop.stability import _dense, _functions
+
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    model, fns = HybridModel("sea"), _functions("sea")
+    pv = param_vector(sol.params, sol.alpha)
+    events = sol.phase_bounds()
+    grids = [np.linspace(events[p], events[p + 1], 20) for p in range(3)]
+    refs = [lqr._reference(sol, p, grids[p]) for p in range(3)]
+    J_td = lqr._jumps(sol, refs, grids, fns, pv, model)[0]
+    f = _dense(fns["flight"](refs[0][-1], sol.torque(events[1]), pv)[0])[0][:, 0]
+    assert np.abs(J_td @ f).max() < 1e-9 * np.abs(J_td).max() * np.abs(f).max()
+
+
+@pytest.mark.parametrize("name", ["frictionless-pea-el", "frictionless-sea-el"])
+def test_nominal_lqr_holds_the_optimum_in_mujoco(name):
+    """No parameter error: 30 hops, every apex of hops 3-30 within 0.5 % of 1.3, the mean per-hop cost at most
+    1.02x the optimiser's (dt 1e-3, native gear friction; the soft floor gives back some of the touchdown
+    loss, so a tracked hop may cost a little less)."""
+    sol = load(OPTIMA / f"{name}.json")
+    runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode="lqr", hops=30))
+    c = ("mech", "therm", "el").index(sol.problem.cost_fn)
+    assert runs.hops[0] == 30
+    assert np.max(np.abs(runs.apex[0, 2:] - 1.3)) / 1.3 < 5e-3
+    assert 0.95 < np.mean(runs.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn] <= 1.02
+
+
+def test_the_correction_is_bounded_and_does_not_wind_up():
+    """The per-hop correction moves against the apex error, stays within MAX_CORRECTION, and does not grow
+    further while the stance torque sits at its limit."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    law = lqr.BatchLaw(lqr.design(sol), sol, apex_gain=1.0)
+    low = np.array([1.2, 1.2])
+    c = law.correction_step(low, np.zeros(2), np.array([False, False]))
+    assert np.all(np.sign(c) == np.sign(law.sensitivity)) and np.all(np.abs(c) <= lqr.MAX_CORRECTION)
+    held = law.correction_step(low, c, np.array([True, False]))
+    assert held[0] == c[0] and abs(held[1]) >= abs(c[1])

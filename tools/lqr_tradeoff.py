@@ -1,0 +1,81 @@
+"""The LQR's one weight: what a stiffer state weight buys in robustness and costs in energy, per optimum.
+
+python tools/lqr_tradeoff.py [NAME ...] [--scales 0.01 0.1 1 10] [--samples 50] [--out docs/robustness]
+
+For each optimum (default: the PEA and SEA oscillation/clamping extremes frictionless-pea-therm,
+frictionless-pea-mech, frictionless-sea-el) and each `lqr.Weights.scale`: the nominal per-hop cost over 20 hops
+against the optimiser's, and the Monte Carlo (SAMPLES draws, 5 % errors, seed 0, 20 hops) share of runs on
+target over hops 3-20. Writes OUT/lqr_tradeoff.png (cost ratio against on target, one line per optimum) and
+OUT/lqr_tradeoff.md (the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from mjhop import lqr
+from mjhop import robustness as rb
+from mjhop.fileio import atomic_write_text
+from mjhop.params import COST_FUNCTIONS
+from mjhop.solution import load
+
+DEFAULT = ("frictionless-pea-therm", "frictionless-pea-mech", "frictionless-sea-el")
+
+
+def point(sol, scale: float, samples: int) -> dict:
+    opts = rb.StudyOptions(mode="lqr", hops=20, weights=lqr.Weights(scale=scale))
+    nominal = rb.simulate(sol, rb.errors_matrix([{}]), opts)
+    c = COST_FUNCTIONS.index(sol.problem.cost_fn)
+    mc = rb.summary(rb.simulate(sol, rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD), opts), sol, 20)
+    return {"scale": scale, "hops": int(nominal.hops[0]),
+            "cost_ratio": float(np.nanmean(nominal.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
+            "on_target": mc["on_target_fall_steady"], "cost_increase": mc["cost_increase_median"]}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", default=list(DEFAULT))
+    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
+    ap.add_argument("--scales", type=float, nargs="+", default=[0.01, 0.1, 1.0, 10.0])
+    ap.add_argument("--samples", type=int, default=50)
+    ap.add_argument("--out", type=Path, default=Path("docs/robustness"))
+    args = ap.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mjhop import figures
+
+    lines = ["# The LQR's weight: cost against robustness", "",
+             f"`python tools/lqr_tradeoff.py {' '.join(args.names)} --samples {args.samples}`: nominal per-hop cost "
+             "over 20 hops against the optimiser's, and the Monte Carlo share on target (hops 3-20, 5 % of the fall "
+             "height), per `lqr.Weights.scale` (MuJoCo, dt 1e-3).", "",
+             "| optimum | scale | nominal hops | nominal cost ratio | MC on target | MC median cost increase |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for name in args.names:
+        sol = load(args.optima / f"{name}.json")
+        points = [point(sol, s, args.samples) for s in args.scales]
+        for p in points:
+            lines.append(f"| {name} | {p['scale']:g} | {p['hops']} | {p['cost_ratio']:.3f} | {p['on_target']:.0%} | "
+                         f"{p['cost_increase']:+.1%} |")  # fmt: skip
+            print(name, p, flush=True)
+        ax.plot([p["on_target"] for p in points], [p["cost_ratio"] for p in points], "o-", label=name)
+        for p in points:
+            ax.annotate(f"{p['scale']:g}", (p["on_target"], p["cost_ratio"]), fontsize=7)
+    ax.set_xlabel("Monte Carlo: share of runs on target (hops 3-20)")
+    ax.set_ylabel("nominal per-hop cost / optimiser's")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title("LQR weight scale (labels): robustness against cost")
+    fig.tight_layout()
+    figures.save(fig, args.out / "lqr_tradeoff.png")
+    atomic_write_text(args.out / "lqr_tradeoff.md", "\n".join(lines) + "\n\n![trade-off](lqr_tradeoff.png)\n")
+
+
+if __name__ == "__main__":
+    main()
