@@ -46,8 +46,9 @@ SCHEMAS = (SCHEMA, "mjhop.solution/1")
 FEASIBILITY_TOL = 1e-6
 """Largest constraint violation of a feasible trajectory (converged optima reach 1e-8, IPOPT's bound relaxation)."""
 REQUIRED_KEYS = (
-    "schema", "actuator", "cost_fn", "transmission", "cost", "cost_exact", "k", "n_r", "n", "period",
-    "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions", "params", "grid",
+    "schema", "actuator", "cost_fn", "transmission", "cost", "cost_exact", "costs_smoothed", "costs_exact", "k",
+    "n_r", "n", "period", "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions",
+    "params", "grid", "sigma", "alpha",
 )  # fmt: skip
 
 
@@ -273,6 +274,8 @@ def load(path: str | Path) -> Solution:
     except _FieldError as exc:
         where = npz_path if str(exc).startswith("array ") else json_path
         raise SolutionFileError(f"{where}: {exc}; re-run the optimiser") from None
+    except KeyError as exc:  # a key inside a nested record (the top level is checked by _read_json)
+        raise SolutionFileError(f"{json_path}: missing key {exc}; re-run the optimiser") from None
     except ParameterError as exc:
         raise SolutionFileError(f"{json_path}: {exc}; re-run the optimiser") from None
     recorded = meta.get("content_sha256")

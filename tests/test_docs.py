@@ -1,0 +1,22 @@
+"""The published studies in docs/ were computed from the optima that ship in models/optima."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mjhop.solution import load_dir
+from tests.conftest import OPTIMA
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+def test_the_robustness_study_is_of_the_shipped_optima():
+    """Every row of docs/robustness/robustness.json names the content hash of the optimum it was computed
+    from: a row of a superseded optimum fails here (regenerate with tools/robustness_study.py)."""
+    rows = json.loads((DOCS / "robustness" / "robustness.json").read_text())
+    shipped = {name: sol.content_sha256() for name, sol in load_dir(OPTIMA).items()}
+    assert set(rows) == set(shipped)
+    stale = [name for name, row in rows.items() if row.get("content_sha256") != shipped[name]]
+    assert not stale, f"computed on superseded optima: {stale}"
+    assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100
