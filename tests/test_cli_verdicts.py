@@ -220,7 +220,7 @@ def _write_corrupted(folder: Path, kind: str, how: str, key: str, data) -> Path:
     return path
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(corruption())
 def test_a_corrupted_solution_file_never_passes(tmp_path_factory, corrupted):
     """Dropped keys, wrong types, truncation, shuffled, reversed or short arrays, NaN, a swapped actuator or

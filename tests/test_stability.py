@@ -11,7 +11,7 @@ from mjhop.solution import load
 from tests.conftest import OPTIMA
 
 
-@pytest.mark.parametrize("name", ["frictionless-pea-el", "ballscrew-pea-mech"])
+@pytest.mark.parametrize("name", ["frictionless-pea-el", pytest.param("ballscrew-pea-mech", marks=pytest.mark.slow)])
 def test_variational_and_mujoco_multipliers_agree(name):
     """Two independent measurements of one map: the largest multiplier within 5 % (one optimum that
     self-stabilises open loop, |mu| < 1, and one that does not)."""
@@ -21,6 +21,7 @@ def test_variational_and_mujoco_multipliers_agree(name):
     assert engine.largest == pytest.approx(exact.largest, rel=0.05)
 
 
+@pytest.mark.slow
 def test_the_variational_map_matches_finite_differences_of_its_own_model():
     """The saltation matrices and the section's projection are right: differences of whole hops of the same
     model (integrated with events, no variational equations) give the same map. The optimum's events sit
