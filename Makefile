@@ -17,7 +17,7 @@ reproduce: $(BIN)/.installed
 	$(BIN)/mjhop reproduce --out $(OUT)
 
 test: $(BIN)/.installed
-	$(BIN)/ruff check .
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
 	$(BIN)/pytest -q
 
 lint: $(BIN)/.installed

@@ -24,12 +24,29 @@ from mjhop.optimize import Progress, SolverOptions, open_pool, refine_many
 from mjhop.solution import Solution, load, solution_path
 
 
-def check_all(folder: Path, solutions: dict[str, Solution], *, jobs: int = 1, pool: cf.Executor | None = None,
-              progress: Progress | None = None, force: bool = False) -> dict[str, dict]:  # fmt: skip
+def check_all(
+    folder: Path,
+    solutions: dict[str, Solution],
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+    force: bool = False,
+) -> dict[str, dict]:
     """{name: re-integration (`integrate.Reintegration` as a dict, or {"error": ...})} of every solution,
     each saved in `folder`; cached in folder/checks.json (`force`: recomputed)."""
-    return cached_map(folder / "checks.json", folder, solutions, _check_one, "re-integration", jobs=jobs,
-                      pool=pool, progress=progress, force=force, computation=CHECK_COMPUTATION)  # fmt: skip
+    return cached_map(
+        folder / "checks.json",
+        folder,
+        solutions,
+        _check_one,
+        "re-integration",
+        jobs=jobs,
+        pool=pool,
+        progress=progress,
+        force=force,
+        computation=CHECK_COMPUTATION,
+    )
 
 
 CHECK_COMPUTATION = "integrate.reintegrate(rtol=1e-10, atol=1e-12)"
@@ -48,9 +65,16 @@ def miss(check: dict) -> float:
     return verdicts.reintegration_miss(check["apex_error"], check["cost_rel_error"])
 
 
-def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict[str, dict],
-                      options: SolverOptions, *, jobs: int = 1, pool: cf.Executor | None = None,
-                      progress: Progress | None = None) -> tuple[dict[str, Solution], dict[str, dict]]:  # fmt: skip
+def refine_inaccurate(
+    folder: Path,
+    solutions: dict[str, Solution],
+    checks: dict[str, dict],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> tuple[dict[str, Solution], dict[str, dict]]:
     """(`solutions`, `checks`) with each converged optimum whose check misses the accuracy requirement (`miss`
     of at least 1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it
     (saved in `folder`) where it converged and its own re-integration misses by less, and that
@@ -64,16 +88,25 @@ def refine_inaccurate(folder: Path, solutions: dict[str, Solution], checks: dict
         if miss(check) < miss(checks.get(name, {})):
             new.save(folder)
             out[name] = new
-            out_checks[name] = {**check, "solution_cost": new.cost,
-                                "fingerprint": fingerprint(new, CHECK_COMPUTATION)}  # fmt: skip
+            out_checks[name] = {**check, "solution_cost": new.cost, "fingerprint": fingerprint(new, CHECK_COMPUTATION)}
     if out_checks != checks:
         atomic_write_text(folder / "checks.json", json.dumps(out_checks, indent=1))
     return out, out_checks
 
 
-def cached_map(path: Path, folder: Path, solutions: dict[str, Solution], fn: Callable[[str], dict], stage: str, *,
-               computation: str, jobs: int = 1, pool: cf.Executor | None = None, progress: Progress | None = None,
-               force: bool = False) -> dict[str, dict]:  # fmt: skip
+def cached_map(
+    path: Path,
+    folder: Path,
+    solutions: dict[str, Solution],
+    fn: Callable[[str], dict],
+    stage: str,
+    *,
+    computation: str,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+    force: bool = False,
+) -> dict[str, dict]:
     """{name: fn(path of the solution's file in `folder`)} for every solution, cached in the JSON file `path`
     under each record's `fingerprint` (the solution's content hash and `computation`, which names fn and
     its settings): a record whose fingerprint differs is computed again. On `pool` (left open) or `jobs`

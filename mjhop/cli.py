@@ -60,9 +60,14 @@ class _Commands(TyperGroup):
                     typer.echo(f"mjhop: warning: {message}", err=True)
 
 
-app = typer.Typer(cls=_Commands, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  context_settings={"help_option_names": ["-h", "--help"]},
-                  help="Energy-optimal hopping: PEA vs SEA.")  # fmt: skip
+app = typer.Typer(
+    cls=_Commands,
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+    help="Energy-optimal hopping: PEA vs SEA.",
+)
 
 DEFAULT_OUT = Path("results")
 
@@ -97,9 +102,13 @@ class _Progress:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         self._bar = Progress(
-            TextColumn("{task.description:>14}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            console=Console(stderr=True), transient=False,
-        )  # fmt: skip
+            TextColumn("{task.description:>14}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=Console(stderr=True),
+            transient=False,
+        )
         self._tasks: dict[str, int] = {}
 
     def __enter__(self):
@@ -172,8 +181,7 @@ def optimize(
     existing = load_dir(out) if out.exists() else {}
     warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
-        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm,
-                              siblings=existing.values())  # fmt: skip
+        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm, siblings=existing.values())
     sol = sols.get(problem.name)
     if sol is None:
         _fail("no start returned a trajectory", code=1)
@@ -181,8 +189,10 @@ def optimize(
     state = "converged" if sol.converged else f"NOT CONVERGED ({sol.status})"
     if not sol.converged and sol.feasible:
         state += f", not an optimum: the cheapest feasible design known is {sol.trajectory.label}"
-    typer.echo(f"{problem.name}: {state}; cost {sol.cost:.4f} (exact {sol.cost_exact:.4f}) k {sol.k:.4g} "
-               f"n {sol.n:.4g} period {sol.period:.3f} -> {path}")  # fmt: skip
+    typer.echo(
+        f"{problem.name}: {state}; cost {sol.cost:.4f} (exact {sol.cost_exact:.4f}) k {sol.k:.4g} "
+        f"n {sol.n:.4g} period {sol.period:.3f} -> {path}"
+    )
     if not sol.converged:
         raise typer.Exit(1)
 
@@ -226,16 +236,24 @@ def reproduce(
         options = _options(starts, linear_solver)
         refine_grid = options.refine_grid if refine else None
         options = replace(options, release_siblings=release_siblings, refine_grid=refine_grid)
-        result = rep.run(out, options=options, jobs=_jobs(jobs), force=force, progress=bar,
-                         retry_unconverged=retry_unconverged, chain=chain)  # fmt: skip
+        result = rep.run(
+            out,
+            options=options,
+            jobs=_jobs(jobs),
+            force=force,
+            progress=bar,
+            retry_unconverged=retry_unconverged,
+            chain=chain,
+        )
     typer.echo(result.summary_markdown)
     from mjhop.report import build
 
     files = build(out)
     for note in files.notes:
         typer.echo(f"note: {note}", err=True)
-    typer.echo(f"wrote {out / 'summary.md'}, {out / 'summary.csv'} and {files.report} "
-               f"in {time.perf_counter() - t0:.0f} s")  # fmt: skip
+    typer.echo(
+        f"wrote {out / 'summary.md'}, {out / 'summary.csv'} and {files.report} in {time.perf_counter() - t0:.0f} s"
+    )
     if not result.all_converged:
         raise typer.Exit(1)
 
@@ -270,20 +288,22 @@ def check(
         try:
             res = reintegrate(sol)
         except RuntimeError as exc:
-            res, verdict = None, verdicts.Verdict("re-integration", sol.converged, (str(exc),),
-                                                  verdicts.REINTEGRATION)  # fmt: skip
+            res, verdict = None, verdicts.Verdict("re-integration", sol.converged, (str(exc),), verdicts.REINTEGRATION)
         else:
             verdict = verdicts.reintegration(res.apex_error, res.cost_rel_error, converged=sol.converged)
         failed += not verdict.passes
         if as_json:
-            typer.echo(dumps({"name": sol.name, "file": str(path), **(asdict(res) if res else {}),
-                              **verdict.to_dict()}))  # fmt: skip
+            typer.echo(
+                dumps({"name": sol.name, "file": str(path), **(asdict(res) if res else {}), **verdict.to_dict()})
+            )
         elif res is None:
             typer.echo(f"{sol.name}{_state(sol)}: {verdict.line()}")
         else:
             cost = res.costs_smoothed[sol.problem.cost_fn]
-            typer.echo(f"{sol.name}{_state(sol)}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), cost "
-                       f"{cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e}); {verdict.line()}")  # fmt: skip
+            typer.echo(
+                f"{sol.name}{_state(sol)}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), cost "
+                f"{cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e}); {verdict.line()}"
+            )
     if failed:
         raise typer.Exit(1)
 
@@ -311,8 +331,17 @@ def validate(
         verdict = verdicts.replay(summary, converged=sol.converged)
         failed += not verdict.passes
         if as_json:
-            typer.echo(dumps({**summary, "file": str(path), "converged": sol.converged, "status": sol.status,
-                              **verdict.to_dict()}))  # fmt: skip
+            typer.echo(
+                dumps(
+                    {
+                        **summary,
+                        "file": str(path),
+                        "converged": sol.converged,
+                        "status": sol.status,
+                        **verdict.to_dict(),
+                    }
+                )
+            )
         else:
             typer.echo(_validation_text(sol.name + _state(sol), summary))
             typer.echo(f"  {verdict.line()}")
@@ -324,14 +353,18 @@ def _validation_text(name: str, s: dict) -> str:
     lines = [f"{name} ({s['actuation']} actuation, dt {s['timestep']:.3g}):"]
     for hop in s["hops"]:
         errs = " ".join(f"{k} {v:+.2%}" for k, v in hop["cost_rel_errors"].items() if v is not None)
-        lines.append(f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
-                     f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
-                     f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}")  # fmt: skip
+        lines.append(
+            f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
+            f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
+            f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}"
+        )
     if "books_vs_optimiser" in s:
         terms = " ".join(f"{k} {v['sim']:.4f} ({v['opt']:.4f})" for k, v in s["books_vs_optimiser"].items())
         lines.append(f"  energy books of hop 0, MuJoCo (optimiser): {terms}")
-        lines.append(f"  touchdown loss {s['touchdown_loss']:.4f} ({s['touchdown_loss_opt']:.4f}), "
-                     f"soft contact returns {s['stance_contact_work']:.4f} in stance")  # fmt: skip
+        lines.append(
+            f"  touchdown loss {s['touchdown_loss']:.4f} ({s['touchdown_loss_opt']:.4f}), "
+            f"soft contact returns {s['stance_contact_work']:.4f} in stance"
+        )
     if s.get("growth_per_hop") is not None:
         lines.append(f"  open-loop growth per hop: {s['growth_per_hop']:.3g}")
     if s["failure"]:
@@ -347,8 +380,10 @@ def _replay_for_show(solution: Path, hops: int, mode: str, actuation: str):
     from mjhop.replay import ReplayOptions, replay
 
     if mode != "open-loop":
-        _fail(f"--mode {mode!r}: recordings and videos are of open-loop replays (tracking control runs in "
-              "`mjhop robustness --mode tracking`)")  # fmt: skip
+        _fail(
+            f"--mode {mode!r}: recordings and videos are of open-loop replays (tracking control runs in "
+            "`mjhop robustness --mode tracking`)"
+        )
     options = ReplayOptions(hops=hops, form=actuation)
     (sol,) = _load_all([solution])
     result = replay(sol, options)
@@ -373,8 +408,10 @@ def replay_cmd(
     sol, result, verdict = _replay_for_show(solution, hops, mode, actuation)
     path = check_output_file(rerun or Path(f"{sol.name}.rrd"))
     log_replay(result, sol, path)
-    typer.echo(f"{sol.name}{_state(sol)}: {len(result.hops)} of {hops} hops, {verdict.line()} -> {path} "
-               f"(open with `rerun {path}`)")  # fmt: skip
+    typer.echo(
+        f"{sol.name}{_state(sol)}: {len(result.hops)} of {hops} hops, {verdict.line()} -> {path} "
+        f"(open with `rerun {path}`)"
+    )
     if not verdict.passes:
         raise typer.Exit(1)
 
@@ -430,8 +467,10 @@ def report(
         files = build(directory, media=media)
     except FileNotFoundError as exc:
         _fail(str(exc))
-    typer.echo(f"wrote {files.report} with {len(files.figures)} figures, {len(files.videos)} videos, "
-               f"{len(files.recordings)} recordings")  # fmt: skip
+    typer.echo(
+        f"wrote {files.report} with {len(files.figures)} figures, {len(files.videos)} videos, "
+        f"{len(files.recordings)} recordings"
+    )
     for note in files.notes:
         typer.echo(f"note: {note}", err=True)
 
@@ -466,8 +505,9 @@ def robustness(
     from mjhop.fileio import atomic_write_text, check_output_folder, dumps
 
     _check_executor(executor, address)
-    requirements = {k: v for k, v in (("survival", require_survival), ("on_target", require_on_target))
-                    if v is not None}  # fmt: skip
+    requirements = {
+        k: v for k, v in (("survival", require_survival), ("on_target", require_on_target)) if v is not None
+    }
     for name, value in requirements.items():
         if not 0 <= value <= 1:
             _fail(f"--require-{name.replace('_', '-')} {value}: give a fraction in [0, 1]")
@@ -486,8 +526,7 @@ def robustness(
     rb.check_errors(errors, sol.params, options)
     with _Progress() as bar:
         runs = rb.run_study(solution, errors, options, out, executor=executor, address=address, progress=bar)
-    summary = {"name": sol.name, "converged": sol.converged, "mode": mode, "hops": hops,
-               **rb.summary(runs, sol, hops)}  # fmt: skip
+    summary = {"name": sol.name, "converged": sol.converged, "mode": mode, "hops": hops, **rb.summary(runs, sol, hops)}
     misses = [f"{k} {summary[k]:.1%} below {v:.1%}" for k, v in requirements.items() if not summary[k] >= v]
     if requirements:
         summary.update(passes=not misses and sol.converged, requirements=requirements, misses=misses)
@@ -497,18 +536,25 @@ def robustness(
     if as_json:
         typer.echo(dumps(summary))
     else:
-        typer.echo(f"{sol.name}{_state(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex "
-                   f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "
-                   f"{_pct(summary['cost_increase_median'], '+.2%')}, "
-                   f"{summary['steps_per_s']:.3g} steps/s")  # fmt: skip
+        typer.echo(
+            f"{sol.name}{_state(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex "
+            f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "
+            f"{_pct(summary['cost_increase_median'], '+.2%')}, "
+            f"{summary['steps_per_s']:.3g} steps/s"
+        )
         if len(rows) <= 60:
             for r in rows:
-                typer.echo(f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max "
-                           f"{_pct(r['apex_error_max'])}, cost {_pct(r['cost_increase'], '+.2%')}, at torque "
-                           f"limit {r['saturated']:.0%}")  # fmt: skip
+                typer.echo(
+                    f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max "
+                    f"{_pct(r['apex_error_max'])}, cost {_pct(r['cost_increase'], '+.2%')}, at torque "
+                    f"limit {r['saturated']:.0%}"
+                )
         if requirements:
-            typer.echo("PASS" if summary["passes"] else "FAIL: " + "; ".join(
-                misses + ([] if sol.converged else ["not converged, not an optimum"])))  # fmt: skip
+            typer.echo(
+                "PASS"
+                if summary["passes"]
+                else "FAIL: " + "; ".join(misses + ([] if sol.converged else ["not converged, not an optimum"]))
+            )
     if requirements and not summary["passes"]:
         raise typer.Exit(1)
 
@@ -552,10 +598,15 @@ def sweep_cmd(
     try:
         values = sweep.log_points(start, stop, points)
         solver = replace(_options(starts, linear_solver), long_polish_max_cpu_s=long_polish_cpu)
-        opts = sweep.SweepOptions(quantity, sweep.with_cases(values, quantity) if cases else values,
-                                  cost_fns=tuple(cost or COST_FUNCTIONS), solver=solver,
-                                  descending=descending, retry_unconverged=retry_unconverged,
-                                  refine=refine)  # fmt: skip
+        opts = sweep.SweepOptions(
+            quantity,
+            sweep.with_cases(values, quantity) if cases else values,
+            cost_fns=tuple(cost or COST_FUNCTIONS),
+            solver=solver,
+            descending=descending,
+            retry_unconverged=retry_unconverged,
+            refine=refine,
+        )
         if bisections < 0 or long_polish_cpu < 0:
             raise ValueError(f"--bisections {bisections}, --long-polish-cpu {long_polish_cpu}: use 0 or more")
     except ValueError as exc:
@@ -573,10 +624,19 @@ def sweep_cmd(
     checked = _confirm_crossovers(pts, found, quantity) if engine else []
     text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
     atomic_write_text(out / "sweep.md", text)
-    record = {"quantity": quantity, "points": [{"value": p.value, **{k: {"cost": s.cost, "converged": s.converged,
-              "k": s.k, "n": s.n} for k, s in p.solutions.items()}} for p in pts],
-              "crossovers": [asdict(x) for x in found], "cases": agreement,
-              "engine": [c.to_dict() for c in checked]}  # fmt: skip
+    record = {
+        "quantity": quantity,
+        "points": [
+            {
+                "value": p.value,
+                **{k: {"cost": s.cost, "converged": s.converged, "k": s.k, "n": s.n} for k, s in p.solutions.items()},
+            }
+            for p in pts
+        ],
+        "crossovers": [asdict(x) for x in found],
+        "cases": agreement,
+        "engine": [c.to_dict() for c in checked],
+    }
     atomic_write_text(out / "sweep.json", json.dumps(jsonable(record), indent=1))
     positions = {**({"frictionless": None} if quantity == "n_l" else {}), **sweep.case_values(quantity)}
     fig = figures.figure_sweep(pts, opts.cost_fns, quantity, found, agreement, summary.published(), positions)

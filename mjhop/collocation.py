@@ -276,8 +276,7 @@ class Transcription:
         parts = [starts[ph] + durations[ph] * self.control_tau(ph)[:-1] for ph in range(3)]
         return np.concatenate([*parts, [starts[3]]])
 
-    def unpack_numeric(self, x: np.ndarray, T_mmax: float, label: str = "",
-                       bounds: Bounds | None = None) -> Trajectory:  # fmt: skip
+    def unpack_numeric(self, x: np.ndarray, T_mmax: float, label: str = "", bounds: Bounds | None = None) -> Trajectory:
         """Trajectory from the NLP variables x (see `pack`); k and n_r are clipped into `bounds`, which
         IPOPT may overstep by its bound tolerance (1e-8)."""
         s = self.slices
@@ -294,8 +293,15 @@ class Transcription:
             float(k), float(n_r), durations, phases, self.control_times(durations), np.asarray(w[s[5]]) * T_mmax, label
         )
 
-    def violation(self, traj: Trajectory, params: HopperParams, *, alpha: float, fix_k: float | None = None,
-                  fix_nr: float | None = None) -> float:  # fmt: skip
+    def violation(
+        self,
+        traj: Trajectory,
+        params: HopperParams,
+        *,
+        alpha: float,
+        fix_k: float | None = None,
+        fix_nr: float | None = None,
+    ) -> float:
         """The largest violation of any constraint or box bound of this NLP at `traj` (on this grid), at
         the friction sharpness `alpha`. The constraints do not depend on the cost function or on sigma, so
         one trajectory is feasible (or not) for all three cost functions alike. Mixed units (state defects,
@@ -346,9 +352,13 @@ class Transcription:
                 exact[name] += w @ integrand(name, mech, therm, smoothed=False)
         impact = float(self.model.touchdown(traj.phases[0].x[-1], pv)[1])
         books = Breakdown.from_integrals(
-            positive_work=sums["pos"], negative_work=sums["neg"], thermal=sums["thermal"],
-            damping=sums["damping"], friction=sums["friction"], impact=impact,
-        )  # fmt: skip
+            positive_work=sums["pos"],
+            negative_work=sums["neg"],
+            thermal=sums["thermal"],
+            damping=sums["damping"],
+            friction=sums["friction"],
+            impact=impact,
+        )
         return smoothed, exact, books
 
 

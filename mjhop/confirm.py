@@ -36,13 +36,20 @@ def engine_cost(solution: Solution, hops: int = 20, timestep: float = 2e-4) -> E
     from mjhop.replay import ReplayOptions, replay
 
     one = replay(solution, ReplayOptions(hops=1)).summary()
-    runs = robustness.simulate(solution, robustness.errors_matrix([{}]),
-                               robustness.StudyOptions(mode="tracking", hops=hops, timestep=timestep))  # fmt: skip
+    runs = robustness.simulate(
+        solution, robustness.errors_matrix([{}]), robustness.StudyOptions(mode="tracking", hops=hops, timestep=timestep)
+    )
     c = COST_FUNCTIONS.index(solution.problem.cost_fn)
     per_hop = runs.costs[0, :, c]
     tracked = float(np.nanmean(per_hop)) if np.isfinite(per_hop).any() else math.nan
-    return EngineCost(solution.problem.name, solution.cost, float(one.get("cost_sim", math.nan)), tracked,
-                      int(runs.hops[0]), float(one.get("apex_error", math.nan)))  # fmt: skip
+    return EngineCost(
+        solution.problem.name,
+        solution.cost,
+        float(one.get("cost_sim", math.nan)),
+        tracked,
+        int(runs.hops[0]),
+        float(one.get("apex_error", math.nan)),
+    )
 
 
 @dataclass(frozen=True)

@@ -127,8 +127,18 @@ def reference(solution: Solution, samples: int = 4001) -> TrackingReference:
     speed2 = float(np.sum((solution.params.n * qd[stance]) ** 2) * (tau[1] - tau[0]))
     params = solution.problem.params
     first = solution.trajectory.phases[0].x
-    return TrackingReference(tau, q, qd, solution.torque(tau), events, params.apex_height, first[0], speed2,
-                             params.m1 + params.m2, float(first[-1, 0]))  # fmt: skip
+    return TrackingReference(
+        tau,
+        q,
+        qd,
+        solution.torque(tau),
+        events,
+        params.apex_height,
+        first[0],
+        speed2,
+        params.m1 + params.m2,
+        float(first[-1, 0]),
+    )
 
 
 def batch_model(actuator: str, params: HopperParams, gains: TrackingGains, sim: mjcf.SimOptions) -> mujoco.MjModel:

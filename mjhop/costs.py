@@ -26,8 +26,9 @@ def softplus(x: np.ndarray, sigma: float) -> np.ndarray:
     return np.maximum(x, 0.0) + sigma * np.log1p(np.exp(-np.abs(x) / sigma))
 
 
-def integrand(cost_fn: str, mech_power: np.ndarray, thermal_power: np.ndarray, *, smoothed: bool,
-              sigma: float = PAPER_SIGMA) -> np.ndarray:  # fmt: skip
+def integrand(
+    cost_fn: str, mech_power: np.ndarray, thermal_power: np.ndarray, *, smoothed: bool, sigma: float = PAPER_SIGMA
+) -> np.ndarray:
     """Instantaneous cost rate [m0 g l0 / time] of one cost function from the motor's powers."""
     check_choice("cost function", cost_fn, COST_FUNCTIONS)
     pos = (lambda x: softplus(x, sigma)) if smoothed else (lambda x: np.maximum(x, 0.0))

@@ -33,8 +33,21 @@ from mjhop.params import (
 )
 
 PARAM_NAMES = (
-    "k", "n_r", "n_l", "friction", "m1", "m2", "zeta", "K", "j_rot", "T_mmax", "gamma", "g", "l0", "alpha",
-)  # fmt: skip
+    "k",
+    "n_r",
+    "n_l",
+    "friction",
+    "m1",
+    "m2",
+    "zeta",
+    "K",
+    "j_rot",
+    "T_mmax",
+    "gamma",
+    "g",
+    "l0",
+    "alpha",
+)
 """Layout of the parameter vector p. alpha is the sharpness of the smoothed sign of the motor speed."""
 
 PAPER_ALPHA = 100.0

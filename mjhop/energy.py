@@ -79,8 +79,9 @@ def books(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> En
     delta = float(energy[stop] - energy[start])
     residual = positive + negative + limit - damping - friction - impact - delta
     rel = residual / positive if positive > 0 else float("nan")
-    return EnergyBooks(positive, negative, float(np.sum(w["thermal"])), damping, friction, impact, limit, delta,
-                       residual, rel)  # fmt: skip
+    return EnergyBooks(
+        positive, negative, float(np.sum(w["thermal"])), damping, friction, impact, limit, delta, residual, rel
+    )
 
 
 def costs(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> dict[str, float]:

@@ -33,5 +33,6 @@ def dask_client(address, *, timeout_s: float = CONNECT_TIMEOUT_S):
     try:
         return Client(address, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError) as exc:
-        raise UserInputError(f"--address {address}: no Dask scheduler answered within {timeout_s:g} s ({exc})") \
-            from None
+        raise UserInputError(
+            f"--address {address}: no Dask scheduler answered within {timeout_s:g} s ({exc})"
+        ) from None

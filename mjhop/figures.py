@@ -32,12 +32,25 @@ def cost_bars(ax, solutions: dict[str, Solution], cost_fn: str, published: dict 
             sol = solutions.get(f"{tr}-{act}-{cost_fn}")
             if sol is None:
                 continue
-            ax.bar(x[j] + (i - 0.5) * 0.38, sol.cost, 0.36, color=COLORS[act], alpha=1.0 if sol.converged else 0.45,
-                   hatch=None if sol.converged else "//", label=_once(labelled, act.upper()))  # fmt: skip
+            ax.bar(
+                x[j] + (i - 0.5) * 0.38,
+                sol.cost,
+                0.36,
+                color=COLORS[act],
+                alpha=1.0 if sol.converged else 0.45,
+                hatch=None if sol.converged else "//",
+                label=_once(labelled, act.upper()),
+            )
             paper = (published or {}).get(tr, {}).get(act, {}).get(cost_fn)
             if paper:
-                ax.plot(x[j] + (i - 0.5) * 0.38, paper["cost"], "k_", markersize=18, markeredgewidth=2,
-                        label=_once(labelled, "paper"))  # fmt: skip
+                ax.plot(
+                    x[j] + (i - 0.5) * 0.38,
+                    paper["cost"],
+                    "k_",
+                    markersize=18,
+                    markeredgewidth=2,
+                    label=_once(labelled, "paper"),
+                )
     ax.set_xticks(x, TRANSMISSIONS)
     ax.set_ylabel(f"{COST_LABELS[cost_fn]} [m0 g l0]")
     _legend(ax)
@@ -71,8 +84,15 @@ def loss_breakdown(ax, solutions: dict[str, Solution], cost_fn: str) -> None:
             bottom = 0.0
             for term, color in LOSS_COLORS.items():
                 value = getattr(sol.breakdown, term)
-                ax.bar(x, value, 0.7, bottom=bottom, color=color, hatch=None if sol.converged else "//",
-                       label=_once(labelled, term))  # fmt: skip
+                ax.bar(
+                    x,
+                    value,
+                    0.7,
+                    bottom=bottom,
+                    color=color,
+                    hatch=None if sol.converged else "//",
+                    label=_once(labelled, term),
+                )
                 bottom += value
             labels.append(f"{tr}\n{act.upper()}" + ("" if sol.converged else "\n(unconv.)"))
             x += 1
@@ -90,8 +110,13 @@ def motion(ax, solutions: dict[str, Solution], cost_fn: str, transmission: str, 
             continue
         u = sol.unified()
         values = u["T_m"] if quantity == "T_m" else u["x"][:, index[quantity]]
-        ax.plot(u["t"], values, color=COLORS[act], linestyle="-" if sol.converged else "--",
-                label=act.upper() + ("" if sol.converged else " (unconverged)"))  # fmt: skip
+        ax.plot(
+            u["t"],
+            values,
+            color=COLORS[act],
+            linestyle="-" if sol.converged else "--",
+            label=act.upper() + ("" if sol.converged else " (unconverged)"),
+        )
         for tb in u["phase_bounds"][1:3]:
             ax.axvline(tb, color=COLORS[act], linewidth=0.5, alpha=0.5)
     ax.set_ylabel({"y": "y [l0]", "l": "l [l0]", "u": "u [l0]", "T_m": "T_m [m0 g l0/rad]"}[quantity])
@@ -104,11 +129,22 @@ def overlay(ax, result, solution: Solution, quantity: str = "y") -> None:
     hops = max(len(result.hops), 1)
     shown = trace.t <= hops * solution.period  # the replayed hops, not the margin simulated after them
     stride = max(1, int(shown.sum()) // 4000)
-    ax.plot(trace.t[shown][::stride], trace.qpos[shown][::stride, col], color="k", linewidth=1.2,
-            label=f"MuJoCo ({result.form})")  # fmt: skip
+    ax.plot(
+        trace.t[shown][::stride],
+        trace.qpos[shown][::stride, col],
+        color="k",
+        linewidth=1.2,
+        label=f"MuJoCo ({result.form})",
+    )
     for h in range(hops):
-        ax.plot(u["t"] + h * solution.period, u["x"][:, col], color="#ff7f0e", linestyle="--", linewidth=1.0,
-                label="optimiser" if h == 0 else None)  # fmt: skip
+        ax.plot(
+            u["t"] + h * solution.period,
+            u["x"][:, col],
+            color="#ff7f0e",
+            linestyle="--",
+            linewidth=1.0,
+            label="optimiser" if h == 0 else None,
+        )
     ax.set_ylabel(f"{quantity} [l0]")
     _legend(ax, fontsize=8)
 
@@ -178,8 +214,15 @@ def save(fig, path: str | Path) -> Path:
     return path
 
 
-def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreement: list[dict] | None = None,
-                published: dict | None = None) -> None:  # fmt: skip
+def sweep_costs(
+    ax,
+    points,
+    cost_fn: str,
+    quantity: str,
+    crossover=None,
+    agreement: list[dict] | None = None,
+    published: dict | None = None,
+) -> None:
     """Optimal cost of PEA and SEA against the swept quantity (log-log), the crossover marked; the paper's
     cases on the line as hollow squares (`mjhop reproduce`'s optima, from `agreement` rows) and crosses
     (`published`: {case: (value or None, {actuator: cost})}); a case off the line (value None, the
@@ -190,18 +233,31 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     value."""
     for act in ACTUATORS:
         solved = [p for p in points if f"{act}-{cost_fn}" in p.solutions]  # not another cost's bisection point
-        ax.plot([p.value for p in solved], [p.cost(act, cost_fn) for p in solved], "o-", color=COLORS[act],
-                label=act.upper(), markersize=3)  # fmt: skip
-        unconverged = [(p.value, s) for p in points
-                       if (s := p.solutions.get(f"{act}-{cost_fn}")) is not None and not s.converged]  # fmt: skip
+        ax.plot(
+            [p.value for p in solved],
+            [p.cost(act, cost_fn) for p in solved],
+            "o-",
+            color=COLORS[act],
+            label=act.upper(),
+            markersize=3,
+        )
+        unconverged = [
+            (p.value, s) for p in points if (s := p.solutions.get(f"{act}-{cost_fn}")) is not None and not s.converged
+        ]
         bounds = [(v, s.cost) for v, s in unconverged if s.feasible]
         failed = [v for v, s in unconverged if not s.feasible]
         style = {"color": COLORS[act], "markerfacecolor": "none", "markersize": 6, "linestyle": "none"}
         if bounds:
             ax.plot(*zip(*bounds, strict=True), "v", label=f"{act.upper()} feasible design (bound)", **style)
         if failed:  # a gap in the line: say why, at the foot of the panel
-            ax.plot(failed, [0.03] * len(failed), "v", transform=ax.get_xaxis_transform(),
-                    label=f"{act.upper()} unconverged (no optimum)", **style)  # fmt: skip
+            ax.plot(
+                failed,
+                [0.03] * len(failed),
+                "v",
+                transform=ax.get_xaxis_transform(),
+                label=f"{act.upper()} unconverged (no optimum)",
+                **style,
+            )
     if crossover is not None and crossover.value is not None:
         if crossover.basis == "optima":
             ax.axvline(crossover.value, color="k", linestyle=":", label=f"crossover {crossover.value:.3g}")
@@ -210,8 +266,15 @@ def sweep_costs(ax, points, cost_fn: str, quantity: str, crossover=None, agreeme
     for r in agreement or []:
         act, c = r["problem"].split("-")
         if c == cost_fn and r["converged"]:
-            ax.plot(r["value"], r["reproduce"], "s", color=COLORS[act], markerfacecolor="none", markersize=8,
-                    label="reproduce")  # fmt: skip
+            ax.plot(
+                r["value"],
+                r["reproduce"],
+                "s",
+                color=COLORS[act],
+                markerfacecolor="none",
+                markersize=8,
+                label="reproduce",
+            )
             ax.annotate(r["case"], (r["value"], r["reproduce"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
     for case, (value, costs) in (published or {}).items():
         for act, cost in costs.items():
@@ -238,16 +301,26 @@ def _plain_log_labels(axis) -> None:
         axis.set_minor_formatter(FormatStrFormatter("%g") if hi / lo < 3 else NullFormatter())
 
 
-def figure_sweep(points, cost_fns, quantity: str, crossovers, agreement: list[dict],
-                 published: dict | None = None, positions: dict[str, float | None] | None = None):  # fmt: skip
+def figure_sweep(
+    points,
+    cost_fns,
+    quantity: str,
+    crossovers,
+    agreement: list[dict],
+    published: dict | None = None,
+    positions: dict[str, float | None] | None = None,
+):
     """One panel per cost function (`sweep_costs`). published: the paper's costs by case, actuator and cost
     function (`summary.published()`); positions: each case's value on the swept line (None: off the line)."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(cost_fns), figsize=(5 * len(cost_fns), 3.8), squeeze=False)
     for ax, c, x in zip(axes[0], cost_fns, crossovers, strict=True):
-        paper = {case: (positions.get(case), {a: e[a][c]["cost"] for a in ACTUATORS if c in e.get(a, {})})
-                 for case, e in (published or {}).items() if positions and case in positions}  # fmt: skip
+        paper = {
+            case: (positions.get(case), {a: e[a][c]["cost"] for a in ACTUATORS if c in e.get(a, {})})
+            for case, e in (published or {}).items()
+            if positions and case in positions
+        }
         sweep_costs(ax, points, c, quantity, x, agreement, paper)
         ax.set_title(f"{COST_LABELS[c]}: PEA vs SEA along {quantity}")
     fig.tight_layout()
@@ -277,8 +350,9 @@ def figure_sensitivity(title: str, runs_by_mode: dict, solution, hops: int):
 
     from mjhop.robustness import PARAMETERS, table
 
-    fig, axes = plt.subplots(2, len(runs_by_mode), figsize=(5.2 * len(runs_by_mode), 6.4), squeeze=False,
-                             sharex=True, sharey="row")  # fmt: skip
+    fig, axes = plt.subplots(
+        2, len(runs_by_mode), figsize=(5.2 * len(runs_by_mode), 6.4), squeeze=False, sharex=True, sharey="row"
+    )
     cmap = plt.get_cmap("tab10")
     for col, (mode, runs) in enumerate(runs_by_mode.items()):
         rows = table(runs, solution, hops)

@@ -85,9 +85,12 @@ def _augmented(actuator: str, phase: str):
     pw = power(x, T, p)
     mech, therm = pw[0], pw[1]
     rates = ca.vertcat(
-        smooth_max0(mech, sigma), therm, smooth_max0(mech + therm, sigma),  # smoothed costs
-        ca.fmax(mech, 0), ca.fmax(mech + therm, 0),  # exact mech, el
-    )  # fmt: skip
+        smooth_max0(mech, sigma),
+        therm,
+        smooth_max0(mech + therm, sigma),  # smoothed costs
+        ca.fmax(mech, 0),
+        ca.fmax(mech + therm, 0),  # exact mech, el
+    )
     z = ca.SX.sym("z", rates.shape[0])
     f = ca.vertcat(rhs(x, T, p), rates)
     xz = ca.vertcat(x, z)

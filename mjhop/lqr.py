@@ -94,8 +94,10 @@ def design(solution: Solution, weights: Weights | None = None, *, step: float = 
     fns = _functions(act)
     pv = param_vector(solution.params, solution.alpha)
     events = solution.phase_bounds()
-    grids = [np.linspace(events[ph], events[ph + 1], max(8, math.ceil((events[ph + 1] - events[ph]) / step)) + 1)
-             for ph in range(3)]  # fmt: skip
+    grids = [
+        np.linspace(events[ph], events[ph + 1], max(8, math.ceil((events[ph + 1] - events[ph]) / step)) + 1)
+        for ph in range(3)
+    ]
     refs = [_reference(solution, ph, grids[ph]) for ph in range(3)]
     names = ("flight", "stance", "flight")
     steps = []  # per phase: [(A_d, B_d, Q_d)] for each interval
@@ -235,8 +237,14 @@ class BatchLaw:
     in the simulation it runs in), bounded by MAX_CORRECTION, and does not grow while the stance torque sits
     at its limit."""
 
-    def __init__(self, lqr: HybridLQR, solution: Solution, *, apex_gain: float | None = None,
-                 latency: tuple[float, float] = (0.0, 0.0)):  # fmt: skip
+    def __init__(
+        self,
+        lqr: HybridLQR,
+        solution: Solution,
+        *,
+        apex_gain: float | None = None,
+        latency: tuple[float, float] = (0.0, 0.0),
+    ):
         act = solution.problem.actuator
         model = HybridModel(act)
         layout = LAYOUTS[act]
@@ -289,8 +297,11 @@ class BatchLaw:
         touchdown from the centre of mass's height and velocity (x at the chunk's start, at sim_t[:, 0])."""
         ev = self.events
         since = sim_t - t_event[:, None]
-        tau = np.where(phase[:, None] == 1, np.clip(ev[1] + self.latency[0] + since, ev[1], ev[2]),
-                       np.clip(ev[2] + self.latency[1] + since, ev[2], ev[3]))  # fmt: skip
+        tau = np.where(
+            phase[:, None] == 1,
+            np.clip(ev[1] + self.latency[0] + since, ev[1], ev[2]),
+            np.clip(ev[2] + self.latency[1] + since, ev[2], ev[3]),
+        )
         down = phase == 0
         if down.any():
             nq = self.nq
@@ -324,8 +335,7 @@ class BatchLaw:
             if ph == 1:
                 shape = at(self.shape[:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
                 T_ref = T_ref + correction[rows, None] * shape
-            ctrl[rows] = (T_ref + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv]
-                          + held[:, None])  # fmt: skip
+            ctrl[rows] = T_ref + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv] + held[:, None]
             kq[rows], kv[rows] = K0[:, m], K0[:, mv]
         return ctrl, kq, kv
 

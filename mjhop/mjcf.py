@@ -53,8 +53,14 @@ class SimOptions:
             raise ParameterError(f"SimOptions.integrator {self.integrator!r}: use euler, implicitfast, implicit or rk4")
 
 
-def build_spec(actuator: str, params: HopperParams, options: SimOptions | None = None,
-               *, scene: bool = True, friction: str = "native") -> mujoco.MjSpec:  # fmt: skip
+def build_spec(
+    actuator: str,
+    params: HopperParams,
+    options: SimOptions | None = None,
+    *,
+    scene: bool = True,
+    friction: str = "native",
+) -> mujoco.MjSpec:
     """The hopper as an MjSpec (floor and light included when `scene`; gear friction in `friction`)."""
     check_choice("actuator", actuator, ACTUATORS)
     check_choice("gear friction", friction, FRICTION_FORMS)
@@ -73,35 +79,78 @@ def build_spec(actuator: str, params: HopperParams, options: SimOptions | None =
     world = spec.worldbody
     if scene:
         world.add_light(name="sun", pos=[0, -2, 4], dir=[0, 0.4, -1])
-        world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.05],
-                       rgba=[0.8, 0.8, 0.8, 1], solref=opt.solref, solimp=opt.solimp, condim=1)  # fmt: skip
+        world.add_geom(
+            name="floor",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[2, 2, 0.05],
+            rgba=[0.8, 0.8, 0.8, 1],
+            solref=opt.solref,
+            solimp=opt.solimp,
+            condim=1,
+        )
     lo_l, hi_l = params.bounds.l
     body = world.add_body(name="body", pos=[0, 0, 0])
     body.add_joint(name="y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
-    body.add_geom(name="body_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.12, 0.12, 0.06],
-                  mass=params.m1, rgba=[0.2, 0.4, 0.8, 1], contype=0, conaffinity=0)  # fmt: skip
+    body.add_geom(
+        name="body_geom",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.12, 0.12, 0.06],
+        mass=params.m1,
+        rgba=[0.2, 0.4, 0.8, 1],
+        contype=0,
+        conaffinity=0,
+    )
     foot = body.add_body(name="foot", pos=[0, 0, -params.l0])
-    foot.add_joint(name="l", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1], ref=params.l0,
-                   range=[lo_l, hi_l], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                   armature=params.j_o if actuator == "pea" else 0.0)  # fmt: skip
-    foot.add_geom(name="foot_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0],
-                  pos=[0, 0, FOOT_RADIUS], mass=params.m2, rgba=[0.9, 0.3, 0.2, 1],
-                  solref=opt.solref, solimp=opt.solimp, condim=1)  # fmt: skip
-    tendon = spec.add_tendon(name="spring", stiffness=params.k, damping=params.b,
-                             springlength=[params.l0, params.l0])  # fmt: skip
+    foot.add_joint(
+        name="l",
+        type=mujoco.mjtJoint.mjJNT_SLIDE,
+        axis=[0, 0, -1],
+        ref=params.l0,
+        range=[lo_l, hi_l],
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=params.j_o if actuator == "pea" else 0.0,
+    )
+    foot.add_geom(
+        name="foot_geom",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[FOOT_RADIUS, 0, 0],
+        pos=[0, 0, FOOT_RADIUS],
+        mass=params.m2,
+        rgba=[0.9, 0.3, 0.2, 1],
+        solref=opt.solref,
+        solimp=opt.solimp,
+        condim=1,
+    )
+    tendon = spec.add_tendon(name="spring", stiffness=params.k, damping=params.b, springlength=[params.l0, params.l0])
     tendon.wrap_joint("l", 1.0)
     if actuator == "sea":
         motor = body.add_body(name="motor", pos=[0, 0, 0])
-        motor.add_joint(name="u", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1],
-                        range=list(params.bounds.u), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                        armature=params.j_o)  # fmt: skip
-        motor.add_geom(name="motor_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.03, 0],
-                       mass=MOTOR_BODY_MASS, rgba=[0.3, 0.8, 0.3, 1], contype=0, conaffinity=0)  # fmt: skip
+        motor.add_joint(
+            name="u",
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[0, 0, -1],
+            range=list(params.bounds.u),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=params.j_o,
+        )
+        motor.add_geom(
+            name="motor_geom",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.03, 0.03, 0],
+            mass=MOTOR_BODY_MASS,
+            rgba=[0.3, 0.8, 0.3, 1],
+            contype=0,
+            conaffinity=0,
+        )
         tendon.wrap_joint("u", -1.0)
-    spec.add_actuator(name="motor", target="l" if actuator == "pea" else "u",
-                      trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[params.n, 0, 0, 0, 0, 0],
-                      ctrlrange=[-params.T_mmax, params.T_mmax],
-                      ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE)  # fmt: skip
+    spec.add_actuator(
+        name="motor",
+        target="l" if actuator == "pea" else "u",
+        trntype=mujoco.mjtTrn.mjTRN_JOINT,
+        gear=[params.n, 0, 0, 0, 0, 0],
+        ctrlrange=[-params.T_mmax, params.T_mmax],
+        ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+    )
     _add_gear_friction(spec, actuator, params, friction)
     return spec
 
@@ -119,8 +168,9 @@ def _add_gear_friction(spec: mujoco.MjSpec, actuator: str, params: HopperParams,
     joint.solref_friction = [2.0 * spec.option.timestep, 1.0]
 
 
-def build_model(actuator: str, params: HopperParams, options: SimOptions | None = None,
-                *, friction: str = "native") -> mujoco.MjModel:  # fmt: skip
+def build_model(
+    actuator: str, params: HopperParams, options: SimOptions | None = None, *, friction: str = "native"
+) -> mujoco.MjModel:
     """The compiled hopper (see `build_spec`)."""
     return build_spec(actuator, params, options, friction=friction).compile()
 

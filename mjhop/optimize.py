@@ -125,11 +125,17 @@ class SolverOptions:
                 f"SolverOptions.linear_solver = {self.linear_solver!r}: use one of {', '.join(LINEAR_SOLVERS)}"
                 " (all but mumps and spral need the HSL or Pardiso libraries installed)"
             )
-        limits = {"max_cpu_s": self.max_cpu_s, "polish_max_cpu_s": self.polish_max_cpu_s,
-                  "step_max_cpu_s": self.step_max_cpu_s, "cold_max_cpu_s": self.cold_max_cpu_s}  # fmt: skip
+        limits = {
+            "max_cpu_s": self.max_cpu_s,
+            "polish_max_cpu_s": self.polish_max_cpu_s,
+            "step_max_cpu_s": self.step_max_cpu_s,
+            "cold_max_cpu_s": self.cold_max_cpu_s,
+        }
         if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
-            raise ParameterError(f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
-                             f"or more, release_max_iter = {self.release_max_iter!r} at least 1")  # fmt: skip
+            raise ParameterError(
+                f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
+                f"or more, release_max_iter = {self.release_max_iter!r} at least 1"
+            )
         for name, value in limits.items():
             if not value > 0:
                 raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
@@ -164,8 +170,13 @@ class SolverOptions:
             if long
             else (self.polish_max_iter, self.polish_max_cpu_s)
         )
-        return replace(self, max_iter=budget[0], max_cpu_s=budget[1], lbfgs_fallback=self.polish_lbfgs_fallback,
-                       max_splits=self.polish_max_splits)  # fmt: skip
+        return replace(
+            self,
+            max_iter=budget[0],
+            max_cpu_s=budget[1],
+            lbfgs_fallback=self.polish_lbfgs_fallback,
+            max_splits=self.polish_max_splits,
+        )
 
     def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
         """(sigma, alpha) of the fine-grid stages: the last `polish_sigma_stages` of the multistart
@@ -261,12 +272,14 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
             "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
         }
         if warm:
-            opts.update({
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.mu_init": 1e-5,
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-            })  # fmt: skip
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.mu_init": 1e-5,
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
         elif kind.startswith("near"):
             opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
         if kind == "near-lbfgs":
@@ -279,8 +292,15 @@ def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.
 # One start.
 
 
-def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, grid: Grid | None = None,
-                schedule: list[tuple[float, float]] | None = None, near: bool = False) -> StartOutcome:  # fmt: skip
+def solve_start(
+    problem: Problem,
+    guess: Trajectory,
+    options: SolverOptions,
+    *,
+    grid: Grid | None = None,
+    schedule: list[tuple[float, float]] | None = None,
+    near: bool = False,
+) -> StartOutcome:
     """Run the continuation from `guess` on `grid` (default: the coarse grid).
 
     near: the guess is already close to an optimum (first stage with a small barrier)."""
@@ -303,8 +323,9 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
         splittable = (
             done is not None and splits < options.max_splits and time.process_time() - cpu0 < options.split_cpu_s
         )
-        attempts = _attempts(first="near" if near else "cold", warm=lam is not None, splittable=splittable,
-                             options=options)  # fmt: skip
+        attempts = _attempts(
+            first="near" if near else "cold", warm=lam is not None, splittable=splittable, options=options
+        )
         for kind, call_options in attempts:
             solver = _solver(problem.actuator, grid, kind, call_options)
             warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
@@ -330,9 +351,14 @@ def solve_start(problem: Problem, guess: Trajectory, options: SolverOptions, *, 
         break
     converged = status in CONVERGED
     record = StartRecord(
-        guess.label, status, converged, f if converged else float("nan"), iterations,
-        round(time.perf_counter() - t0, 3), grid.intervals,
-    )  # fmt: skip
+        guess.label,
+        status,
+        converged,
+        f if converged else float("nan"),
+        iterations,
+        round(time.perf_counter() - t0, 3),
+        grid.intervals,
+    )
     traj = tc.unpack_numeric(w, params.T_mmax, guess.label, params.bounds) if np.all(np.isfinite(w)) else None
     return StartOutcome(problem.name, record, traj)
 
@@ -355,9 +381,11 @@ def warm_guesses(problem: Problem, sources: dict[str, Solution], *, related_only
     return [
         adapt(s.trajectory, s.problem.params.transmission.n_l, problem, f"warm[{name}]")
         for name, s in sources.items()
-        if s.converged and s.problem.actuator == problem.actuator and s.problem.name != problem.name
+        if s.converged
+        and s.problem.actuator == problem.actuator
+        and s.problem.name != problem.name
         and (not related_only or s.problem.cost_fn == problem.cost_fn or s.problem.transmission == problem.transmission)
-    ]  # fmt: skip
+    ]
 
 
 def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
@@ -366,8 +394,9 @@ def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
     out = []
     for spec in specs:
         if problem.fix_k is not None or problem.fix_nr is not None:
-            spec = guesses.GuessSpec(spec.strategy, problem.fix_k or spec.k, problem.fix_nr or spec.n_r,
-                                     spec.l_touchdown)  # fmt: skip
+            spec = guesses.GuessSpec(
+                spec.strategy, problem.fix_k or spec.k, problem.fix_nr or spec.n_r, spec.l_touchdown
+            )
         out.append(guesses.build(problem.actuator, problem.params, spec))
     return out
 
@@ -383,12 +412,19 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
     """
     schedule = options.polish_schedule(friction=problem.params.transmission.friction)
     label = f"{'long-polish' if long else 'polish'}[{coarse.label}]"
-    return solve_start(problem, replace(coarse, label=label), options.for_polish(long=long),
-                       grid=options.fine_grid, schedule=schedule, near=True)  # fmt: skip
+    return solve_start(
+        problem,
+        replace(coarse, label=label),
+        options.for_polish(long=long),
+        grid=options.fine_grid,
+        schedule=schedule,
+        near=True,
+    )
 
 
-def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *,
-            hold: bool = False) -> StartOutcome:  # fmt: skip
+def release(
+    problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *, hold: bool = False
+) -> StartOutcome:
     """Solve `problem` (k, n_r free) from a converged optimum `design` on its `grid`: one IPOPT call at the
     paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), and, if it fails,
     the polish's L-BFGS restart (`polish_lbfgs_fallback`) on the same budget.
@@ -407,24 +443,30 @@ def release(problem: Problem, design: Trajectory, grid: Grid, options: SolverOpt
     C_el optimum directly it did not converge; held at the SEA C_el design first (0.0893, by the L-BFGS
     restart: the exact-Hessian call alone stopped at its CPU limit after 356 iterations), then released, it
     did (0.0880)."""
-    budget = replace(options, max_iter=options.release_max_iter, max_cpu_s=options.release_max_cpu_s,
-                     lbfgs_fallback=options.polish_lbfgs_fallback, max_splits=0)  # fmt: skip
+    budget = replace(
+        options,
+        max_iter=options.release_max_iter,
+        max_cpu_s=options.release_max_cpu_s,
+        lbfgs_fallback=options.polish_lbfgs_fallback,
+        max_splits=0,
+    )
     schedule = [(options.sigma, options.alpha)]
     first = None
     if hold:
         held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
-        first = solve_start(held, replace(design, label=f"hold[{design.label}]"), budget, grid=grid,
-                            schedule=schedule, near=True)  # fmt: skip
+        first = solve_start(
+            held, replace(design, label=f"hold[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+        )
         if not first.record.converged or first.trajectory is None:
             return StartOutcome(problem.name, first.record, None)
         design = first.trajectory
-    out = solve_start(problem, replace(design, label=f"release[{design.label}]"), budget, grid=grid,
-                      schedule=schedule, near=True)  # fmt: skip
+    out = solve_start(
+        problem, replace(design, label=f"release[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+    )
     if first is None:
         return out
     r, f = out.record, first.record
-    return replace(out, record=replace(r, iterations=r.iterations + f.iterations,
-                                       wall_s=round(r.wall_s + f.wall_s, 3)))  # fmt: skip
+    return replace(out, record=replace(r, iterations=r.iterations + f.iterations, wall_s=round(r.wall_s + f.wall_s, 3)))
 
 
 def release_sources(solution: Solution, designs: Iterable[Solution], *, siblings: bool) -> list[tuple[Solution, bool]]:
@@ -442,9 +484,15 @@ def release_sources(solution: Solution, designs: Iterable[Solution], *, siblings
     return out
 
 
-def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], options: SolverOptions, *,
-                 jobs: int = 1, pool: cf.Executor | None = None,
-                 progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+def release_many(
+    solutions: dict[str, Solution],
+    designs: Iterable[Solution],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
     """Each unconverged free solution released from its `release_sources` (siblings as
     `options.release_siblings` says; in parallel, on `pool` or `jobs` local processes); the cheapest converged
     release replaces the solution, and every attempt joins its record. Returns {name: solution} for the
@@ -468,13 +516,22 @@ def release_many(solutions: dict[str, Solution], designs: Iterable[Solution], op
         starts = (*old.starts, *(o.record for o in got))
         solve_s = old.solve_s + time.perf_counter() - t0
         best = _ranked(got)
-        out[name] = (finish(old.problem, best[0], options, starts, solve_s) if best
-                     else replace(old, starts=starts, solve_s=round(solve_s, 3)))  # fmt: skip
+        out[name] = (
+            finish(old.problem, best[0], options, starts, solve_s)
+            if best
+            else replace(old, starts=starts, solve_s=round(solve_s, 3))
+        )
     return out
 
 
-def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: int = 1,
-                pool: cf.Executor | None = None, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+def refine_many(
+    solutions: Iterable[Solution],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
     """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
     call at the paper's smoothing on the release budget, see `release`, with k and n_r free); where that
     fails, once more with its own k and n_r held first on the finer mesh and then set free (`release` with
@@ -489,15 +546,24 @@ def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: 
     solutions = [s for s in solutions if s.converged]
     if options.refine_grid is None or options.release_max_cpu_s <= 0 or not solutions:
         return {}
-    tasks = [_Task("release", s.problem, replace(s.trajectory, label=f"refine[{s.trajectory.label}]"), options,
-                   grid=options.refine_grid) for s in solutions]  # fmt: skip
+    tasks = [
+        _Task(
+            "release",
+            s.problem,
+            replace(s.trajectory, label=f"refine[{s.trajectory.label}]"),
+            options,
+            grid=options.refine_grid,
+        )
+        for s in solutions
+    ]
     t0 = time.perf_counter()
     with open_pool(min(jobs, len(tasks)), pool) as workers:
         outcomes = [[o] for o in _map(tasks, workers, "accuracy refinement", progress)]
         failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
         held = [replace(tasks[i], hold=True) for i in failed]
-        for i, o in zip(failed, _map(held, workers, "accuracy refinement, held first", progress) if held else [],
-                        strict=True):  # fmt: skip
+        for i, o in zip(
+            failed, _map(held, workers, "accuracy refinement, held first", progress) if held else [], strict=True
+        ):
             outcomes[i].append(o)
     out = {}
     for old, got in zip(solutions, outcomes, strict=True):
@@ -508,8 +574,15 @@ def refine_many(solutions: Iterable[Solution], options: SolverOptions, *, jobs: 
     return out
 
 
-def chain_many(solutions: dict[str, Solution], targets: Iterable[str], options: SolverOptions, *, jobs: int = 1,
-               pool: cf.Executor | None = None, progress: Progress | None = None) -> dict[str, Solution]:  # fmt: skip
+def chain_many(
+    solutions: dict[str, Solution],
+    targets: Iterable[str],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
     """Each converged target (a key of `solutions`) solved once more from the other converged solutions of
     its actuator that share its cost function or transmission (`warm_guesses`; these warm starts alone);
     a coarse optimum its record shows polished already is not polished again (`polished_coarse_costs`).
@@ -525,8 +598,16 @@ def chain_many(solutions: dict[str, Solution], targets: Iterable[str], options: 
     if not todo:
         return {}
     polished = {s.name: polished_coarse_costs(s, options.grid) for s in todo.values()}
-    again = solve_many([s.problem for s in todo.values()], options, jobs=jobs, pool=pool, progress=progress,
-                       warm=warm, warm_only=True, polished_before=polished)  # fmt: skip
+    again = solve_many(
+        [s.problem for s in todo.values()],
+        options,
+        jobs=jobs,
+        pool=pool,
+        progress=progress,
+        warm=warm,
+        warm_only=True,
+        polished_before=polished,
+    )
     out = {}
     for key, old in todo.items():
         new = again.get(old.name)
@@ -538,8 +619,9 @@ def chain_many(solutions: dict[str, Solution], targets: Iterable[str], options: 
     return out
 
 
-def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
-           starts: Iterable[StartRecord], solve_s: float) -> Solution:  # fmt: skip
+def finish(
+    problem: Problem, outcome: StartOutcome, options: SolverOptions, starts: Iterable[StartRecord], solve_s: float
+) -> Solution:
     """The Solution of a polished outcome: costs and books evaluated on its own grid."""
     ran_on = tuple(outcome.record.grid)
     grid = next((g for g in (options.fine_grid, options.grid) if g.intervals == ran_on), Grid(ran_on))
@@ -547,10 +629,23 @@ def finish(problem: Problem, outcome: StartOutcome, options: SolverOptions,
     traj = outcome.trajectory
     params = problem.params.with_design(traj.k, traj.n_r)
     smoothed, exact, books = tc.evaluate(traj, params, alpha=options.alpha, sigma=options.sigma)
-    return with_violation(Solution(
-        problem, traj, grid, smoothed, exact, books, outcome.record.converged, outcome.record.status,
-        options.sigma, options.alpha, tuple(starts), round(solve_s, 3), versions(),
-    ))  # fmt: skip
+    return with_violation(
+        Solution(
+            problem,
+            traj,
+            grid,
+            smoothed,
+            exact,
+            books,
+            outcome.record.converged,
+            outcome.record.status,
+            options.sigma,
+            options.alpha,
+            tuple(starts),
+            round(solve_s, 3),
+            versions(),
+        )
+    )
 
 
 def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
@@ -573,10 +668,17 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
         other = with_violation(other)
         if other.feasible:
             label = f"feasible[{other.name}]"
-            candidates.append(replace(
-                other, problem=solution.problem, trajectory=replace(other.trajectory, label=label), converged=False,
-                status=solution.status, starts=solution.starts, solve_s=solution.solve_s,
-            ))  # fmt: skip
+            candidates.append(
+                replace(
+                    other,
+                    problem=solution.problem,
+                    trajectory=replace(other.trajectory, label=label),
+                    converged=False,
+                    status=solution.status,
+                    starts=solution.starts,
+                    solve_s=solution.solve_s,
+                )
+            )
     return min(candidates, key=lambda s: s.cost, default=solution)
 
 
@@ -598,8 +700,10 @@ def _admissible(design: Solution, target: Solution) -> bool:
     a, b = design.problem, target.problem
     if (a.actuator, a.params, design.sigma, design.alpha) != (b.actuator, b.params, target.sigma, target.alpha):
         return False
-    return all(fixed is None or math.isclose(value, fixed, rel_tol=1e-9)
-               for fixed, value in ((b.fix_k, design.k), (b.fix_nr, design.n_r)))  # fmt: skip
+    return all(
+        fixed is None or math.isclose(value, fixed, rel_tol=1e-9)
+        for fixed, value in ((b.fix_k, design.k), (b.fix_nr, design.n_r))
+    )
 
 
 def versions() -> dict[str, str]:
@@ -696,11 +800,18 @@ def _neighbours(problem: Problem, others: Iterable[Problem]) -> list[Problem]:
     return out
 
 
-def solve_many(problems: list[Problem], options: SolverOptions | None = None, *, jobs: int = 1,
-               progress: Progress | None = None, warm: dict[str, list[Trajectory]] | None = None,
-               pool: cf.Executor | None = None, siblings: Iterable[Solution] = (),
-               warm_only: bool = False,
-               polished_before: dict[str, tuple[float, ...]] | None = None) -> dict[str, Solution]:  # fmt: skip
+def solve_many(
+    problems: list[Problem],
+    options: SolverOptions | None = None,
+    *,
+    jobs: int = 1,
+    progress: Progress | None = None,
+    warm: dict[str, list[Trajectory]] | None = None,
+    pool: cf.Executor | None = None,
+    siblings: Iterable[Solution] = (),
+    warm_only: bool = False,
+    polished_before: dict[str, tuple[float, ...]] | None = None,
+) -> dict[str, Solution]:
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
     warm: extra guesses per problem name (e.g. the free optimum for a fixed-design problem).
@@ -716,8 +827,9 @@ def solve_many(problems: list[Problem], options: SolverOptions | None = None, *,
     options = options or SolverOptions()
     t0 = time.perf_counter()
     with open_pool(jobs, pool) as workers:
-        outcomes, polished = _rounds(problems, options, workers, progress, warm or {}, cold=not warm_only,
-                                     polished_before=polished_before)  # fmt: skip
+        outcomes, polished = _rounds(
+            problems, options, workers, progress, warm or {}, cold=not warm_only, polished_before=polished_before
+        )
     solutions = {}
     for p in problems:
         starts = [o.record for o in outcomes[p.name]] + [o.record for o in polished.get(p.name, [])]
@@ -763,8 +875,10 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
         outcomes[name].extend(got)
 
     known = polished_before or {}
-    candidates = {p.name: [o for o in _ranked(outcomes[p.name]) if not _among(o.record.cost, known.get(p.name, ()))]
-                  for p in problems}  # fmt: skip
+    candidates = {
+        p.name: [o for o in _ranked(outcomes[p.name]) if not _among(o.record.cost, known.get(p.name, ()))]
+        for p in problems
+    }
     chosen = {p.name: _polish_candidates(candidates[p.name], options.polish_candidates) for p in problems}
     tasks = [_Task("polish", p, o.trajectory, options) for p in problems for o in chosen[p.name]]
     polished = _group(_map(tasks, pool, "polish", progress))
@@ -832,8 +946,9 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     tasks = []
     for p in problems:
         done = chosen[p.name]
-        failed = [c.record.cost for c, got in zip(done, polished.get(p.name, []), strict=True)
-                  if not got.record.converged]  # fmt: skip
+        failed = [
+            c.record.cost for c, got in zip(done, polished.get(p.name, []), strict=True) if not got.record.converged
+        ]
         repeats = [o for o in candidates[p.name] if o not in done and _among(o.record.cost, failed)]
         tasks += [_Task("polish", p, o.trajectory, options) for o in repeats[: options.polish_candidates - len(done)]]
     for name, got in _group(_map(tasks, pool, "polish repeats", progress) if tasks else []).items():
@@ -910,8 +1025,9 @@ def _ranked(outcomes: list[StartOutcome]) -> list[StartOutcome]:
     return sorted(ok, key=lambda o: o.record.cost)
 
 
-def solve(problem: Problem, options: SolverOptions | None = None, *, jobs: int = 1,
-          progress: Progress | None = None) -> Solution | None:  # fmt: skip
+def solve(
+    problem: Problem, options: SolverOptions | None = None, *, jobs: int = 1, progress: Progress | None = None
+) -> Solution | None:
     """One problem with the full multistart; None only if no start returned a trajectory at all."""
     options = options or SolverOptions()
     return solve_many([problem], options, jobs=jobs, progress=progress).get(problem.name)

@@ -56,8 +56,15 @@ class Problem:
         return self.fix_k is not None or self.fix_nr is not None
 
 
-def make_problem(actuator: str, cost_fn: str, transmission_name: str, *, fix_k: float | None = None,
-                 fix_nr: float | None = None, params: HopperParams | None = None) -> Problem:  # fmt: skip
+def make_problem(
+    actuator: str,
+    cost_fn: str,
+    transmission_name: str,
+    *,
+    fix_k: float | None = None,
+    fix_nr: float | None = None,
+    params: HopperParams | None = None,
+) -> Problem:
     """A problem by names (validated), with Table 1 parameters unless `params` is given."""
     base = params or HopperParams()
     return Problem(actuator, cost_fn, base.replace(transmission=transmission(transmission_name)), fix_k, fix_nr)

@@ -119,12 +119,22 @@ class ReplayResult:
         first = self.hops[0] if self.hops else None
         cost_opt = ref.costs[self.cost_fn]
         out: dict[str, Any] = {
-            "name": self.name, "actuation": self.form, "timestep": self.timestep, "ok": self.ok,
-            "failure": self.failure, "warnings": list(self.warnings), "hops_completed": len(self.hops),
-            "steps": self.steps, "wall_s": self.wall_s, "steps_per_s": self.steps / max(self.wall_s, 1e-12),
-            "cost_opt": cost_opt, "apex_height_opt": ref.apex_height, "period_opt": ref.period,
-            "touchdown_foot_velocity_opt": ref.touchdown_foot_velocity, "growth_per_hop": self.growth_per_hop,
-        }  # fmt: skip
+            "name": self.name,
+            "actuation": self.form,
+            "timestep": self.timestep,
+            "ok": self.ok,
+            "failure": self.failure,
+            "warnings": list(self.warnings),
+            "hops_completed": len(self.hops),
+            "steps": self.steps,
+            "wall_s": self.wall_s,
+            "steps_per_s": self.steps / max(self.wall_s, 1e-12),
+            "cost_opt": cost_opt,
+            "apex_height_opt": ref.apex_height,
+            "period_opt": ref.period,
+            "touchdown_foot_velocity_opt": ref.touchdown_foot_velocity,
+            "growth_per_hop": self.growth_per_hop,
+        }
         if first is not None:
             out.update(
                 apex_height=first.apex_height,
@@ -153,9 +163,13 @@ def optimiser_values(solution: Solution) -> OptimiserValues:
     x_td = solution.trajectory.phases[0].x[-1]
     nq = len(x_td) // 2
     return OptimiserValues(
-        solution.problem.params.apex_height, solution.period, float(bounds[1]), float(bounds[2]),
-        float(x_td[nq] - x_td[nq + 1]), dict(solution.costs_exact),
-    )  # fmt: skip
+        solution.problem.params.apex_height,
+        solution.period,
+        float(bounds[1]),
+        float(bounds[2]),
+        float(x_td[nq] - x_td[nq + 1]),
+        dict(solution.costs_exact),
+    )
 
 
 def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayResult:
@@ -179,9 +193,19 @@ def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayRe
     wall = time.perf_counter() - t0
     hops, failure = _analyse(trace, solution, per_hop, opt.hops, x_apex)
     return ReplayResult(
-        solution.name, solution.problem.cost_fn, opt.form, sim.timestep, optimiser_values(solution), tuple(hops),
-        failure or trace.failure, trace.warnings, trace.steps, wall, solution.breakdown, trace,
-    )  # fmt: skip
+        solution.name,
+        solution.problem.cost_fn,
+        opt.form,
+        sim.timestep,
+        optimiser_values(solution),
+        tuple(hops),
+        failure or trace.failure,
+        trace.warnings,
+        trace.steps,
+        wall,
+        solution.breakdown,
+        trace,
+    )
 
 
 def _analyse(trace: Trace, solution: Solution, per_hop: int, n_hops: int, x_apex: np.ndarray):
@@ -214,12 +238,22 @@ def _analyse(trace: Trace, solution: Solution, per_hop: int, n_hops: int, x_apex
         hop_books = books(trace, K, a, b)
         state_end = np.concatenate([trace.qpos[b], trace.qvel[b]])
         y_opt = np.interp(trace.t[a : b + 1] - h * period, unified["t"], unified["x"][:, 0])
-        hops.append(HopReport(
-            h, float(apex_y), float(apex_t - last_apex), _time(trace, td) - h * period,
-            _time(trace, lo) - h * period, float(fv[i_td - 1]), costs(trace, K, a, b), hop_books,
-            float(np.max(np.abs(state_end - x_apex))), float(np.max(np.abs(trace.qpos[a : b + 1, 0] - y_opt))),
-            contact_loss, contact_loss - hop_books.impact,
-        ))  # fmt: skip
+        hops.append(
+            HopReport(
+                h,
+                float(apex_y),
+                float(apex_t - last_apex),
+                _time(trace, td) - h * period,
+                _time(trace, lo) - h * period,
+                float(fv[i_td - 1]),
+                costs(trace, K, a, b),
+                hop_books,
+                float(np.max(np.abs(state_end - x_apex))),
+                float(np.max(np.abs(trace.qpos[a : b + 1, 0] - y_opt))),
+                contact_loss,
+                contact_loss - hop_books.impact,
+            )
+        )
         last_apex = apex_t
     return hops, ""
 

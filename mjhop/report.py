@@ -66,21 +66,31 @@ def build(directory: str | Path, *, media: bool = True, hops: int = 2) -> Report
         v, r, n, overlays = _media(directory, solutions, hops)
         videos, recordings, notes = v, r, n
         figs += overlays
-    text = "\n".join([
-        "# mjhop report: energy-optimal hopping with PEA and SEA", "",
-        f"Rebuilt from the saved results in `{directory}` by `mjhop report {directory}`; nothing here was typed "
-        "by hand. Costs in m0 g l0, k in m0 g/l0, n in rad/l0.", "",
-        "## Where we agree with the paper and where not", "",
-        *_verdict(rows, solutions, validation, pub), "",
-        "## Figures", "",
-        *[f"![{p.stem}](figures/{p.name})" for p in figs], "",
-        "## Videos and recordings", "",
-        *_media_lines(videos, recordings, notes), "",
-        summary_markdown(rows, solutions, pub).replace("# mjhop reproduce: summary", "## Tables", 1),
-        validation_markdown(solutions, validation),
-        _robustness_section(directory),
-        _sweep_section(directory),
-    ])  # fmt: skip
+    text = "\n".join(
+        [
+            "# mjhop report: energy-optimal hopping with PEA and SEA",
+            "",
+            f"Rebuilt from the saved results in `{directory}` by `mjhop report {directory}`; nothing here was typed "
+            "by hand. Costs in m0 g l0, k in m0 g/l0, n in rad/l0.",
+            "",
+            "## Where we agree with the paper and where not",
+            "",
+            *_verdict(rows, solutions, validation, pub),
+            "",
+            "## Figures",
+            "",
+            *[f"![{p.stem}](figures/{p.name})" for p in figs],
+            "",
+            "## Videos and recordings",
+            "",
+            *_media_lines(videos, recordings, notes),
+            "",
+            summary_markdown(rows, solutions, pub).replace("# mjhop reproduce: summary", "## Tables", 1),
+            validation_markdown(solutions, validation),
+            _robustness_section(directory),
+            _sweep_section(directory),
+        ]
+    )
     report = directory / "report.md"
     atomic_write_text(report, text)
     _html(report, text)
@@ -103,8 +113,10 @@ def _sweep_section(directory: Path) -> str:
     """Each sweep under DIR/sweep/<quantity>/ (`mjhop sweep QUANTITY --out DIR/sweep/QUANTITY`)."""
     found = sorted((directory / "sweep").glob("*/sweep.md"))
     if not found:
-        return ("\n## Sweeps\n\nNot run for this folder: `mjhop sweep n_l --out DIR/sweep/n_l` (optimal PEA and "
-                "SEA costs along the transmission ratio, and the crossover).\n")  # fmt: skip
+        return (
+            "\n## Sweeps\n\nNot run for this folder: `mjhop sweep n_l --out DIR/sweep/n_l` (optimal PEA and "
+            "SEA costs along the transmission ratio, and the crossover).\n"
+        )
     parts = []
     for md in found:
         rel = md.parent.relative_to(directory)
@@ -128,48 +140,74 @@ def _fixed_by_free_name(directory: Path, solutions: dict[str, Solution]) -> dict
 def _verdict(rows: list[dict], solutions: dict[str, Solution], validation: dict, pub: dict) -> list[str]:
     lines = []
     unconverged = [r["problem"] for r in rows if not r.get("converged")]
-    lines.append(f"- **Optima**: {len(rows) - len(unconverged)} of {len(rows)} converged"
-                 + (f"; not converged (shown, never reported as optima): {', '.join(unconverged)}." if unconverged
-                    else "."))  # fmt: skip
+    lines.append(
+        f"- **Optima**: {len(rows) - len(unconverged)} of {len(rows)} converged"
+        + (f"; not converged (shown, never reported as optima): {', '.join(unconverged)}." if unconverged else ".")
+    )
     compared = [r for r in rows if "paper_cost" in r and r.get("converged")]
     above = [r for r in compared if r["cost_ratio"] > TOLERANCE]
     lower = [r for r in compared if r["cost_ratio"] < 1.0]
-    lines.append(f"- **Costs against the paper** ({len(compared)} converged published problems): "
-                 f"{len(compared) - len(above)} within 10 % or below the paper's, {len(lower)} of them below"
-                 + ("; above 1.10x: " + ", ".join(f"{r['problem']} {r['cost']:.4g} vs {r['paper_cost']}"
-                                                   for r in above) if above else "")
-                 + ". Lower costs are better optima of the same model: at the paper's own k and n our cost is "
-                 + _design_range(rows) + " the paper's.")  # fmt: skip
+    lines.append(
+        f"- **Costs against the paper** ({len(compared)} converged published problems): "
+        f"{len(compared) - len(above)} within 10 % or below the paper's, {len(lower)} of them below"
+        + (
+            "; above 1.10x: " + ", ".join(f"{r['problem']} {r['cost']:.4g} vs {r['paper_cost']}" for r in above)
+            if above
+            else ""
+        )
+        + ". Lower costs are better optima of the same model: at the paper's own k and n our cost is "
+        + _design_range(rows)
+        + " the paper's."
+    )
     decided = [w for w in winners(solutions, pub) if w["ours"] and w["paper"]]
     disagree = [w for w in decided if w["ours"] != w["paper"]]
     by_design = [f"{w['transmission']} {w['cost_fn']}" for w in decided if w["basis"] == "feasible design"]
-    lines.append(f"- **Which actuator wins**: we agree with the paper on {len(decided) - len(disagree)} of "
-                 f"{len(decided)} decidable comparisons" + (": we differ on " + ", ".join(
-                     f"{w['transmission']} {w['cost_fn']}" for w in disagree) if disagree else "")
-                 + (f" ({', '.join(by_design)}: decided by a feasible design of the winner, whose own optimum did "
-                    "not converge, costing less than the other side's optimum)" if by_design else "")
-                 + ".")  # fmt: skip
+    lines.append(
+        f"- **Which actuator wins**: we agree with the paper on {len(decided) - len(disagree)} of "
+        f"{len(decided)} decidable comparisons"
+        + (": we differ on " + ", ".join(f"{w['transmission']} {w['cost_fn']}" for w in disagree) if disagree else "")
+        + (
+            f" ({', '.join(by_design)}: decided by a feasible design of the winner, whose own optimum did "
+            "not converge, costing less than the other side's optimum)"
+            if by_design
+            else ""
+        )
+        + "."
+    )
     knee = [w for w in winners(solutions, pub) if w["transmission"] == "knee"]
-    lines.append("- **Knee (n_l = 2), not published**: " + "; ".join(
-        f"{w['cost_fn']}: " + (f"{w['ours']} ({w['pea']:.4g} PEA vs {w['sea']:.4g} SEA"
-                               + (", by a feasible design)" if w["basis"] == "feasible design" else ")")
-                               if w["ours"] else
-                               "undecided (an optimum did not converge)") for w in knee) + ".")  # fmt: skip
+    lines.append(
+        "- **Knee (n_l = 2), not published**: "
+        + "; ".join(
+            f"{w['cost_fn']}: "
+            + (
+                f"{w['ours']} ({w['pea']:.4g} PEA vs {w['sea']:.4g} SEA"
+                + (", by a feasible design)" if w["basis"] == "feasible design" else ")")
+                if w["ours"]
+                else "undecided (an optimum did not converge)"
+            )
+            for w in knee
+        )
+        + "."
+    )
     run = [(n, f) for n in solutions for f in ("callback", "native") if validation.get(n, {}).get(f)]
     if not run:
-        lines.append("- **MuJoCo**: not run for this folder (no validation.json: `mjhop reproduce --out DIR` "
-                     "replays every optimum).")  # fmt: skip
+        lines.append(
+            "- **MuJoCo**: not run for this folder (no validation.json: `mjhop reproduce --out DIR` "
+            "replays every optimum)."
+        )
         return lines
     verdicts_run = {(n, f): verdicts.replay(validation[n][f], converged=solutions[n].converged) for n, f in run}
     passed = [key for key, v in verdicts_run.items() if v.passes]
     misses = [f"{n} ({f}: {'; '.join(v.reasons())})" for (n, f), v in verdicts_run.items() if not v.passes]
     not_run = 2 * len(solutions) - len(run)
-    lines.append(f"- **MuJoCo**: {len(passed)} of {len(run)} one-hop open-loop replays pass (apex within "
-                 f"{verdicts.REPLAY['apex']:.1%}, every cost within {verdicts.REPLAY['cost']:.0%}, energy books "
-                 f"closed to {verdicts.REPLAY['energy_residual']:g}, converged optimum)"
-                 + (f", {not_run} not run" if not_run else "")
-                 + (": misses " + "; ".join(misses) if misses else "")
-                 + ". See the validation table for every number.")  # fmt: skip
+    lines.append(
+        f"- **MuJoCo**: {len(passed)} of {len(run)} one-hop open-loop replays pass (apex within "
+        f"{verdicts.REPLAY['apex']:.1%}, every cost within {verdicts.REPLAY['cost']:.0%}, energy books "
+        f"closed to {verdicts.REPLAY['energy_residual']:g}, converged optimum)"
+        + (f", {not_run} not run" if not_run else "")
+        + (": misses " + "; ".join(misses) if misses else "")
+        + ". See the validation table for every number."
+    )
     return lines
 
 
@@ -245,6 +283,9 @@ def _html(report: Path, text: str) -> None:
     except ImportError:
         return
     body = markdown.markdown(text, extensions=["tables"])
-    atomic_write_text(report.with_suffix(".html"), f"<!doctype html><meta charset='utf-8'><title>mjhop report</title>"
-                                                   f"<body style='max-width:70em;margin:auto;font-family:sans-serif'>"
-                                                   f"{body}</body>")  # fmt: skip
+    atomic_write_text(
+        report.with_suffix(".html"),
+        f"<!doctype html><meta charset='utf-8'><title>mjhop report</title>"
+        f"<body style='max-width:70em;margin:auto;font-family:sans-serif'>"
+        f"{body}</body>",
+    )

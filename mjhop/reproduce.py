@@ -39,8 +39,9 @@ from mjhop.summary import published, summary_markdown, summary_rows, to_csv, val
 def fixed_problem(problem: Problem, paper: dict) -> Problem:
     """The problem with k and n_r held at the paper's optimum (n_r = n / n_l)."""
     n_r = max(1.0, paper["n"] / problem.params.transmission.n_l)
-    return make_problem(problem.actuator, problem.cost_fn, problem.transmission, fix_k=paper["k"], fix_nr=n_r,
-                        params=problem.params)  # fmt: skip
+    return make_problem(
+        problem.actuator, problem.cost_fn, problem.transmission, fix_k=paper["k"], fix_nr=n_r, params=problem.params
+    )
 
 
 @dataclass(frozen=True)
@@ -126,13 +127,19 @@ def _fixed_designs(out, problems, solutions, pub, options, pool, progress, *, fo
     fixed_problems = {
         p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
     }
-    existing = {} if force else _load_existing(fixed_dir, list(fixed_problems.values()),
-                                               unconverged=not retry_unconverged)  # fmt: skip
+    existing = (
+        {} if force else _load_existing(fixed_dir, list(fixed_problems.values()), unconverged=not retry_unconverged)
+    )
     existing = _with_feasible_designs(fixed_dir, existing, existing.values())
     by_name = _solve_missing(
-        list(fixed_problems.values()), fixed_dir, existing, options, pool, progress,
+        list(fixed_problems.values()),
+        fixed_dir,
+        existing,
+        options,
+        pool,
+        progress,
         warm_from={f"free:{n}": s for n, s in solutions.items()},
-    )  # fmt: skip
+    )
     return {free: by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in by_name}
 
 
@@ -145,9 +152,17 @@ def _accurate(out, solutions, options, pool, progress, force, *, among=None):
     return {**solutions, **refined}, checks
 
 
-def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force: bool = False,
-        progress: Progress | None = None, problems: list[Problem] | None = None,
-        retry_unconverged: bool = True, chain: bool = True) -> ReproduceResult:  # fmt: skip
+def run(
+    out: Path,
+    *,
+    options: SolverOptions | None = None,
+    jobs: int = 1,
+    force: bool = False,
+    progress: Progress | None = None,
+    problems: list[Problem] | None = None,
+    retry_unconverged: bool = True,
+    chain: bool = True,
+) -> ReproduceResult:
     """Solve (or resume) everything and write the summary; see the module docstring.
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
@@ -173,11 +188,21 @@ def run(out: Path, *, options: SolverOptions | None = None, jobs: int = 1, force
             solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, pool, progress)
 
         fixed, (solutions, checks) = _beside(
-            partial(_fixed_designs, out, problems, solutions, pub, options, pool, progress, force=force,
-                    retry_unconverged=retry_unconverged),
+            partial(
+                _fixed_designs,
+                out,
+                problems,
+                solutions,
+                pub,
+                options,
+                pool,
+                progress,
+                force=force,
+                retry_unconverged=retry_unconverged,
+            ),
             partial(_accurate, out, solutions, options, pool, progress, force),
             parallel=pool is not None,
-        )  # fmt: skip
+        )
         settled = solutions
         solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, pool, progress)
         solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
@@ -205,8 +230,17 @@ def _beside(main, side, *, parallel: bool):
 
 def _validations(out: Path, solutions: dict[str, Solution], pool, progress, force: bool) -> dict[str, dict]:
     """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
-    return accuracy.cached_map(out / "validation.json", out, solutions, _validate_one, "MuJoCo replay", pool=pool,
-                               progress=progress, force=force, computation=VALIDATION_COMPUTATION)  # fmt: skip
+    return accuracy.cached_map(
+        out / "validation.json",
+        out,
+        solutions,
+        _validate_one,
+        "MuJoCo replay",
+        pool=pool,
+        progress=progress,
+        force=force,
+        computation=VALIDATION_COMPUTATION,
+    )
 
 
 VALIDATION_COMPUTATION = "replay.replay(hops=1, forms=callback+native, " + repr(ReplayOptions().sim) + ")"

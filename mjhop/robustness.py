@@ -84,9 +84,11 @@ class Runs:
 
     @classmethod
     def concat(cls, parts: list[Runs]) -> Runs:
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("errors", "hops", "apex", "costs",
-                                                                              "saturated")),
-                   sum(p.steps for p in parts), sum(p.wall_s for p in parts))  # fmt: skip
+        return cls(
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("errors", "hops", "apex", "costs", "saturated")),
+            sum(p.steps for p in parts),
+            sum(p.wall_s for p in parts),
+        )
 
 
 # --- studies -------------------------------------------------------------------------------------------
@@ -143,9 +145,11 @@ def check_study_size(runs: int, hops: int, actuator: str) -> None:
     need = study_bytes(runs, hops, actuator)
     have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     if need > MEMORY_SHARE * have:
-        raise ParameterError(f"{runs} runs x {hops} hops need about {need / 2**30:.3g} GiB for their results, "
-                             f"more than {MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB: use fewer "
-                             "runs or hops, or split the study")  # fmt: skip
+        raise ParameterError(
+            f"{runs} runs x {hops} hops need about {need / 2**30:.3g} GiB for their results, "
+            f"more than {MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB: use fewer "
+            "runs or hops, or split the study"
+        )
 
 
 _DESIGN_FIELDS = {"k": "k", "zeta": "zeta", "m1": "m1", "m2": "m2", "j_rot": "j_rot", "K": "K", "apex": "apex_height"}
@@ -163,14 +167,23 @@ def check_errors(errors: np.ndarray, params, options: StudyOptions) -> None:
                 raise ParameterError(f"{name} error {e:+.4g}: {exc}") from None
     col = errors[:, PARAMETERS.index("timestep")]
     if len(col) and not 0 < options.timestep * (1.0 + col.max()) <= TIMESTEP_MAX:
-        raise ParameterError(f"timestep error {col.max():+.4g}: the time step {options.timestep * (1 + col.max()):.4g} "
-                             f"is outside (0, {TIMESTEP_MAX:g}] time units")  # fmt: skip
+        raise ParameterError(
+            f"timestep error {col.max():+.4g}: the time step {options.timestep * (1 + col.max()):.4g} "
+            f"is outside (0, {TIMESTEP_MAX:g}] time units"
+        )
 
 
 # --- running ---------------------------------------------------------------------------------------------
-def run_study(solution_path: str | Path, errors: np.ndarray, options: StudyOptions, out: str | Path | None = None,
-              *, executor: str = "local", address: str | None = None,
-              progress: Callable[[str, int, int], None] | None = None) -> Runs:  # fmt: skip
+def run_study(
+    solution_path: str | Path,
+    errors: np.ndarray,
+    options: StudyOptions,
+    out: str | Path | None = None,
+    *,
+    executor: str = "local",
+    address: str | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> Runs:
     """Simulate every row of `errors`, in chunks (resumed from `out` when given).
 
     executor "dask": `address` is a scheduler address ("tcp://host:8786") or a `dask.distributed.Client`.
@@ -236,8 +249,14 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     import json
     from dataclasses import asdict
 
-    what = {"solution": solution.content_sha256(), "mode": options.mode, "hops": options.hops,
-            "timestep": options.timestep, "gains": asdict(options.gains), "weights": asdict(options.weights)}
+    what = {
+        "solution": solution.content_sha256(),
+        "mode": options.mode,
+        "hops": options.hops,
+        "timestep": options.timestep,
+        "gains": asdict(options.gains),
+        "weights": asdict(options.weights),
+    }
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
@@ -258,16 +277,23 @@ def _load_chunk(out: Path, i: int, errors: np.ndarray, fingerprint: str) -> Runs
                 return None  # computed from another solution or with other settings: recompute
             if z["errors"].shape != errors.shape or not np.array_equal(z["errors"], errors):
                 return None  # another study's chunk: recompute
-            return Runs(z["errors"], z["hops"], z["apex"], z["costs"], z["saturated"], int(z["steps"]),
-                        float(z["wall_s"]))  # fmt: skip
+            return Runs(
+                z["errors"], z["hops"], z["apex"], z["costs"], z["saturated"], int(z["steps"]), float(z["wall_s"])
+            )
     except (OSError, KeyError, ValueError):
         return None  # damaged: recompute
 
 
 # --- the batch simulation ------------------------------------------------------------------------------
-def simulate(solution: Solution, errors: np.ndarray, options: StudyOptions,
-             state_offsets: np.ndarray | None = None, *, clock_offsets: np.ndarray | None = None,
-             controller_state: np.ndarray | None = None) -> Runs:  # fmt: skip
+def simulate(
+    solution: Solution,
+    errors: np.ndarray,
+    options: StudyOptions,
+    state_offsets: np.ndarray | None = None,
+    *,
+    clock_offsets: np.ndarray | None = None,
+    controller_state: np.ndarray | None = None,
+) -> Runs:
     """Run every row of `errors` (see module doc) in one `mujoco.batch`; `state_offsets` (n, 2 nq), if given,
     are added to each run's initial apex state (flight layout), `clock_offsets` (n,) [time] to where each
     run's clock starts (open loop and the clock-driven baseline), `controller_state` (n,) is each run's
@@ -281,12 +307,14 @@ def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
     latency at the study's time step (`detection_latency`), and the per-hop correction's sensitivity as
     this simulation measures it (the next apex's rise per unit correction, by central differences of one
     nominal hop), so that its gain is set on the plant it acts on rather than on the design model."""
-    law = lqr.BatchLaw(lqr.design(solution, options.weights), solution,
-                       latency=detection_latency(solution, options.timestep))  # fmt: skip
+    law = lqr.BatchLaw(
+        lqr.design(solution, options.weights), solution, latency=detection_latency(solution, options.timestep)
+    )
     probe = 0.05
     one_hop = replace(options, hops=1, threads=1)
-    runs = _simulate(solution, errors_matrix([{}, {}]), one_hop, law.replaced(apex_gain=0.0), None, None,
-                     np.array([probe, -probe]))  # fmt: skip
+    runs = _simulate(
+        solution, errors_matrix([{}, {}]), one_hop, law.replaced(apex_gain=0.0), None, None, np.array([probe, -probe])
+    )
     if np.all(runs.hops >= 1):
         law = law.replaced(sensitivity=float((runs.apex[0, 0] - runs.apex[1, 0]) / (2 * probe)))
     return law
@@ -351,15 +379,30 @@ def _simulate(solution, errors, options, law, state_offsets, clock_offsets, cont
             on = np.ones(len(ids)) if stance_fb else (~stance).astype(float)
             bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
             ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
-        rec = b.rollout(CHUNK_STEPS, control=ctrl, control_spec=control_spec,
-                        record=("qpos", "qvel", "actuator_force", TIME), ids=ids)  # fmt: skip
+        rec = b.rollout(
+            CHUNK_STEPS,
+            control=ctrl,
+            control_spec=control_spec,
+            record=("qpos", "qvel", "actuator_force", TIME),
+            ids=ids,
+        )
         steps += len(ids) * CHUNK_STEPS
         state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, on_apex)
         state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0
-    return Runs(errors, state.hops, state.apex, state.costs, state.sat_time / np.maximum(state.sim_time, 1e-12),
-                steps, wall, state.apex_state, state.first_events, state.apex_time,
-                state.apex_controller)  # fmt: skip
+    return Runs(
+        errors,
+        state.hops,
+        state.apex,
+        state.costs,
+        state.sat_time / np.maximum(state.sim_time, 1e-12),
+        steps,
+        wall,
+        state.apex_state,
+        state.first_events,
+        state.apex_time,
+        state.apex_controller,
+    )
 
 
 def detection_latency(solution: Solution, timestep: float) -> tuple[float, float]:
@@ -427,10 +470,26 @@ class _RunState:
     def start(cls, n: int, H: int, nstate: int) -> _RunState:
         z, zi = np.zeros(n), np.zeros(n, int)
         nan = np.nan
-        return cls(np.ones(n, bool), zi.copy(), z.copy(), zi.copy(), z.copy(), np.full((n, H), nan),
-                   np.full((n, H, 3), nan), np.zeros((n, 3)), z.copy(), z.copy(),
-                   np.full((n, H, nstate), nan), z.copy(), z.copy(), np.full((n, 2), nan), z.copy(),
-                   np.full((n, nstate + 1), nan), np.full((n, H), nan), np.full((n, H), nan))  # fmt: skip
+        return cls(
+            np.ones(n, bool),
+            zi.copy(),
+            z.copy(),
+            zi.copy(),
+            z.copy(),
+            np.full((n, H), nan),
+            np.full((n, H, 3), nan),
+            np.zeros((n, 3)),
+            z.copy(),
+            z.copy(),
+            np.full((n, H, nstate), nan),
+            z.copy(),
+            z.copy(),
+            np.full((n, 2), nan),
+            z.copy(),
+            np.full((n, nstate + 1), nan),
+            np.full((n, H), nan),
+            np.full((n, H), nan),
+        )
 
     def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
         """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
@@ -486,8 +545,9 @@ class _RunState:
                 self.phase[a] = 0
                 # Flight down is indexed to end at the predicted touchdown: a ballistic fall from this apex to
                 # the optimum's touchdown height, so a low hop meets the ground with the leg where it should be.
-                fall = ref.events[1] * np.sqrt(np.maximum(q[apex, j, 0] - ref.touchdown_height, 0.0)
-                                               / (ref.apex_height - ref.touchdown_height))  # fmt: skip
+                fall = ref.events[1] * np.sqrt(
+                    np.maximum(q[apex, j, 0] - ref.touchdown_height, 0.0) / (ref.apex_height - ref.touchdown_height)
+                )
                 self.t_event[a] = t[apex, j] + fall - ref.events[1]
                 saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
                 self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
@@ -534,8 +594,9 @@ def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
     energy = (params.m1 + params.m2) * params.g * (runs.apex - y_td)
     per_run = _finite_mean(runs.costs[:, :, c]) / nominal - 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        per_energy = _finite_mean(runs.costs[:, :, c] / energy) / (nominal / ((params.m1 + params.m2) * params.g
-                                                                              * fall)) - 1.0  # fmt: skip
+        per_energy = (
+            _finite_mean(runs.costs[:, :, c] / energy) / (nominal / ((params.m1 + params.m2) * params.g * fall)) - 1.0
+        )
     survived = runs.hops >= hops
 
     def within(err, first=0):
@@ -575,8 +636,14 @@ def motor_constant_effect(solution: Solution, error: float) -> dict[str, float]:
     from mjhop.integrate import reintegrate
 
     base = reintegrate(solution)
-    other = reintegrate(replace(solution, problem=replace(solution.problem, params=solution.problem.params.replace(
-        K=solution.problem.params.K * (1.0 + error)))))  # fmt: skip
+    other = reintegrate(
+        replace(
+            solution,
+            problem=replace(
+                solution.problem, params=solution.problem.params.replace(K=solution.problem.params.K * (1.0 + error))
+            ),
+        )
+    )
     return {k: other.costs_exact[k] / base.costs_exact[k] - 1.0 for k in COST_FUNCTIONS if base.costs_exact[k]}
 
 
@@ -629,10 +696,14 @@ def table(runs: Runs, solution: Solution, hops: int) -> list[dict[str, float | s
         errs = ", ".join(f"{p} {runs.errors[i, j]:+.3g}" for j, p in enumerate(PARAMETERS) if runs.errors[i, j])
         apex = runs.apex[i][np.isfinite(runs.apex[i])]
         cost = runs.costs[i, :, c][np.isfinite(runs.costs[i, :, c])]
-        rows.append({
-            "errors": errs or "nominal", "hops": int(runs.hops[i]), "of": hops,
-            "apex_error_max": float(np.max(np.abs(apex - y_star)) / y_star) if len(apex) else math.nan,
-            "cost_increase": float(np.mean(cost) / nominal - 1.0) if len(cost) else math.nan,
-            "saturated": float(runs.saturated[i]),
-        })  # fmt: skip
+        rows.append(
+            {
+                "errors": errs or "nominal",
+                "hops": int(runs.hops[i]),
+                "of": hops,
+                "apex_error_max": float(np.max(np.abs(apex - y_star)) / y_star) if len(apex) else math.nan,
+                "cost_increase": float(np.mean(cost) / nominal - 1.0) if len(cost) else math.nan,
+                "saturated": float(runs.saturated[i]),
+            }
+        )
     return rows

@@ -46,10 +46,30 @@ SCHEMAS = (SCHEMA, "mjhop.solution/1")
 FEASIBILITY_TOL = 1e-6
 """Largest constraint violation of a feasible trajectory (converged optima reach 1e-8, IPOPT's bound relaxation)."""
 REQUIRED_KEYS = (
-    "schema", "actuator", "cost_fn", "transmission", "cost", "cost_exact", "costs_smoothed", "costs_exact", "k",
-    "n_r", "n", "period", "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions",
-    "params", "grid", "sigma", "alpha",
-)  # fmt: skip
+    "schema",
+    "actuator",
+    "cost_fn",
+    "transmission",
+    "cost",
+    "cost_exact",
+    "costs_smoothed",
+    "costs_exact",
+    "k",
+    "n_r",
+    "n",
+    "period",
+    "phase_durations",
+    "breakdown",
+    "converged",
+    "status",
+    "starts",
+    "solve_s",
+    "versions",
+    "params",
+    "grid",
+    "sigma",
+    "alpha",
+)
 
 
 class SolutionFileError(UserInputError):
@@ -168,10 +188,20 @@ class Solution:
         and the solver's verdict. Run times, versions and start records are left out: they say how it was
         found, not what it is. Caches of results computed from a solution key on it, and `load` checks it."""
         p, traj = self.problem, self.trajectory
-        head = {"actuator": p.actuator, "cost_fn": p.cost_fn, "params": p.params.to_dict(), "fix_k": p.fix_k,
-                "fix_nr": p.fix_nr, "k": traj.k, "n_r": traj.n_r, "durations": list(traj.durations),
-                "sigma": self.sigma, "alpha": self.alpha, "converged": self.converged,
-                "status": self.status}  # fmt: skip
+        head = {
+            "actuator": p.actuator,
+            "cost_fn": p.cost_fn,
+            "params": p.params.to_dict(),
+            "fix_k": p.fix_k,
+            "fix_nr": p.fix_nr,
+            "k": traj.k,
+            "n_r": traj.n_r,
+            "durations": list(traj.durations),
+            "sigma": self.sigma,
+            "alpha": self.alpha,
+            "converged": self.converged,
+            "status": self.status,
+        }
         digest = hashlib.sha256(json.dumps(jsonable(head), sort_keys=True).encode())
         arrays = [a for ph in traj.phases for a in (ph.tau, ph.x)] + [traj.control_t, traj.control_T]
         for a in arrays:
@@ -381,8 +411,11 @@ def _phase(arrays: dict[str, np.ndarray], ph: int, intervals: int, degree: int, 
 def _grid(meta: dict[str, Any]) -> Grid:
     g = _typed(meta, "grid", dict, "{intervals: [3 integers], degree: integer}")
     intervals, degree = g.get("intervals"), g.get("degree")
-    counts_ok = isinstance(intervals, list) and len(intervals) == 3 and all(
-        isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in intervals)  # fmt: skip
+    counts_ok = (
+        isinstance(intervals, list)
+        and len(intervals) == 3
+        and all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in intervals)
+    )
     if not (counts_ok and isinstance(degree, int) and not isinstance(degree, bool) and degree >= 1):
         raise _FieldError(f"grid = {g!r}, expected three interval counts of at least 2 and a degree of at least 1")
     return Grid(tuple(intervals), degree)
@@ -390,8 +423,9 @@ def _grid(meta: dict[str, Any]) -> Grid:
 
 def _durations(meta: dict[str, Any], period: float) -> tuple[float, float, float]:
     d = _typed(meta, "phase_durations", list, "three positive numbers")
-    if len(d) != 3 or any(isinstance(v, bool) or not isinstance(v, int | float) or not (v > 0 and math.isfinite(v))
-                          for v in d):  # fmt: skip
+    if len(d) != 3 or any(
+        isinstance(v, bool) or not isinstance(v, int | float) or not (v > 0 and math.isfinite(v)) for v in d
+    ):
         raise _FieldError(f"phase_durations = {d!r}, expected three positive numbers")
     if abs(sum(d) - period) > _REL * period:
         raise _FieldError(f"phase_durations sum to {sum(d)!r}, expected the period {period!r}")
@@ -426,8 +460,9 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
     durations = _durations(meta, period)
     control_t = _vector(arrays, "control_t")
     if abs(control_t[0]) > _REL * period or abs(control_t[-1] - period) > _REL * period:
-        raise _FieldError(f"array control_t runs from {control_t[0]!r} to {control_t[-1]!r}, expected 0 to the "
-                          f"period {period!r}")  # fmt: skip
+        raise _FieldError(
+            f"array control_t runs from {control_t[0]!r} to {control_t[-1]!r}, expected 0 to the period {period!r}"
+        )
     control_T = arrays["control_T"]
     if control_T.shape != control_t.shape:
         raise _FieldError(f"array control_T has shape {control_T.shape}, expected {control_t.shape} as control_t")
@@ -438,15 +473,23 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
     costs_smoothed, costs_exact = _cost_table(meta, "costs_smoothed"), _cost_table(meta, "costs_exact")
     if _number(meta, "cost") != costs_smoothed[problem.cost_fn]:
         raise _FieldError(f"cost = {meta['cost']!r}, expected costs_smoothed[{problem.cost_fn!r}]")
-    traj = Trajectory(k, n_r, durations, phases, control_t, control_T.astype(float),
-                      label=str(meta.get("label", "")))  # fmt: skip
+    traj = Trajectory(k, n_r, durations, phases, control_t, control_T.astype(float), label=str(meta.get("label", "")))
     return Solution(
-        problem, traj, grid, costs_smoothed, costs_exact, _breakdown(meta),
-        _typed(meta, "converged", bool, "true or false"), _typed(meta, "status", str, "IPOPT's status"),
-        _number(meta, "sigma", positive=True), _number(meta, "alpha", positive=True), _starts(meta),
-        _number(meta, "solve_s"), dict(_typed(meta, "versions", dict, "{package: version}")),
+        problem,
+        traj,
+        grid,
+        costs_smoothed,
+        costs_exact,
+        _breakdown(meta),
+        _typed(meta, "converged", bool, "true or false"),
+        _typed(meta, "status", str, "IPOPT's status"),
+        _number(meta, "sigma", positive=True),
+        _number(meta, "alpha", positive=True),
+        _starts(meta),
+        _number(meta, "solve_s"),
+        dict(_typed(meta, "versions", dict, "{package: version}")),
         float("nan") if meta.get("max_violation") is None else _number(meta, "max_violation"),
-    )  # fmt: skip
+    )
 
 
 def _breakdown(meta: dict[str, Any]) -> Breakdown:
@@ -468,11 +511,17 @@ def _starts(meta: dict[str, Any]) -> tuple[StartRecord, ...]:
     out = []
     for i, s in enumerate(records):
         try:
-            out.append(StartRecord(
-                str(s["label"]), str(s["status"]), bool(s["converged"]),
-                float("nan") if s["cost"] is None else float(s["cost"]), int(s["iterations"]),
-                float(s["wall_s"]), tuple(int(n) for n in s.get("grid", (0, 0, 0))),
-            ))  # fmt: skip
+            out.append(
+                StartRecord(
+                    str(s["label"]),
+                    str(s["status"]),
+                    bool(s["converged"]),
+                    float("nan") if s["cost"] is None else float(s["cost"]),
+                    int(s["iterations"]),
+                    float(s["wall_s"]),
+                    tuple(int(n) for n in s.get("grid", (0, 0, 0))),
+                )
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise _FieldError(f"starts[{i}] = {s!r} is not a start record ({exc})") from None
     return tuple(out)

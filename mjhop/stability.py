@@ -99,8 +99,10 @@ def _variational(actuator: str, phase: str, cols: int) -> tuple[ca.Function, ca.
     dPhi = ca.reshape((A @ Phi).T, n * cols, 1) if cols else ca.DM.zeros(0, 1)
     dw = ca.vertcat(f, 1.0, dPhi)
     args = [w, T, slope, p]
-    return (ca.Function(f"var_{phase}", args, [dw]),
-            ca.Function(f"var_jac_{phase}", args, [ca.densify(ca.jacobian(dw, w))]))  # fmt: skip
+    return (
+        ca.Function(f"var_{phase}", args, [dw]),
+        ca.Function(f"var_jac_{phase}", args, [ca.densify(ca.jacobian(dw, w))]),
+    )
 
 
 def _dense(*values) -> list[np.ndarray]:
@@ -137,8 +139,9 @@ def variational_map(solution: Solution, *, rtol: float = 1e-8, atol: float = 1e-
     z0 = np.append(solution.trajectory.phases[0].x[0], 0.0)
     _, Phi = _hop(solution, z0, np.eye(nf + 1), rtol=rtol, atol=atol)
     keep = [i for i in range(nf + 1) if i != nf // 2]
-    return ReturnMap(solution.name, "variational equations of the optimiser's model", coordinates(act),
-                     Phi[np.ix_(keep, keep)])  # fmt: skip
+    return ReturnMap(
+        solution.name, "variational equations of the optimiser's model", coordinates(act), Phi[np.ix_(keep, keep)]
+    )
 
 
 def _hop(solution: Solution, z0: np.ndarray, Phi0: np.ndarray, *, rtol: float, atol: float):
@@ -231,8 +234,7 @@ def _saltation(DR: np.ndarray, F_plus: np.ndarray, F_minus: np.ndarray, guard_gr
 
 
 # --- MuJoCo -----------------------------------------------------------------------------------------------------
-def mujoco_map(solution: Solution, *, form: str = "callback", timestep: float = 5e-5,
-               step: float = 1e-3) -> ReturnMap:  # fmt: skip
+def mujoco_map(solution: Solution, *, form: str = "callback", timestep: float = 5e-5, step: float = 1e-3) -> ReturnMap:
     """The open-loop return map of `solution` in MuJoCo by central differences of size `step` [l0, l0 / time
     or time] on each coordinate (module doc); `form`: the gear friction's actuation form.
 
@@ -316,8 +318,7 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     nf = len(LAYOUTS[act].flight)
     nq = nf // 2
     state_coords = [i for i in range(nf) if i != nq]
-    names = [LAYOUTS[act].flight[i] for i in state_coords] + (["theta"] if on_clock else []) + (
-        ["c"] if c_step else [])  # fmt: skip
+    names = [LAYOUTS[act].flight[i] for i in state_coords] + (["theta"] if on_clock else []) + (["c"] if c_step else [])
     dim = len(names)
     offsets, clocks, cs = np.zeros((2 * dim, nf)), np.zeros(2 * dim), np.zeros(2 * dim)
     steps = [step] * len(state_coords) + ([step] if on_clock else []) + ([c_step] if c_step else [])
@@ -330,8 +331,9 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
             else:
                 cs[r] = sign * steps[k]
     one_hop = replace(options, hops=1)
-    runs = rb.simulate(solution, rb.errors_matrix([{}] * (2 * dim)), one_hop, offsets, clock_offsets=clocks,
-                       controller_state=cs)  # fmt: skip
+    runs = rb.simulate(
+        solution, rb.errors_matrix([{}] * (2 * dim)), one_hop, offsets, clock_offsets=clocks, controller_state=cs
+    )
     if np.any(runs.hops < 1):
         raise RuntimeError(f"{solution.name}: a perturbed hop failed under {mode}")
     ends = [runs.apex_state[:, 0, state_coords]]
@@ -341,5 +343,6 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
         ends.append(runs.apex_controller[:, 0, None])
     end = np.hstack(ends)
     jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / (2 * steps[k]) for k in range(dim)])
-    return ReturnMap(solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})",
-                     tuple(names), jac)  # fmt: skip
+    return ReturnMap(
+        solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", tuple(names), jac
+    )

@@ -38,27 +38,45 @@ def summary_rows(solutions, fixed, checks, pub) -> list[dict]:
                 shares = s.breakdown.losses()
                 chk = checks.get(name, {})
                 row = {
-                    "problem": name, "transmission": t, "actuator": a, "cost_fn": c,
-                    "converged": s.converged, "status": s.status,
-                    "cost": s.cost, "cost_exact": s.cost_exact, "k": s.k, "n": s.n, "n_r": s.n_r,
+                    "problem": name,
+                    "transmission": t,
+                    "actuator": a,
+                    "cost_fn": c,
+                    "converged": s.converged,
+                    "status": s.status,
+                    "cost": s.cost,
+                    "cost_exact": s.cost_exact,
+                    "k": s.k,
+                    "n": s.n,
+                    "n_r": s.n_r,
                     "period": s.period,
-                    "damping_share": shares["damping"], "friction_share": shares["friction"],
+                    "damping_share": shares["damping"],
+                    "friction_share": shares["friction"],
                     "impact_share": shares["impact"],
-                    "positive_work": s.breakdown.positive_work, "thermal": s.breakdown.thermal,
+                    "positive_work": s.breakdown.positive_work,
+                    "thermal": s.breakdown.thermal,
                     "energy_residual_rel": s.breakdown.residual_rel,
-                    "starts_converged": sum(r.converged for r in s.starts), "starts": len(s.starts),
-                    "reint_apex_error": chk.get("apex_error"), "reint_cost_error": chk.get("cost_rel_error"),
-                    "feasible": s.feasible, "max_violation": s.max_violation, "origin": s.trajectory.label,
-                }  # fmt: skip
+                    "starts_converged": sum(r.converged for r in s.starts),
+                    "starts": len(s.starts),
+                    "reint_apex_error": chk.get("apex_error"),
+                    "reint_cost_error": chk.get("cost_rel_error"),
+                    "feasible": s.feasible,
+                    "max_violation": s.max_violation,
+                    "origin": s.trajectory.label,
+                }
                 paper = pub.get(t, {}).get(a, {}).get(c)
                 if paper:
                     f = fixed.get(name)
-                    row.update({
-                        "paper_cost": paper["cost"], "paper_k": paper["k"], "paper_n": paper["n"],
-                        "cost_ratio": s.cost / paper["cost"],
-                        "cost_at_paper_design": f.cost if f and f.converged else None,
-                        "paper_design_ratio": (f.cost / paper["cost"]) if f and f.converged else None,
-                    })  # fmt: skip
+                    row.update(
+                        {
+                            "paper_cost": paper["cost"],
+                            "paper_k": paper["k"],
+                            "paper_n": paper["n"],
+                            "cost_ratio": s.cost / paper["cost"],
+                            "cost_at_paper_design": f.cost if f and f.converged else None,
+                            "paper_design_ratio": (f.cost / paper["cost"]) if f and f.converged else None,
+                        }
+                    )
                 rows.append(row)
     return rows
 
@@ -83,32 +101,74 @@ def winners(solutions: dict[str, Solution], pub: dict) -> list[dict]:
             paper = None
             if t in pub:
                 paper = "PEA" if pub[t]["pea"][c]["cost"] < pub[t]["sea"][c]["cost"] else "SEA"
-            out.append({"transmission": t, "cost_fn": c, "ours": ours, "paper": paper, "basis": basis,
-                        "pea": pea.cost if pea else None, "sea": sea.cost if sea else None})  # fmt: skip
+            out.append(
+                {
+                    "transmission": t,
+                    "cost_fn": c,
+                    "ours": ours,
+                    "paper": paper,
+                    "basis": basis,
+                    "pea": pea.cost if pea else None,
+                    "sea": sea.cost if sea else None,
+                }
+            )
     return out
 
 
 def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict) -> str:
     lines = ["# mjhop reproduce: summary", ""]
     conv = sum(1 for r in rows if r.get("converged"))
-    lines.append(f"{conv} of {len(rows)} problems converged. Costs in m0 g l0 (smoothed objective; exact = "
-                 "unsmoothed integrand on the same trajectory), k in m0 g/l0, n = n_r n_l in rad/l0.")  # fmt: skip
+    lines.append(
+        f"{conv} of {len(rows)} problems converged. Costs in m0 g l0 (smoothed objective; exact = "
+        "unsmoothed integrand on the same trajectory), k in m0 g/l0, n = n_r n_l in rad/l0."
+    )
     lines += ["", "## All optima", ""]
-    head = ["problem", "conv.", "cost", "exact", "k", "n", "period", "damping", "friction", "impact",
-            "residual", "starts ok", "re-int apex err", "re-int cost err"]  # fmt: skip
+    head = [
+        "problem",
+        "conv.",
+        "cost",
+        "exact",
+        "k",
+        "n",
+        "period",
+        "damping",
+        "friction",
+        "impact",
+        "residual",
+        "starts ok",
+        "re-int apex err",
+        "re-int cost err",
+    ]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if "cost" not in r:
             lines.append(f"| {r['problem']} | **NO** ({r['status']}) |" + " |" * (len(head) - 2))
             continue
-        lines.append("| " + " | ".join([
-            r["problem"], _fmt(r["converged"]), _fmt(r["cost"]), _fmt(r["cost_exact"]), _fmt(r["k"], ".3g"),
-            _fmt(r["n"], ".4g"), _fmt(r["period"], ".3f"), _fmt(r["damping_share"], ".0%"),
-            _fmt(r["friction_share"], ".0%"), _fmt(r["impact_share"], ".0%"),
-            _fmt(r["energy_residual_rel"], ".1e"), f"{r['starts_converged']}/{r['starts']}",
-            *(("not run", "not run") if r["reint_apex_error"] is None and r["reint_cost_error"] is None else
-              (_fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"))),
-        ]) + " |")  # fmt: skip
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    r["problem"],
+                    _fmt(r["converged"]),
+                    _fmt(r["cost"]),
+                    _fmt(r["cost_exact"]),
+                    _fmt(r["k"], ".3g"),
+                    _fmt(r["n"], ".4g"),
+                    _fmt(r["period"], ".3f"),
+                    _fmt(r["damping_share"], ".0%"),
+                    _fmt(r["friction_share"], ".0%"),
+                    _fmt(r["impact_share"], ".0%"),
+                    _fmt(r["energy_residual_rel"], ".1e"),
+                    f"{r['starts_converged']}/{r['starts']}",
+                    *(
+                        ("not run", "not run")
+                        if r["reint_apex_error"] is None and r["reint_cost_error"] is None
+                        else (_fmt(r["reint_apex_error"], "+.1e"), _fmt(r["reint_cost_error"], "+.1e"))
+                    ),
+                ]
+            )
+            + " |"
+        )
     lines += ["", "## Against the paper (12 published problems)", ""]
     head = ["problem", "cost", "paper", "ratio", "k (paper)", "n (paper)", "cost at paper's k, n", "ratio", "verdict"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -117,12 +177,23 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
             continue
         ratio = r["cost_ratio"]
         verdict = _verdict(ratio) if r["converged"] else _unconverged_verdict(r)
-        lines.append("| " + " | ".join([
-            r["problem"], _fmt(r["cost"]), _fmt(r["paper_cost"]), _fmt(ratio, ".3f"),
-            f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
-            f"{_fmt(r['n'], '.4g')} ({_fmt(r['paper_n'], '.4g')})",
-            _fmt(r["cost_at_paper_design"]), _fmt(r["paper_design_ratio"], ".3f"), verdict,
-        ]) + " |")  # fmt: skip
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    r["problem"],
+                    _fmt(r["cost"]),
+                    _fmt(r["paper_cost"]),
+                    _fmt(ratio, ".3f"),
+                    f"{_fmt(r['k'], '.3g')} ({_fmt(r['paper_k'], '.3g')})",
+                    f"{_fmt(r['n'], '.4g')} ({_fmt(r['paper_n'], '.4g')})",
+                    _fmt(r["cost_at_paper_design"]),
+                    _fmt(r["paper_design_ratio"], ".3f"),
+                    verdict,
+                ]
+            )
+            + " |"
+        )
     lines += ["", "## Which actuator wins", ""]
     lines += ["| transmission | cost fn | PEA | SEA | ours | paper | agree |", "|---|---|---|---|---|---|---|"]
     for w in winners(solutions, pub):
@@ -130,8 +201,10 @@ def summary_markdown(rows: list[dict], solutions: dict[str, Solution], pub: dict
         ours = w["ours"] or "–"
         if w["basis"] == "feasible design":
             ours += " (its feasible design; its optimum did not converge)"
-        lines.append(f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
-                     f"{ours} | {w['paper'] or '(not published)'} | {agree} |")  # fmt: skip
+        lines.append(
+            f"| {w['transmission']} | {w['cost_fn']} | {_fmt(w['pea'])} | {_fmt(w['sea'])} | "
+            f"{ours} | {w['paper'] or '(not published)'} | {agree} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -146,19 +219,35 @@ def _verdict(ratio: float) -> str:
     return "lower than paper" if ratio < 1 else ("within 10 %" if ratio <= TOLERANCE else "**above 1.10x**")
 
 
-
 def validation_markdown(solutions: dict[str, Solution], validation: dict[str, dict]) -> str:
     """The MuJoCo validation table: one open-loop hop, callback (smoothed friction) and native actuation."""
-    lines = ["", "## MuJoCo validation (one open-loop hop from the optimum's apex)", "",
-             f"Pass: apex within {REPLAY['apex']:.1%} of the optimiser's, every cost within {REPLAY['cost']:.0%}, "
-             f"energy books closed to {REPLAY['energy_residual']:g} of the positive motor work, and the optimum "
-             "converged (an unconverged one never passes). Cost errors are of the "
-             "exact (unsmoothed) costs against the optimiser's exact costs of the same trajectory. An unconverged "
-             "optimum's own discretisation error is uncontrolled: see its re-integration error above. The last "
-             "column is how far the native form (MuJoCo's Coulomb frictionloss) departs from the callback form "
-             "(the optimiser's smoothed friction): its cost minus the callback's, relative.", ""]  # fmt: skip
-    head = ["problem", "conv.", "actuation", "dt", "apex err", "cost err", "worst other cost err", "energy residual",
-            "td foot v (opt)", "warnings", "pass", "native vs callback"]  # fmt: skip
+    lines = [
+        "",
+        "## MuJoCo validation (one open-loop hop from the optimum's apex)",
+        "",
+        f"Pass: apex within {REPLAY['apex']:.1%} of the optimiser's, every cost within {REPLAY['cost']:.0%}, "
+        f"energy books closed to {REPLAY['energy_residual']:g} of the positive motor work, and the optimum "
+        "converged (an unconverged one never passes). Cost errors are of the "
+        "exact (unsmoothed) costs against the optimiser's exact costs of the same trajectory. An unconverged "
+        "optimum's own discretisation error is uncontrolled: see its re-integration error above. The last "
+        "column is how far the native form (MuJoCo's Coulomb frictionloss) departs from the callback form "
+        "(the optimiser's smoothed friction): its cost minus the callback's, relative.",
+        "",
+    ]
+    head = [
+        "problem",
+        "conv.",
+        "actuation",
+        "dt",
+        "apex err",
+        "cost err",
+        "worst other cost err",
+        "energy residual",
+        "td foot v (opt)",
+        "warnings",
+        "pass",
+        "native vs callback",
+    ]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, sol in solutions.items():
         entry = validation.get(name, {})
@@ -172,12 +261,26 @@ def validation_markdown(solutions: dict[str, Solution], validation: dict[str, di
             own = errs[sol.problem.cost_fn]
             other = max((abs(e) for k, e in errs.items() if k != sol.problem.cost_fn), default=0.0)
             ok = validation_passes(v, converged=sol.converged)
-            lines.append("| " + " | ".join([
-                name, _fmt(sol.converged), form, _fmt(v["timestep"], ".2g"), _fmt(v["apex_error"], "+.1e"),
-                _fmt(own, "+.2%"), _fmt(other, ".2%"), _fmt(v["energy_residual"], "+.1e"),
-                f"{v['touchdown_foot_velocity']:+.4f} ({v['touchdown_foot_velocity_opt']:+.4f})",
-                ", ".join(v["warnings"]) or "–", "yes" if ok else "**NO**", _departure(entry, form),
-            ]) + " |")  # fmt: skip
+            lines.append(
+                "| "
+                + " | ".join(
+                    [
+                        name,
+                        _fmt(sol.converged),
+                        form,
+                        _fmt(v["timestep"], ".2g"),
+                        _fmt(v["apex_error"], "+.1e"),
+                        _fmt(own, "+.2%"),
+                        _fmt(other, ".2%"),
+                        _fmt(v["energy_residual"], "+.1e"),
+                        f"{v['touchdown_foot_velocity']:+.4f} ({v['touchdown_foot_velocity_opt']:+.4f})",
+                        ", ".join(v["warnings"]) or "–",
+                        "yes" if ok else "**NO**",
+                        _departure(entry, form),
+                    ]
+                )
+                + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -209,15 +312,25 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
     crossovers, its agreement with `mjhop reproduce` at the paper's cases, and MuJoCo's confirmation
     (`confirm.Comparison`s)."""
     head = " | ".join(f"PEA {c} | SEA {c}" for c in cost_fns)
-    lines = [f"## Optimal cost along {quantity} [m0 g l0]", "",
-             "(not converged, not an optimum: <= a feasible design's cost, an upper bound on the optimum; in "
-             "parentheses an attempt that is not a hop)", "",
-             f"| {quantity} | {head} |", "|---|" + "---|---|" * len(cost_fns)]  # fmt: skip
+    lines = [
+        f"## Optimal cost along {quantity} [m0 g l0]",
+        "",
+        "(not converged, not an optimum: <= a feasible design's cost, an upper bound on the optimum; in "
+        "parentheses an attempt that is not a hop)",
+        "",
+        f"| {quantity} | {head} |",
+        "|---|" + "---|---|" * len(cost_fns),
+    ]
     for p in points:
         cells = [_sweep_cell(p.solutions.get(f"{a}-{c}")) for c in cost_fns for a in ACTUATORS]
         lines.append(f"| {p.value:.4g} | " + " | ".join(cells) + " |")
-    lines += ["", "## Crossover (C_PEA = C_SEA)", "", "| cost | crossover | bracket | PEA k, n | SEA k, n | note |",
-              "|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Crossover (C_PEA = C_SEA)",
+        "",
+        "| cost | crossover | bracket | PEA k, n | SEA k, n | note |",
+        "|---|---|---|---|---|---|",
+    ]
     for x in crossovers:
         value = "none" if x.value is None else f"{x.value:.4g}" if x.basis == "optima" else "in the bracket"
         bracket = "" if x.bracket is None else f"{x.bracket[0]:.4g} - {x.bracket[1]:.4g}"
@@ -227,21 +340,34 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
         ]
         lines.append(f"| {x.cost_fn} | {value} | {bracket} | {designs[0]} | {designs[1]} | {x.note} |")
     if agreement:
-        lines += ["", "## The paper's cases: sweep vs `mjhop reproduce`", "",
-                  "| case | problem | sweep | reproduce | difference | both converged |",
-                  "|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            "## The paper's cases: sweep vs `mjhop reproduce`",
+            "",
+            "| case | problem | sweep | reproduce | difference | both converged |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in agreement:
             both = "yes" if r["converged"] else "no"
-            lines.append(f"| {r['case']} ({quantity} {r['value']:g}) | {r['problem']} | {r['sweep']:.4g} | "
-                         f"{r['reproduce']:.4g} | {r['relative']:+.2%} | {both} |")  # fmt: skip
+            lines.append(
+                f"| {r['case']} ({quantity} {r['value']:g}) | {r['problem']} | {r['sweep']:.4g} | "
+                f"{r['reproduce']:.4g} | {r['relative']:+.2%} | {both} |"
+            )
     if engine:
-        lines += ["", "## MuJoCo on either side of each crossover", "",
-                  "cost of each optimum's own cost function: optimiser / one open-loop MuJoCo hop / mean of the "
-                  "tracked hops (hops sustained)", "",
-                  "| where | PEA | SEA | cheaper (optimiser) | MuJoCo agrees |", "|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            "## MuJoCo on either side of each crossover",
+            "",
+            "cost of each optimum's own cost function: optimiser / one open-loop MuJoCo hop / mean of the "
+            "tracked hops (hops sustained)",
+            "",
+            "| where | PEA | SEA | cheaper (optimiser) | MuJoCo agrees |",
+            "|---|---|---|---|---|",
+        ]
         for c in engine:
-            cells = [f"{e.optimiser:.4g} / {e.open_loop:.4g} / {e.tracking:.4g} ({e.tracking_hops})"
-                     for e in (c.pea, c.sea)]  # fmt: skip
+            cells = [
+                f"{e.optimiser:.4g} / {e.open_loop:.4g} / {e.tracking:.4g} ({e.tracking_hops})" for e in (c.pea, c.sea)
+            ]
             cheaper = {1: "SEA", -1: "PEA", 0: "?"}[c.sign("optimiser")]
             lines.append(f"| {c.label} | {cells[0]} | {cells[1]} | {cheaper} | {'yes' if c.confirmed else '**no**'} |")
     return "\n".join(lines) + "\n"

@@ -105,8 +105,15 @@ class Point:
         return cheaper(self.solutions.get(f"pea-{cost_fn}"), self.solutions.get(f"sea-{cost_fn}"))
 
 
-def run(out: str | Path, options: SweepOptions, *, jobs: int = 1, executor: str = "local",
-        address=None, progress: Callable[[str, int, int], None] | None = None) -> list[Point]:  # fmt: skip
+def run(
+    out: str | Path,
+    options: SweepOptions,
+    *,
+    jobs: int = 1,
+    executor: str = "local",
+    address=None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[Point]:
     """Solve every point (resuming from `out`); returns the points in order of value.
 
     executor "local": `jobs` worker processes on this machine; "dask": the starts run on the Dask cluster at
@@ -156,16 +163,28 @@ def case_agreement(points: list[Point], quantity: str, reference: str | Path) ->
             if theirs is None:
                 continue
             both = mine.converged and theirs.converged
-            rows.append({"case": case, "value": value, "problem": key, "sweep": mine.cost, "reproduce": theirs.cost,
-                         "relative": mine.cost / theirs.cost - 1, "converged": both})  # fmt: skip
+            rows.append(
+                {
+                    "case": case,
+                    "value": value,
+                    "problem": key,
+                    "sweep": mine.cost,
+                    "reproduce": theirs.cost,
+                    "relative": mine.cost / theirs.cost - 1,
+                    "converged": both,
+                }
+            )
     return rows
 
 
 def load_points(out: str | Path, options: SweepOptions) -> list[Point]:
     """The points saved so far under `out`: the sweep's values (a point not yet solved has no solutions) and
     every other saved point of the quantity, such as a bisection's. Nothing is solved."""
-    extra = [v for v in saved_values(out, options.quantity)
-             if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)]  # fmt: skip
+    extra = [
+        v
+        for v in saved_values(out, options.quantity)
+        if not any(math.isclose(v, w, rel_tol=1e-5) for w in options.values)
+    ]
     points = []
     for value in sorted((*options.values, *extra)):
         saved = _saved(Path(out), options, value, options.cost_fns)[1]
@@ -213,8 +232,16 @@ def starts_pool(executor: str, address=None, jobs: int = 1) -> Iterator[cf.Execu
             client.close()
 
 
-def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict[str, Solution], *, fresh: bool,
-                pool: cf.Executor | None = None, cost_fns: tuple[str, ...] | None = None) -> Point:  # fmt: skip
+def solve_point(
+    out: Path,
+    options: SweepOptions,
+    value: float,
+    neighbours: dict[str, Solution],
+    *,
+    fresh: bool,
+    pool: cf.Executor | None = None,
+    cost_fns: tuple[str, ...] | None = None,
+) -> Point:
     """PEA and SEA optima at one value, warm-started from `neighbours` (keyed "<actuator>-<cost>").
 
     cost_fns: the cost functions to solve here (default: the sweep's); a bisection needs only one.
@@ -225,9 +252,14 @@ def solve_point(out: Path, options: SweepOptions, value: float, neighbours: dict
     todo = {key: p for key, p in problems.items() if saved[key] is None or key in redo}
     solutions = {k: s for k, s in saved.items() if s is not None}
     if todo:
-        warm = {p.name: [adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{nk}]")
-                         for nk, n in neighbours.items() if nk.split("-")[0] == p.actuator]
-                for p in todo.values()}  # fmt: skip
+        warm = {
+            p.name: [
+                adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{nk}]")
+                for nk, n in neighbours.items()
+                if nk.split("-")[0] == p.actuator
+            ]
+            for p in todo.values()
+        }
         for key in redo:
             previous = saved[key].trajectory
             warm[problems[key].name].append(replace(previous, label=f"retry[{previous.label}]"))
@@ -253,8 +285,9 @@ def chain_point(out: Path, options: SweepOptions, value: float, *, pool: cf.Exec
     return Point(value, _chain(folder, saved, list(saved), options.solver, pool))
 
 
-def _chain(folder: Path, solutions: dict[str, Solution], targets: list[str], solver: SolverOptions,
-           pool: cf.Executor | None) -> dict[str, Solution]:  # fmt: skip
+def _chain(
+    folder: Path, solutions: dict[str, Solution], targets: list[str], solver: SolverOptions, pool: cf.Executor | None
+) -> dict[str, Solution]:
     """`solutions` with the targets chained (`optimize.chain_many`), each chained one saved in `folder`."""
     chained = chain_many(solutions, targets, solver, pool=pool)
     for sol in chained.values():
@@ -283,8 +316,16 @@ class Crossover:
     basis: str = "optima"  # or "feasible design": an end's order rests on a bound, value is the bracket's middle
 
 
-def crossovers(out: str | Path, options: SweepOptions, points: list[Point], *, jobs: int = 1,
-               executor: str = "local", address=None, max_bisections: int = 6) -> list[Crossover]:  # fmt: skip
+def crossovers(
+    out: str | Path,
+    options: SweepOptions,
+    points: list[Point],
+    *,
+    jobs: int = 1,
+    executor: str = "local",
+    address=None,
+    max_bisections: int = 6,
+) -> list[Crossover]:
     """The PEA/SEA crossover of each cost function (bisection in log(value) between sign changes)."""
     with starts_pool(executor, address, jobs) as pool:
         return [_crossover(Path(out), options, points, c, pool, max_bisections) for c in options.cost_fns]
@@ -306,8 +347,9 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
     for _ in range(max_bisections):
         if hi.value / lo.value < 1 + options.crossover_rtol:
             break
-        mid = solve_point(out, options, math.sqrt(lo.value * hi.value), {**lo.solutions}, fresh=False, pool=pool,
-                          cost_fns=(c,))  # fmt: skip
+        mid = solve_point(
+            out, options, math.sqrt(lo.value * hi.value), {**lo.solutions}, fresh=False, pool=pool, cost_fns=(c,)
+        )
         side = mid.cheaper(c)[0]
         if side is None:
             break
@@ -320,10 +362,10 @@ def _crossover(out: Path, options: SweepOptions, points: list[Point], c: str, po
         note = "interpolated in log(value) between the refined bracket's ends"
     else:
         value = math.sqrt(lo.value * hi.value)
-        note = ("bracketed only: the order at an end rests on a feasible design (an upper bound on that side's "
-                "optimum)")  # fmt: skip
-    return Crossover(c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c), note,
-                     grid_bracket, basis)  # fmt: skip
+        note = "bracketed only: the order at an end rests on a feasible design (an upper bound on that side's optimum)"
+    return Crossover(
+        c, value, (lo.value, hi.value), _design(lo, hi, "pea", c), _design(lo, hi, "sea", c), note, grid_bracket, basis
+    )
 
 
 def _design(lo: Point, hi: Point, actuator: str, cost_fn: str) -> dict[str, float]:

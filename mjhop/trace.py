@@ -89,8 +89,15 @@ def warnings_of(data: mujoco.MjData) -> tuple[str, ...]:
     return tuple(out)
 
 
-def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int,
-           control: Callable[[int, mujoco.MjData], float], *, max_speed: float = 1e3) -> Trace:  # fmt: skip
+def record(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    actuator: str,
+    steps: int,
+    control: Callable[[int, mujoco.MjData], float],
+    *,
+    max_speed: float = 1e3,
+) -> Trace:
     """Step `model` `steps` times from the state in `data`, ctrl = control(step index, data), and record.
 
     Stops early (and says why in `failure`) when the state is non-finite, a velocity exceeds `max_speed`
@@ -134,9 +141,20 @@ def record(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, steps: int
     energy[done] = data.energy
     cut = slice(0, done + 1)
     return Trace(
-        actuator, dt, gear, motor_dof, t[cut], qpos[cut], qvel[cut], energy[cut], ctrl[:done],
-        {key: f[:done] for key, f in forces.items()}, grf[:done], warnings_of(data), failure,
-    )  # fmt: skip
+        actuator,
+        dt,
+        gear,
+        motor_dof,
+        t[cut],
+        qpos[cut],
+        qvel[cut],
+        energy[cut],
+        ctrl[:done],
+        {key: f[:done] for key, f in forces.items()},
+        grf[:done],
+        warnings_of(data),
+        failure,
+    )
 
 
 def _split_constraints(data: mujoco.MjData, nv: int, forces: dict[str, np.ndarray], i: int) -> float:

@@ -43,8 +43,14 @@ class Verdict:
         return self.converged and not self.misses
 
     def to_dict(self) -> dict[str, Any]:
-        return {"check": self.check, "passes": self.passes, "converged": self.converged,
-                "misses": list(self.misses), "bounds": dict(self.bounds), "measured": dict(self.measured)}  # fmt: skip
+        return {
+            "check": self.check,
+            "passes": self.passes,
+            "converged": self.converged,
+            "misses": list(self.misses),
+            "bounds": dict(self.bounds),
+            "measured": dict(self.measured),
+        }
 
     def line(self) -> str:
         """One line for a terminal: PASS, or FAIL with every reason."""
@@ -87,10 +93,16 @@ def replay(summary: Mapping[str, Any] | None, *, converged: bool) -> Verdict:
         return Verdict("MuJoCo one hop", converged, (f"replay failed: {failure}",), REPLAY)
     errors = cost_errors(summary)
     worst = max(errors.values(), key=abs, default=math.nan)
-    measured = {"apex": float(summary["apex_error"]), "cost": float(worst),
-                "energy_residual": float(summary["energy_residual"])}  # fmt: skip
-    words = {"apex": "apex error", "cost": f"cost error (C_{max(errors, key=lambda k: abs(errors[k]), default='?')})",
-             "energy_residual": "energy residual"}  # fmt: skip
+    measured = {
+        "apex": float(summary["apex_error"]),
+        "cost": float(worst),
+        "energy_residual": float(summary["energy_residual"]),
+    }
+    words = {
+        "apex": "apex error",
+        "cost": f"cost error (C_{max(errors, key=lambda k: abs(errors[k]), default='?')})",
+        "energy_residual": "energy residual",
+    }
     misses = _misses(measured, REPLAY, words)
     if summary.get("failure"):
         misses = (f"replay failed: {summary['failure']}", *misses)

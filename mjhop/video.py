@@ -56,18 +56,38 @@ def display_model(solution: Solution) -> mujoco.MjModel:
     params = solution.params
     spec = build_spec(solution.problem.actuator, params, friction="none")
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1920, 1080
-    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                           builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
-                           rgb1=[0.85, 0.85, 0.85], rgb2=[0.65, 0.65, 0.7])  # fmt: skip
+    spec.add_texture(
+        name="grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=256,
+        height=256,
+        rgb1=[0.85, 0.85, 0.85],
+        rgb2=[0.65, 0.65, 0.7],
+    )
     spec.add_material(name="grid", textures=["", "grid"], texrepeat=[10, 10], reflectance=0.0)
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     width=256, height=256, rgb1=[0.75, 0.85, 0.95], rgb2=[0.25, 0.3, 0.4])  # fmt: skip
+    spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        width=256,
+        height=256,
+        rgb1=[0.75, 0.85, 0.95],
+        rgb2=[0.25, 0.3, 0.4],
+    )
     floor = spec.geom("floor")
     floor.material = "grid"
     floor.size = [5.0, 5.0, 0.05]
     world = spec.worldbody
-    world.add_geom(name="ruler", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.005, 0.005, 0.8], pos=[0.4, 0, 0.8],
-                   rgba=[0.2, 0.2, 0.2, 1], contype=0, conaffinity=0)  # fmt: skip
+    world.add_geom(
+        name="ruler",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.005, 0.005, 0.8],
+        pos=[0.4, 0, 0.8],
+        rgba=[0.2, 0.2, 0.2, 1],
+        contype=0,
+        conaffinity=0,
+    )
     for i in range(17):
         z, long = 0.1 * i, i % 5 == 0
         world.add_geom(

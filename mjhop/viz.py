@@ -54,15 +54,22 @@ def _record(result: ReplayResult, solution: Solution, path: Path, max_rows: int)
     steps = states[states < trace.steps]
 
     def send(entity: str, times: np.ndarray, values: np.ndarray) -> None:
-        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=times)],
-                         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))  # fmt: skip
+        rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+            columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)),
+        )
 
     _log_static(rec, rr, params)
     t, q = trace.t[states], trace.qpos[states]
     y, l = q[:, 0], q[:, 1]
-    rec.send_columns("world/body", indexes=[rr.TimeColumn(TIMELINE, duration=t)],
-                     columns=rr.Boxes3D.columns(centers=np.c_[0 * y, 0 * y, y + 0.06], half_sizes=np.tile(
-                         [0.12, 0.12, 0.06], (len(y), 1))))  # fmt: skip
+    rec.send_columns(
+        "world/body",
+        indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+        columns=rr.Boxes3D.columns(
+            centers=np.c_[0 * y, 0 * y, y + 0.06], half_sizes=np.tile([0.12, 0.12, 0.06], (len(y), 1))
+        ),
+    )
     rec.send_columns(
         "world/foot",
         indexes=[rr.TimeColumn(TIMELINE, duration=t)],
@@ -91,25 +98,43 @@ def _record(result: ReplayResult, solution: Solution, path: Path, max_rows: int)
     send("plots/grf/sim", t_step, trace.grf[steps])
     _log_optimiser(send, solution, hops)
     _log_energy(send, trace, params.K, steps, t_step)
-    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="world", name="hopper"),
-        rrb.Vertical(rrb.TimeSeriesView(origin="plots", name="motion and motor"),
-                     rrb.TimeSeriesView(origin="energy", name="energy"),
-                     rrb.TimeSeriesView(origin="cost", name="cost")),
-        column_shares=[1, 2],
-    )))  # fmt: skip
+    rec.send_blueprint(
+        rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="hopper"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="plots", name="motion and motor"),
+                    rrb.TimeSeriesView(origin="energy", name="energy"),
+                    rrb.TimeSeriesView(origin="cost", name="cost"),
+                ),
+                column_shares=[1, 2],
+            )
+        )
+    )
     rec.flush()
     rec.disconnect()
 
 
 def _log_static(rec, rr, params) -> None:
-    rec.log("world/ground", rr.Boxes3D(centers=[[0, 0, -0.01]], half_sizes=[[1.0, 1.0, 0.01]],
-                                       colors=[[200, 200, 200]]), static=True)  # fmt: skip
+    rec.log(
+        "world/ground",
+        rr.Boxes3D(centers=[[0, 0, -0.01]], half_sizes=[[1.0, 1.0, 0.01]], colors=[[200, 200, 200]]),
+        static=True,
+    )
     ticks = np.arange(0.0, 1.61, 0.1)
-    rec.log("world/ruler", rr.LineStrips3D([[[0.4, 0, z], [0.45 if round(z * 10) % 5 else 0.5, 0, z]] for z in ticks]
-                                           + [[[0.4, 0, 0], [0.4, 0, ticks[-1]]]]), static=True)  # fmt: skip
-    rec.log("world/apex_target", rr.LineStrips3D([[[0.3, 0, params.apex_height], [0.6, 0, params.apex_height]]],
-                                                 colors=[[230, 60, 60]]), static=True)  # fmt: skip
+    rec.log(
+        "world/ruler",
+        rr.LineStrips3D(
+            [[[0.4, 0, z], [0.45 if round(z * 10) % 5 else 0.5, 0, z]] for z in ticks]
+            + [[[0.4, 0, 0], [0.4, 0, ticks[-1]]]]
+        ),
+        static=True,
+    )
+    rec.log(
+        "world/apex_target",
+        rr.LineStrips3D([[[0.3, 0, params.apex_height], [0.6, 0, params.apex_height]]], colors=[[230, 60, 60]]),
+        static=True,
+    )
 
 
 def _log_optimiser(send, solution: Solution, hops: int) -> None:
@@ -121,8 +146,11 @@ def _log_optimiser(send, solution: Solution, hops: int) -> None:
     if solution.problem.actuator == "sea":
         send("plots/u/opt", times, np.tile(x[:, 2], hops))
     tc = solution.trajectory.control_t
-    send("plots/T_m/opt", np.concatenate([tc + h * solution.period for h in range(hops)]),
-         np.tile(solution.trajectory.control_T, hops))  # fmt: skip
+    send(
+        "plots/T_m/opt",
+        np.concatenate([tc + h * solution.period for h in range(hops)]),
+        np.tile(solution.trajectory.control_T, hops),
+    )
 
 
 def _log_energy(send, trace, K: float, steps: np.ndarray, t_step: np.ndarray) -> None:

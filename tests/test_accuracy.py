@@ -44,8 +44,9 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
     meets the requirement is left alone."""
     options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
     name = coarse_solution.name
-    sols, checks = refine_inaccurate(tmp_path, {name: coarse_solution},
-                                     {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options)  # fmt: skip
+    sols, checks = refine_inaccurate(
+        tmp_path, {name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options
+    )
     got = sols[name]
     assert got.converged and got.grid == Grid((24, 20, 24)) and got.starts[-1].label.startswith("release[refine[")
     assert reintegrate(got).miss < 10.0
@@ -67,8 +68,9 @@ def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeyp
     def free_fails(problem, design, grid, options, *, hold=False):
         if hold:
             return real(problem, design, grid, options, hold=True)
-        record = StartRecord(f"release[{design.label}]", "Maximum_CpuTime_Exceeded", False, math.nan, 9, 1.0,
-                             grid.intervals)  # fmt: skip
+        record = StartRecord(
+            f"release[{design.label}]", "Maximum_CpuTime_Exceeded", False, math.nan, 9, 1.0, grid.intervals
+        )
         return optimize.StartOutcome(problem.name, record, None)
 
     monkeypatch.setattr(optimize, "release", free_fails)

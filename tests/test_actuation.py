@@ -26,8 +26,11 @@ def _output_force(actuator: str, form: str, ld: float, torque: float) -> float:
     d.ctrl[0] = torque
     with actuation.installed(P, form):
         mujoco.mj_forward(m, d)
-    friction = sum(d.efc_force[r] * d.efc_J[r * m.nv + dof] for r in range(d.nefc)
-                   if d.efc_type[r] == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)  # fmt: skip
+    friction = sum(
+        d.efc_force[r] * d.efc_J[r * m.nv + dof]
+        for r in range(d.nefc)
+        if d.efc_type[r] == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF
+    )
     return float(d.qfrc_actuator[dof] + friction)
 
 

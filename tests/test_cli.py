@@ -82,8 +82,17 @@ def test_validate_json_reports_the_replay():
     res = runner.invoke(app, ["validate", OPTIMUM, "--json", "--hops", "2"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.output)
-    for key in ("apex_height", "apex_error", "period", "cost_sim", "cost_opt", "cost_rel_error",
-                "energy_residual", "touchdown_foot_velocity", "warnings"):  # fmt: skip
+    for key in (
+        "apex_height",
+        "apex_error",
+        "period",
+        "cost_sim",
+        "cost_opt",
+        "cost_rel_error",
+        "energy_residual",
+        "touchdown_foot_velocity",
+        "warnings",
+    ):
         assert key in out
     assert abs(out["apex_error"]) < 5e-3 and len(out["hops"]) == 2
 
@@ -106,8 +115,20 @@ def test_validate_bad_arguments(args, message):
 def test_robustness_json_reports_the_study(tmp_path):
     import json
 
-    res = runner.invoke(app, ["robustness", "models/optima/frictionless-sea-el.json", "--param", "k=-0.1:0.1:2",
-                              "--hops", "2", "--json", "--out", str(tmp_path)])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "robustness",
+            "models/optima/frictionless-sea-el.json",
+            "--param",
+            "k=-0.1:0.1:2",
+            "--hops",
+            "2",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.output.strip().splitlines()[-1])
     for key in ("survival", "apex_error_p95", "cost_increase_median", "steps_per_s"):

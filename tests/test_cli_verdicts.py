@@ -37,8 +37,12 @@ def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 def one_line_error(res: subprocess.CompletedProcess) -> bool:
     lines = res.stderr.strip().splitlines()
-    return res.returncode == 2 and len(lines) == 1 and lines[0].startswith("mjhop: error: ") and (
-        "Traceback" not in res.stderr + res.stdout)  # fmt: skip
+    return (
+        res.returncode == 2
+        and len(lines) == 1
+        and lines[0].startswith("mjhop: error: ")
+        and ("Traceback" not in res.stderr + res.stdout)
+    )
 
 
 def digest(folder: Path) -> dict[str, str]:
@@ -155,8 +159,11 @@ def _corrupt_json(meta: dict, how: str, key: str, data) -> dict:
     elif how == "nan":
         meta[key] = float("nan")
     elif how == "swap":
-        other = {"actuator": {"pea": "sea", "sea": "pea"}, "transmission": {"frictionless": "knee"},
-                 "cost_fn": {"therm": "mech"}}  # fmt: skip
+        other = {
+            "actuator": {"pea": "sea", "sea": "pea"},
+            "transmission": {"frictionless": "knee"},
+            "cost_fn": {"therm": "mech"},
+        }
         meta[key] = other.get(key, {}).get(meta[key], meta[key] * 2 if isinstance(meta[key], float) else "x")
     return meta
 
@@ -186,8 +193,24 @@ def _corrupt_npz(arrays: dict, how: str, key: str, data) -> dict:
     return arrays
 
 
-JSON_KEYS = ["schema", "actuator", "cost_fn", "transmission", "cost", "k", "n_r", "n", "period", "phase_durations",
-             "converged", "params", "grid", "sigma", "alpha", "content_sha256"]  # fmt: skip
+JSON_KEYS = [
+    "schema",
+    "actuator",
+    "cost_fn",
+    "transmission",
+    "cost",
+    "k",
+    "n_r",
+    "n",
+    "period",
+    "phase_durations",
+    "converged",
+    "params",
+    "grid",
+    "sigma",
+    "alpha",
+    "content_sha256",
+]
 NPZ_KEYS = ["tau_0", "x_0", "tau_1", "x_1", "x_2", "control_t", "control_T"]
 
 

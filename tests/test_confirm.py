@@ -11,8 +11,9 @@ from tests.conftest import OPTIMA
 
 def test_mujoco_orders_pea_and_sea_as_the_optimiser_does():
     """Frictionless C_el: SEA (0.119) is cheaper than PEA (0.254); MuJoCo measures both within 2 %."""
-    c = confirm.compare("frictionless el", load(OPTIMA / "frictionless-pea-el.json"),
-                        load(OPTIMA / "frictionless-sea-el.json"), hops=5)  # fmt: skip
+    c = confirm.compare(
+        "frictionless el", load(OPTIMA / "frictionless-pea-el.json"), load(OPTIMA / "frictionless-sea-el.json"), hops=5
+    )
     assert c.sign("optimiser") == 1 and c.confirmed
     for e in (c.pea, c.sea):
         assert e.tracking_hops == 5

@@ -120,8 +120,13 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
     from mjhop.optimize import _sharp, cold_guesses
 
     opts = SolverOptions()
-    cases = (("frictionless", None, False), ("ballscrew", None, True), ("ballscrew", 1.0, False),
-             ("ballscrew", 2.5, True), ("knee", None, False))  # fmt: skip
+    cases = (
+        ("frictionless", None, False),
+        ("ballscrew", None, True),
+        ("ballscrew", 1.0, False),
+        ("ballscrew", 2.5, True),
+        ("knee", None, False),
+    )
     for transmission, fix_nr, odd_sharp in cases:
         p = make_problem("sea", "mech", transmission, fix_nr=fix_nr)
         flags = [_sharp(p, g, i, opts) for i, g in enumerate(cold_guesses(p, 8))]
@@ -190,8 +195,15 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
         for t in tasks:
             seen.append(t.guess.label)
             cost = fine[t.guess.label]
-            record = StartRecord(f"polish[{t.guess.label}]", "Solve_Succeeded" if cost else "Maximum_CpuTime_Exceeded",
-                                 cost is not None, cost or float("nan"), 10, 0.1, (48, 40, 48))  # fmt: skip
+            record = StartRecord(
+                f"polish[{t.guess.label}]",
+                "Solve_Succeeded" if cost else "Maximum_CpuTime_Exceeded",
+                cost is not None,
+                cost or float("nan"),
+                10,
+                0.1,
+                (48, 40, 48),
+            )
             out.append(optimize.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
         return out
 
@@ -206,8 +218,14 @@ def _coarse_outcomes(problem, costs: dict[str, float]):
     from mjhop.solution import StartRecord
 
     guess = build(problem.actuator, problem.params, default_specs(problem.actuator, 1.0, 1)[0])
-    return [optimize.StartOutcome(problem.name, StartRecord(label, "Solve_Succeeded", True, c, 10, 0.1, (24, 20, 24)),
-                                  replace(guess, label=label)) for label, c in costs.items()]  # fmt: skip
+    return [
+        optimize.StartOutcome(
+            problem.name,
+            StartRecord(label, "Solve_Succeeded", True, c, 10, 0.1, (24, 20, 24)),
+            replace(guess, label=label),
+        )
+        for label, c in costs.items()
+    ]
 
 
 def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monkeypatch):
@@ -221,8 +239,14 @@ def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monk
     for fine_a, expected in ((0.24, ["a"]), (None, ["a", "b"])):
         seen = _fake_polish(monkeypatch, {"a": fine_a, "b": 0.24})
         chosen = {problem.name: optimize._polish_candidates(coarse, 2)}
-        polished = optimize._group(optimize._map([optimize._Task("polish", problem, o.trajectory, options)
-                                                  for o in chosen[problem.name]], None, "polish", None))  # fmt: skip
+        polished = optimize._group(
+            optimize._map(
+                [optimize._Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]],
+                None,
+                "polish",
+                None,
+            )
+        )
         optimize._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, None, None)
         assert seen == expected
         assert [o.record.converged for o in polished[problem.name]] == [fine_a is not None, True][: len(expected)]
@@ -273,10 +297,18 @@ def test_the_coarse_costs_a_record_shows_polished():
         return StartRecord(label, "Solve_Succeeded", converged, cost, 1, 0.1, grid)
 
     fine = (4, 4, 4)
-    records = (rec("a", 0.3), rec("b", 0.4), rec("c", 0.5), rec("w", 0.6), rec("w", 0.7),
-               rec("polish[a]", 0.29, grid=fine), rec("polish[b]", float("nan"), converged=False, grid=fine),
-               rec("polish[w]", 0.55, grid=fine), rec("refine[polish[a]]", 0.28, grid=(6, 6, 6)),
-               rec("polish[refine[polish[a]]]", 0.27, grid=fine))  # fmt: skip
+    records = (
+        rec("a", 0.3),
+        rec("b", 0.4),
+        rec("c", 0.5),
+        rec("w", 0.6),
+        rec("w", 0.7),
+        rec("polish[a]", 0.29, grid=fine),
+        rec("polish[b]", float("nan"), converged=False, grid=fine),
+        rec("polish[w]", 0.55, grid=fine),
+        rec("refine[polish[a]]", 0.28, grid=(6, 6, 6)),
+        rec("polish[refine[polish[a]]]", 0.27, grid=fine),
+    )
 
     class Record:
         starts = records
@@ -353,8 +385,9 @@ def test_a_continuation_step_that_fails_is_halved_until_it_converges(monkeypatch
 def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
     """A step no halving within max_splits can bridge ends unconverged, after the restarts (primal point,
     then L-BFGS) of the last, unsplittable step. A failing first stage has nothing to halve from."""
-    record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0), (1e-3, 100.0)], max_ratio=1.01, max_splits=2,
-                                  lbfgs_fallback=True)  # fmt: skip
+    record, tried = _run_schedule(
+        monkeypatch, [(1e-3, 1.0), (1e-3, 100.0)], max_ratio=1.01, max_splits=2, lbfgs_fallback=True
+    )
     assert not record.converged
     # first stage; 100 fails (warm, restart), split; 10 fails, split; 3.16, unsplittable: warm, near, L-BFGS
     assert [round(a, 2) for a in tried] == [1.0, 100.0, 100.0, 10.0, 10.0, 3.16, 3.16, 3.16]
@@ -372,8 +405,10 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     short_first = SolverOptions(cold_max_cpu_s=4.0)
     [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=short_first)
     assert first.max_cpu_s == 4.0 < short_first.max_cpu_s
-    assert all(o.max_cpu_s == short_first.max_cpu_s
-               for _, o in _attempts(first="cold", warm=True, splittable=False, options=short_first))  # fmt: skip
+    assert all(
+        o.max_cpu_s == short_first.max_cpu_s
+        for _, o in _attempts(first="cold", warm=True, splittable=False, options=short_first)
+    )
     polish = opts.for_polish()
     assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
     short = _attempts(first="near", warm=True, splittable=True, options=polish)
@@ -390,8 +425,9 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
 
 
 def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
-    record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3,
-                                  split_cpu_s=0.0)  # fmt: skip
+    record, tried = _run_schedule(
+        monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3, split_cpu_s=0.0
+    )
     assert not record.converged and [round(a, 1) for a in tried] == [10.0, 100.0, 100.0]
 
 
@@ -422,9 +458,14 @@ def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solu
     from mjhop.problem import make_problem
 
     el = coarse_solution  # frictionless PEA C_el
-    failed = replace(el, problem=make_problem("pea", "mech", "frictionless"), converged=False,
-                     status="Maximum_CpuTime_Exceeded", max_violation=0.1,
-                     trajectory=replace(el.trajectory, label="polish[cold-0]"))  # fmt: skip
+    failed = replace(
+        el,
+        problem=make_problem("pea", "mech", "frictionless"),
+        converged=False,
+        status="Maximum_CpuTime_Exceeded",
+        max_violation=0.1,
+        trajectory=replace(el.trajectory, label="polish[cold-0]"),
+    )
     got = best_feasible(failed, [el])
     assert got.name == "frictionless-pea-mech" and not got.converged and got.status == "Maximum_CpuTime_Exceeded"
     assert got.cost == el.costs_smoothed["mech"] and got.trajectory.label == "feasible[frictionless-pea-el]"
@@ -480,17 +521,24 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
 
     monkeypatch.setattr(optimize, "_map", fake_map)
     options = SolverOptions(polish_candidates=2, extra_polishes=3, extra_polish_margin=0.1)
-    polished = {problem.name: fake_map([optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]],
-                                       None, "polish", None)}  # fmt: skip
+    polished = {
+        problem.name: fake_map(
+            [optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
+        )
+    }
     optimize._polish_further([problem], {problem.name: coarse}, polished, options, None, None)
     assert polished_labels == ["c0", "c1", "c2", "c3"]  # c3's 0.22 is within 10 % of c4's 0.25: stop
     assert min(o.record.cost for o in polished[problem.name]) == 0.22
 
     polished_labels.clear()
-    polished = {problem.name: fake_map([optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]],
-                                       None, "polish", None)}  # fmt: skip
-    optimize._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None,
-                             None)  # fmt: skip
+    polished = {
+        problem.name: fake_map(
+            [optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
+        )
+    }
+    optimize._polish_further(
+        [problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None, None
+    )
     assert polished_labels == ["c0", "c1", "c2"]  # the cap
 
 

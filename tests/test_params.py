@@ -49,9 +49,16 @@ def test_frictionless_and_unit_ratio_have_no_friction():
 
 @pytest.mark.parametrize(
     ("changes", "field"),
-    [({"k": -1.0}, "k"), ({"n_r": 0.5}, "n_r"), ({"m2": 0.0}, "m2"), ({"zeta": -0.1}, "zeta"),
-     ({"k": float("nan")}, "k"), ({"K": -2e-4}, "K"), ({"apex_height": 0.9}, "apex_height")],
-)  # fmt: skip
+    [
+        ({"k": -1.0}, "k"),
+        ({"n_r": 0.5}, "n_r"),
+        ({"m2": 0.0}, "m2"),
+        ({"zeta": -0.1}, "zeta"),
+        ({"k": float("nan")}, "k"),
+        ({"K": -2e-4}, "K"),
+        ({"apex_height": 0.9}, "apex_height"),
+    ],
+)
 def test_bad_values_name_the_field_and_range(changes, field):
     with pytest.raises(ParameterError, match=rf"HopperParams\.{field}"):
         HopperParams(**changes)

@@ -19,8 +19,14 @@ from mjhop.solution import load
 from tests.conftest import OPTIMA
 
 ALL = sorted(p.stem for p in OPTIMA.glob("*.json"))
-FAST = ["frictionless-pea-el", "frictionless-sea-el", "ballscrew-pea-mech", "ballscrew-sea-therm",
-        "knee-pea-mech", "knee-sea-therm"]  # fmt: skip
+FAST = [
+    "frictionless-pea-el",
+    "frictionless-sea-el",
+    "ballscrew-pea-mech",
+    "ballscrew-sea-therm",
+    "knee-pea-mech",
+    "knee-sea-therm",
+]
 SLOW = [pytest.param(n, marks=pytest.mark.slow) for n in ALL if n not in FAST]
 
 
@@ -72,8 +78,18 @@ def test_all_eighteen_optima_are_in_models():
 
 def test_summary_has_the_documented_keys(coarse_solution):
     s = replay(coarse_solution, ReplayOptions(hops=2, form="native")).summary()
-    for key in ("apex_height", "apex_error", "period", "cost_sim", "cost_opt", "cost_rel_error",
-                "energy_residual", "touchdown_foot_velocity", "warnings", "growth_per_hop"):  # fmt: skip
+    for key in (
+        "apex_height",
+        "apex_error",
+        "period",
+        "cost_sim",
+        "cost_opt",
+        "cost_rel_error",
+        "energy_residual",
+        "touchdown_foot_velocity",
+        "warnings",
+        "growth_per_hop",
+    ):
         assert key in s
     assert len(s["hops"]) == 2
     assert s["period"] == pytest.approx(coarse_solution.period, rel=1e-2)
@@ -85,8 +101,11 @@ def test_replay_is_on_the_clock_and_repeats_the_schedule(coarse_solution):
     result = replay(coarse_solution, ReplayOptions(hops=2))
     trace = result.trace
     t_mid = (np.arange(trace.steps) + 0.5) * trace.timestep
-    expected = np.clip(coarse_solution.torque(np.mod(t_mid, coarse_solution.period)),
-                       -coarse_solution.params.T_mmax, coarse_solution.params.T_mmax)  # fmt: skip
+    expected = np.clip(
+        coarse_solution.torque(np.mod(t_mid, coarse_solution.period)),
+        -coarse_solution.params.T_mmax,
+        coarse_solution.params.T_mmax,
+    )
     np.testing.assert_allclose(trace.ctrl, expected, rtol=0, atol=1e-15)
 
 

@@ -16,8 +16,11 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
 
     refined = []  # what goes through the accuracy refinement
     real = accuracy.refine_inaccurate
-    monkeypatch.setattr(accuracy, "refine_inaccurate", lambda folder, sols, *a, **kw: refined.append(sorted(sols))
-                        or real(folder, sols, *a, **kw))  # fmt: skip
+    monkeypatch.setattr(
+        accuracy,
+        "refine_inaccurate",
+        lambda folder, sols, *a, **kw: refined.append(sorted(sols)) or real(folder, sols, *a, **kw),
+    )
     saved = coarse_solution.save(tmp_path)
     before = saved.stat().st_mtime_ns
     result = reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
@@ -84,13 +87,18 @@ def test_an_unconverged_problem_gets_no_verdict_against_the_paper(coarse_solutio
     from dataclasses import replace
 
     pub = summary.published()
-    cases = ((True, 0.0, "| within 10 % |"), (False, 1.0, "**unconverged** (not an optimum)"),
-             (False, 0.0, "**unconverged**; the cost is a feasible design's"))  # fmt: skip
+    cases = (
+        (True, 0.0, "| within 10 % |"),
+        (False, 1.0, "**unconverged** (not an optimum)"),
+        (False, 0.0, "**unconverged**; the cost is a feasible design's"),
+    )
     for converged, violation, verdict in cases:
         sol = replace(
-            coarse_solution, converged=converged, costs_smoothed={**coarse_solution.costs_smoothed, "el": 0.2},
+            coarse_solution,
+            converged=converged,
+            costs_smoothed={**coarse_solution.costs_smoothed, "el": 0.2},
             max_violation=violation,
-        )  # fmt: skip
+        )
         md = summary.summary_markdown(summary.summary_rows({sol.name: sol}, {}, {}, pub), {sol.name: sol}, pub)
         row = next(line for line in md.splitlines() if line.startswith(f"| {sol.name} | 0.2 | 0.25 |"))
         assert ("lower than paper" in row) == converged and (verdict in row) == (not converged)
@@ -105,13 +113,23 @@ def test_a_feasible_design_decides_the_winner_only_below_the_other_optimum(coars
 
     pea = coarse_solution  # frictionless PEA C_el, converged
     sea_problem = make_problem("sea", "el", "frictionless")
-    for sea_cost, violation, expected in ((0.5 * pea.cost, 0.0, ("SEA", "feasible design")),
-                                          (2.0 * pea.cost, 0.0, (None, None)),
-                                          (0.5 * pea.cost, 1.0, (None, None))):  # fmt: skip
-        sea = replace(pea, problem=sea_problem, converged=False, max_violation=violation,
-                      costs_smoothed={**pea.costs_smoothed, "el": sea_cost})  # fmt: skip
-        w = next(w for w in summary.winners({pea.name: pea, sea.name: sea}, summary.published())
-                 if w["transmission"] == "frictionless" and w["cost_fn"] == "el")  # fmt: skip
+    for sea_cost, violation, expected in (
+        (0.5 * pea.cost, 0.0, ("SEA", "feasible design")),
+        (2.0 * pea.cost, 0.0, (None, None)),
+        (0.5 * pea.cost, 1.0, (None, None)),
+    ):
+        sea = replace(
+            pea,
+            problem=sea_problem,
+            converged=False,
+            max_violation=violation,
+            costs_smoothed={**pea.costs_smoothed, "el": sea_cost},
+        )
+        w = next(
+            w
+            for w in summary.winners({pea.name: pea, sea.name: sea}, summary.published())
+            if w["transmission"] == "frictionless" and w["cost_fn"] == "el"
+        )
         assert (w["ours"], w["basis"]) == expected
         assert w["paper"] == "SEA"
 
@@ -125,8 +143,14 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
 
     mech = make_problem("pea", "mech", "frictionless")
     attempt = replace(coarse_solution.trajectory, label="polish[cold-0]")
-    failed = replace(coarse_solution, problem=mech, converged=False, status="Maximum_CpuTime_Exceeded",
-                     max_violation=0.1, trajectory=attempt)  # fmt: skip
+    failed = replace(
+        coarse_solution,
+        problem=mech,
+        converged=False,
+        status="Maximum_CpuTime_Exceeded",
+        max_violation=0.1,
+        trajectory=attempt,
+    )
     coarse_solution.save(tmp_path)
     failed.save(tmp_path)
     problems = [coarse_solution.problem, mech]
@@ -162,8 +186,9 @@ def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_so
     assert not solution_path(tmp_path, coarse_solution.problem).exists()
 
 
-def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(coarse_solution, held_solution,
-                                                                                tmp_path):  # fmt: skip
+def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(
+    coarse_solution, held_solution, tmp_path
+):
     """The reproduce step after the fixed-design check: a free problem whose optimum did not converge is solved
     from its converged fixed-design optimum with k and n_r free, and the converged result is saved."""
     from dataclasses import replace

@@ -18,8 +18,24 @@ def test_save_load_round_trip(coarse_solution, tmp_path):
     for a, b in zip(back.trajectory.phases, coarse_solution.trajectory.phases, strict=True):
         np.testing.assert_array_equal(a.x, b.x)
     meta = json.loads(path.read_text())
-    for key in ("actuator", "cost_fn", "transmission", "cost", "cost_exact", "k", "n_r", "n", "period",
-                "phase_durations", "breakdown", "converged", "status", "starts", "solve_s", "versions"):  # fmt: skip
+    for key in (
+        "actuator",
+        "cost_fn",
+        "transmission",
+        "cost",
+        "cost_exact",
+        "k",
+        "n_r",
+        "n",
+        "period",
+        "phase_durations",
+        "breakdown",
+        "converged",
+        "status",
+        "starts",
+        "solve_s",
+        "versions",
+    ):
         assert key in meta
     assert {"label", "status", "cost", "iterations", "wall_s"} <= set(meta["starts"][0])
     assert back.max_violation == coarse_solution.max_violation and back.feasible

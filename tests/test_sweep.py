@@ -43,8 +43,13 @@ def test_the_paper_cases_are_added_to_the_line():
         pass
 
 
-THERM = sweep.SweepOptions("n_l", (200.0, 250.0), cost_fns=("therm",),
-                           solver=replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4), recheck_every=1)  # fmt: skip
+THERM = sweep.SweepOptions(
+    "n_l",
+    (200.0, 250.0),
+    cost_fns=("therm",),
+    solver=replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4),
+    recheck_every=1,
+)
 """Two points of C_therm along n_l on the coarse test grid, the first the ballscrew case (n_l = 200). Only
 iteration limits may stop IPOPT here (a time limit depends on the machine), so every run finds the same optima."""
 
@@ -77,8 +82,22 @@ def test_coarse_sweep_resumes_and_reports_the_crossover(therm_sweep, tmp_path):
     assert math.isfinite(pea) and math.isfinite(sea)
 
     # the CLI resumes the same folder (nothing solved), writes the table, the record and the plot
-    args = ["sweep", "n_l", "--from", "200", "--to", "250", "--points", "2", "--cost", "therm", "--no-cases",
-            "--no-engine", "--out", str(out)]  # fmt: skip
+    args = [
+        "sweep",
+        "n_l",
+        "--from",
+        "200",
+        "--to",
+        "250",
+        "--points",
+        "2",
+        "--cost",
+        "therm",
+        "--no-cases",
+        "--no-engine",
+        "--out",
+        str(out),
+    ]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     assert [f.stat().st_mtime_ns for f in files] == stamps
@@ -138,10 +157,13 @@ def _as(solution, actuator: str, cost_fn: str, value: float, cost: float, *, con
 
 
 def _point(solution, value: float, pea: float, sea: float, *, sea_converged=True, sea_violation=0.0):
-    return sweep.Point(value, {
-        "pea-mech": _as(solution, "pea", "mech", value, pea, converged=True, violation=0.0),
-        "sea-mech": _as(solution, "sea", "mech", value, sea, converged=sea_converged, violation=sea_violation),
-    })  # fmt: skip
+    return sweep.Point(
+        value,
+        {
+            "pea-mech": _as(solution, "pea", "mech", value, pea, converged=True, violation=0.0),
+            "sea-mech": _as(solution, "sea", "mech", value, sea, converged=sea_converged, violation=sea_violation),
+        },
+    )
 
 
 def test_a_crossover_is_bracketed_by_feasible_designs_where_optima_are_missing(coarse_solution, tmp_path):
@@ -153,8 +175,11 @@ def test_a_crossover_is_bracketed_by_feasible_designs_where_optima_are_missing(c
     x = sweep._crossover(tmp_path, opts, optima, "mech", None, max_bisections=0)
     assert x.basis == "optima" and x.value == pytest.approx(math.sqrt(10.0 * 100.0))  # equal and opposite gaps
 
-    bound = [optima[0], _point(coarse_solution, 20.0, 0.2, 0.25, sea_converged=False),  # undecided
-             _point(coarse_solution, 100.0, 0.3, 0.1, sea_converged=False)]  # fmt: skip
+    bound = [
+        optima[0],
+        _point(coarse_solution, 20.0, 0.2, 0.25, sea_converged=False),  # undecided
+        _point(coarse_solution, 100.0, 0.3, 0.1, sea_converged=False),
+    ]
     x = sweep._crossover(tmp_path, opts, bound, "mech", None, max_bisections=0)
     assert x.basis == "feasible design" and x.bracket == (10.0, 100.0)
     assert "in the bracket" in summary.sweep_markdown("n_l", ("mech",), bound, [x], [])
@@ -189,8 +214,10 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-5)
     shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)
     folders = [sweep._folder(tmp_path, "n_l", p.value) for p in therm_sweep[1]]
-    misses = [{k: accuracy.miss(c) for k, c in accuracy.check_all(folder, p.solutions).items()}
-              for folder, p in zip(folders, therm_sweep[1], strict=True)]  # fmt: skip
+    misses = [
+        {k: accuracy.miss(c) for k, c in accuracy.check_all(folder, p.solutions).items()}
+        for folder, p in zip(folders, therm_sweep[1], strict=True)
+    ]
     opts = replace(THERM, solver=replace(THERM.solver, refine_grid=Grid((24, 20, 24))), refine=True)
     after = sweep.run(tmp_path, opts)
     refined = 0

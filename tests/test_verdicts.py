@@ -9,9 +9,13 @@ from mjhop import verdicts
 
 
 def _replay_summary(apex=1e-4, cost=1e-3, residual=1e-5, failure=""):
-    return {"apex_error": apex, "energy_residual": residual, "failure": failure,
-            "costs_opt": {"mech": 1.0, "therm": 2.0, "el": 3.0},
-            "costs_sim": {"mech": 1.0 * (1 + cost), "therm": 2.0, "el": 3.0}}  # fmt: skip
+    return {
+        "apex_error": apex,
+        "energy_residual": residual,
+        "failure": failure,
+        "costs_opt": {"mech": 1.0, "therm": 2.0, "el": 3.0},
+        "costs_sim": {"mech": 1.0 * (1 + cost), "therm": 2.0, "el": 3.0},
+    }
 
 
 def test_reintegration_bounds():

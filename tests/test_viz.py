@@ -29,18 +29,39 @@ def recorded(tmp_path_factory):
 
 def _column(chunks, entity, component):
     batches = [c.to_record_batch() for c in chunks[entity]]
-    values = np.concatenate([np.asarray(b.column(component).to_pylist(), dtype=float).reshape(len(b), -1)
-                             for b in batches])  # fmt: skip
+    values = np.concatenate(
+        [np.asarray(b.column(component).to_pylist(), dtype=float).reshape(len(b), -1) for b in batches]
+    )
     times = np.concatenate([b.column("sim_time").to_numpy().astype("int64") / 1e9 for b in batches])
     return times, values
 
 
 def test_entities_cover_scene_series_energy_and_cost(recorded):
     _, _, chunks = recorded
-    expected = {"/world/ground", "/world/ruler", "/world/body", "/world/foot", "/world/motor", "/world/spring",
-                "/plots/y/sim", "/plots/y/opt", "/plots/l/sim", "/plots/u/sim", "/plots/u/opt", "/plots/T_m/sim",
-                "/plots/T_m/opt", "/plots/omega_m/sim", "/plots/grf/sim", "/energy/motor", "/energy/damping",
-                "/energy/contact", "/energy/thermal", "/cost/mech", "/cost/therm", "/cost/el"}  # fmt: skip
+    expected = {
+        "/world/ground",
+        "/world/ruler",
+        "/world/body",
+        "/world/foot",
+        "/world/motor",
+        "/world/spring",
+        "/plots/y/sim",
+        "/plots/y/opt",
+        "/plots/l/sim",
+        "/plots/u/sim",
+        "/plots/u/opt",
+        "/plots/T_m/sim",
+        "/plots/T_m/opt",
+        "/plots/omega_m/sim",
+        "/plots/grf/sim",
+        "/energy/motor",
+        "/energy/damping",
+        "/energy/contact",
+        "/energy/thermal",
+        "/cost/mech",
+        "/cost/therm",
+        "/cost/el",
+    }
     assert expected <= set(chunks)
     assert all(c.is_static for c in chunks["/world/ground"])
 

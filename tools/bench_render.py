@@ -45,8 +45,12 @@ def main() -> None:
     for backend in ("egl", "osmesa"):
         for mode in ("plain", "shadows"):
             env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
-            proc = subprocess.run([sys.executable, __file__, "--child", mode, "--frames", str(args.frames)],
-                                  env=env, capture_output=True, text=True)  # fmt: skip
+            proc = subprocess.run(
+                [sys.executable, __file__, "--child", mode, "--frames", str(args.frames)],
+                env=env,
+                capture_output=True,
+                text=True,
+            )
             if proc.returncode != 0:
                 print(f"| {backend} | {mode == 'shadows'} | failed: {proc.stderr.strip().splitlines()[-1]} |")
                 continue

@@ -55,11 +55,24 @@ def main() -> None:
     wall = time.perf_counter() - t0
     s = rb.summary(runs, sol, args.hops)
     base = bare_rollout(sol, args.samples, args.hops, threads)
-    print(json.dumps({"optimum": sol.name, "mode": args.mode, "samples": args.samples, "hops": args.hops,
-                      "threads": threads, "wall_s": round(wall, 1), "study_steps_per_s": round(s["steps_per_s"]),
-                      "rollout_steps_per_s": round(base), "ratio": round(s["steps_per_s"] / base, 3),
-                      "survival": s["survival"], "apex_error_p95": s["apex_error_p95"],
-                      "cost_increase_median": s["cost_increase_median"]}))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "optimum": sol.name,
+                "mode": args.mode,
+                "samples": args.samples,
+                "hops": args.hops,
+                "threads": threads,
+                "wall_s": round(wall, 1),
+                "study_steps_per_s": round(s["steps_per_s"]),
+                "rollout_steps_per_s": round(base),
+                "ratio": round(s["steps_per_s"] / base, 3),
+                "survival": s["survival"],
+                "apex_error_p95": s["apex_error_p95"],
+                "cost_increase_median": s["cost_increase_median"],
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

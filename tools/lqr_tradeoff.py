@@ -30,9 +30,13 @@ def point(sol, scale: float, samples: int) -> dict:
     nominal = rb.simulate(sol, rb.errors_matrix([{}]), opts)
     c = COST_FUNCTIONS.index(sol.problem.cost_fn)
     mc = rb.summary(rb.simulate(sol, rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD), opts), sol, 20)
-    return {"scale": scale, "hops": int(nominal.hops[0]),
-            "cost_ratio": float(np.nanmean(nominal.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
-            "on_target": mc["on_target_fall_steady"], "cost_increase": mc["cost_increase_median"]}  # fmt: skip
+    return {
+        "scale": scale,
+        "hops": int(nominal.hops[0]),
+        "cost_ratio": float(np.nanmean(nominal.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
+        "on_target": mc["on_target_fall_steady"],
+        "cost_increase": mc["cost_increase_median"],
+    }
 
 
 def main() -> None:
@@ -50,19 +54,25 @@ def main() -> None:
 
     from mjhop import figures
 
-    lines = ["# The LQR's weight: cost against robustness", "",
-             f"`python tools/lqr_tradeoff.py {' '.join(args.names)} --samples {args.samples}`: nominal per-hop cost "
-             "over 20 hops against the optimiser's, and the Monte Carlo share on target (hops 3-20, 5 % of the fall "
-             "height), per `lqr.Weights.scale` (MuJoCo, dt 1e-3).", "",
-             "| optimum | scale | nominal hops | nominal cost ratio | MC on target | MC median cost increase |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "# The LQR's weight: cost against robustness",
+        "",
+        f"`python tools/lqr_tradeoff.py {' '.join(args.names)} --samples {args.samples}`: nominal per-hop cost "
+        "over 20 hops against the optimiser's, and the Monte Carlo share on target (hops 3-20, 5 % of the fall "
+        "height), per `lqr.Weights.scale` (MuJoCo, dt 1e-3).",
+        "",
+        "| optimum | scale | nominal hops | nominal cost ratio | MC on target | MC median cost increase |",
+        "|---|---|---|---|---|---|",
+    ]
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for name in args.names:
         sol = load(args.optima / f"{name}.json")
         points = [point(sol, s, args.samples) for s in args.scales]
         for p in points:
-            lines.append(f"| {name} | {p['scale']:g} | {p['hops']} | {p['cost_ratio']:.3f} | {p['on_target']:.0%} | "
-                         f"{p['cost_increase']:+.1%} |")  # fmt: skip
+            lines.append(
+                f"| {name} | {p['scale']:g} | {p['hops']} | {p['cost_ratio']:.3f} | {p['on_target']:.0%} | "
+                f"{p['cost_increase']:+.1%} |"
+            )
             print(name, p, flush=True)
         ax.plot([p["on_target"] for p in points], [p["cost_ratio"] for p in points], "o-", label=name)
         for p in points:

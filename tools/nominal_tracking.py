@@ -30,8 +30,13 @@ def check(sol, hops: int, timestep: float) -> dict:
     apex_err = float(np.nanmax(np.abs(runs.apex[0] - y)) / y)
     worst, mean = np.nanmax(runs.costs[0, :, c]) / nominal, np.nanmean(runs.costs[0, :, c]) / nominal
     ok = bool(runs.hops[0] >= hops and apex_err <= 0.01 and worst <= 1.05)
-    return {"hops": int(runs.hops[0]), "apex_error_max": apex_err, "cost_ratio_max": float(worst),
-            "cost_ratio_mean": float(mean), "passes": ok}  # fmt: skip
+    return {
+        "hops": int(runs.hops[0]),
+        "apex_error_max": apex_err,
+        "cost_ratio_max": float(worst),
+        "cost_ratio_mean": float(mean),
+        "passes": ok,
+    }
 
 
 def main() -> None:
@@ -43,17 +48,22 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     sols = load_dir(args.optima)
-    lines = [f"# Nominal tracking, {args.hops} hops, dt {args.timestep:g}", "",
-             "| optimum | converged | hops | worst apex error | worst / mean per-hop cost ratio | passes |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"# Nominal tracking, {args.hops} hops, dt {args.timestep:g}",
+        "",
+        "| optimum | converged | hops | worst apex error | worst / mean per-hop cost ratio | passes |",
+        "|---|---|---|---|---|---|",
+    ]
     for name in [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]:
         if name not in sols or (args.only and name not in args.only):
             continue
         t0 = time.perf_counter()
         r = check(sols[name], args.hops, args.timestep)
         conv, passes = ("yes" if sols[name].converged else "no"), ("yes" if r["passes"] else "**no**")
-        lines.append(f"| {name} | {conv} | {r['hops']} | {r['apex_error_max']:.3%} "
-                     f"| {r['cost_ratio_max']:.4f} / {r['cost_ratio_mean']:.4f} | {passes} |")  # fmt: skip
+        lines.append(
+            f"| {name} | {conv} | {r['hops']} | {r['apex_error_max']:.3%} "
+            f"| {r['cost_ratio_max']:.4f} / {r['cost_ratio_mean']:.4f} | {passes} |"
+        )
         print(lines[-1], f"({time.perf_counter() - t0:.0f} s)", flush=True)
     text = "\n".join(lines) + "\n"
     if args.out:

@@ -45,9 +45,11 @@ def nominal(sol, mode: str, hops: int = 100) -> dict:
     c = COST_FUNCTIONS.index(sol.problem.cost_fn)
     runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode=mode, hops=hops))
     apex = runs.apex[0, rb.STEADY_FROM :]
-    return {"hops": int(runs.hops[0]),
-            "apex_error_max": float(np.nanmax(np.abs(apex - 1.3)) / 1.3) if np.isfinite(apex).any() else None,
-            "cost_ratio": float(np.nanmean(runs.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn])}  # fmt: skip
+    return {
+        "hops": int(runs.hops[0]),
+        "apex_error_max": float(np.nanmax(np.abs(apex - 1.3)) / 1.3) if np.isfinite(apex).any() else None,
+        "cost_ratio": float(np.nanmean(runs.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
+    }
 
 
 def multipliers(sol) -> dict:
@@ -62,12 +64,19 @@ def multipliers(sol) -> dict:
 
 
 def study(sol, samples: int, hops: int) -> dict:
-    out: dict = {"converged": sol.converged, "content_sha256": sol.content_sha256(),
-                 "cost": sol.cost, "k": sol.k, "n": sol.n}  # fmt: skip
+    out: dict = {
+        "converged": sol.converged,
+        "content_sha256": sol.content_sha256(),
+        "cost": sol.cost,
+        "k": sol.k,
+        "n": sol.n,
+    }
     out["nominal"] = {mode: nominal(sol, mode) for mode in ("tracking", "lqr")}
     errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
-    out["monte_carlo"] = {mode: rb.summary(rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=hops)), sol, hops)
-                          for mode in CONTROLLERS}  # fmt: skip
+    out["monte_carlo"] = {
+        mode: rb.summary(rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=hops)), sol, hops)
+        for mode in CONTROLLERS
+    }
     out["motor_constant"] = {f"{e:+.0%}": rb.motor_constant_effect(sol, e) for e in (-0.05, 0.05)}
     out["multipliers"] = multipliers(sol)
     grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
@@ -85,20 +94,26 @@ def _m(v) -> str:
 
 
 def markdown(results: dict, samples: int, hops: int) -> str:
-    lines = ["# Robustness of the 18 optima (MuJoCo, dt 1e-3, native gear friction)", "",
-             f"Made by `python tools/robustness_study.py --samples {samples} --hops {hops} --out docs/robustness` "
-             "from `models/optima` (each row keyed by the optimum's content hash). Controllers: open loop (T_m(t) "
-             "on the clock), the baseline (SEA: PD with re-indexing; PEA: feed-forward on the clock with the "
-             "stance energy pump) and the periodic hybrid LQR of `mjhop.lqr` (the same design for both).", "",
-             f"Monte Carlo: {samples} draws of 5 % normal errors on k, zeta, m1, m2, j_rot, T_f (seed 0), "
-             f"{hops} hops. Survival: every hop made, of any height. On target: every apex of hops 3-{hops} "
-             "within 5 % of the fall height (apex minus the optimum's touchdown body height). Steady p95: the "
-             f"95th percentile of the apex error over hops 3-{hops}, of the apex height. Cost: the median per-hop "
-             "cost per unit of the hop's fall energy, against the optimum's.", "",
-             "## Nominal (100 hops) and Monte Carlo", "",
-             "| optimum | nominal LQR: hops / apex err / cost ratio | nominal baseline | MC open loop: survival / "
-             "on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under the LQR |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "# Robustness of the 18 optima (MuJoCo, dt 1e-3, native gear friction)",
+        "",
+        f"Made by `python tools/robustness_study.py --samples {samples} --hops {hops} --out docs/robustness` "
+        "from `models/optima` (each row keyed by the optimum's content hash). Controllers: open loop (T_m(t) "
+        "on the clock), the baseline (SEA: PD with re-indexing; PEA: feed-forward on the clock with the "
+        "stance energy pump) and the periodic hybrid LQR of `mjhop.lqr` (the same design for both).",
+        "",
+        f"Monte Carlo: {samples} draws of 5 % normal errors on k, zeta, m1, m2, j_rot, T_f (seed 0), "
+        f"{hops} hops. Survival: every hop made, of any height. On target: every apex of hops 3-{hops} "
+        "within 5 % of the fall height (apex minus the optimum's touchdown body height). Steady p95: the "
+        f"95th percentile of the apex error over hops 3-{hops}, of the apex height. Cost: the median per-hop "
+        "cost per unit of the hop's fall energy, against the optimum's.",
+        "",
+        "## Nominal (100 hops) and Monte Carlo",
+        "",
+        "| optimum | nominal LQR: hops / apex err / cost ratio | nominal baseline | MC open loop: survival / "
+        "on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under the LQR |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         cells = []
         for mode in ("lqr", "tracking"):
@@ -106,31 +121,53 @@ def markdown(results: dict, samples: int, hops: int) -> str:
             cells.append(f"{n['hops']} / {_pct(n['apex_error_max'], '.2%')} / {n['cost_ratio']:.3f}")
         for mode in CONTROLLERS:
             mc = r["monte_carlo"][mode]
-            cells.append(f"{_pct(mc['survival'])} / {_pct(mc['on_target_fall_steady'])} / "
-                         f"{_pct(mc['apex_error_p95_steady'], '.1%')} / "
-                         f"{_pct(mc['cost_per_energy_increase_median'], '+.1%')}")  # fmt: skip
-        lines.append(f"| {name}{'' if r['converged'] else ' (NOT CONVERGED)'} | " + " | ".join(cells)
-                     + f" | {', '.join(r['single_failures_lqr']) or 'none'} |")  # fmt: skip
-    lines += ["", "## Return-map multipliers (largest modulus)", "",
-              "Open loop: the variational equations of the optimiser's model and central differences in MuJoCo "
-              "(callback friction, dt 5e-5); closed loop: central differences in MuJoCo under the controller "
-              "(dt 1e-3). Below 1: the hop returns to the optimum by itself.", "",
-              "| optimum | open loop (variational) | open loop (MuJoCo) | agree within 5 % | baseline | LQR |",
-              "|---|---|---|---|---|---|"]  # fmt: skip
+            cells.append(
+                f"{_pct(mc['survival'])} / {_pct(mc['on_target_fall_steady'])} / "
+                f"{_pct(mc['apex_error_p95_steady'], '.1%')} / "
+                f"{_pct(mc['cost_per_energy_increase_median'], '+.1%')}"
+            )
+        lines.append(
+            f"| {name}{'' if r['converged'] else ' (NOT CONVERGED)'} | "
+            + " | ".join(cells)
+            + f" | {', '.join(r['single_failures_lqr']) or 'none'} |"
+        )
+    lines += [
+        "",
+        "## Return-map multipliers (largest modulus)",
+        "",
+        "Open loop: the variational equations of the optimiser's model and central differences in MuJoCo "
+        "(callback friction, dt 5e-5); closed loop: central differences in MuJoCo under the controller "
+        "(dt 1e-3). Below 1: the hop returns to the optimum by itself.",
+        "",
+        "| optimum | open loop (variational) | open loop (MuJoCo) | agree within 5 % | baseline | LQR |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         m = r["multipliers"]
         v, e = m["open-loop variational"], m["open-loop MuJoCo"]
         agree = "yes" if abs(e - v) <= 0.05 * v else f"**no** ({e / v - 1:+.0%})"
         lines.append(f"| {name} | {_m(v)} | {_m(e)} | {agree} | {_m(m['tracking MuJoCo'])} | {_m(m['lqr MuJoCo'])} |")
-    lines += ["", "## The motor constant K (changes only the thermal loss)", "",
-              "| optimum | C_therm at K -5 % / +5 % | C_el at K -5 % / +5 % |", "|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## The motor constant K (changes only the thermal loss)",
+        "",
+        "| optimum | C_therm at K -5 % / +5 % | C_el at K -5 % / +5 % |",
+        "|---|---|---|",
+    ]
     for name, r in results.items():
         k = r["motor_constant"]
-        lines.append(f"| {name} | {k['-5%']['therm']:+.2%} / {k['+5%']['therm']:+.2%} | "
-                     f"{k['-5%']['el']:+.2%} / {k['+5%']['el']:+.2%} |")  # fmt: skip
-    lines += ["", "## PEA vs SEA under the same controller (the LQR): which is the more fragile?", "",
-              "| transmission | cost | PEA on target / steady p95 / multiplier | SEA on target / steady p95 / "
-              "multiplier | more robust (on target) |", "|---|---|---|---|---|"]  # fmt: skip
+        lines.append(
+            f"| {name} | {k['-5%']['therm']:+.2%} / {k['+5%']['therm']:+.2%} | "
+            f"{k['-5%']['el']:+.2%} / {k['+5%']['el']:+.2%} |"
+        )
+    lines += [
+        "",
+        "## PEA vs SEA under the same controller (the LQR): which is the more fragile?",
+        "",
+        "| transmission | cost | PEA on target / steady p95 / multiplier | SEA on target / steady p95 / "
+        "multiplier | more robust (on target) |",
+        "|---|---|---|---|---|",
+    ]
     for t in TRANSMISSIONS:
         for c in COST_FUNCTIONS:
             pea, sea = results.get(f"{t}-pea-{c}"), results.get(f"{t}-sea-{c}")
@@ -140,8 +177,10 @@ def markdown(results: dict, samples: int, hops: int) -> str:
             for r in (pea, sea):
                 mc = r["monte_carlo"]["lqr"]
                 scores.append(mc["on_target_fall_steady"])
-                cells.append(f"{_pct(mc['on_target_fall_steady'])} / {_pct(mc['apex_error_p95_steady'], '.1%')} / "
-                             f"{_m(r['multipliers']['lqr MuJoCo'])}")  # fmt: skip
+                cells.append(
+                    f"{_pct(mc['on_target_fall_steady'])} / {_pct(mc['apex_error_p95_steady'], '.1%')} / "
+                    f"{_m(r['multipliers']['lqr MuJoCo'])}"
+                )
             verdict = "PEA" if scores[0] > scores[1] else ("SEA" if scores[1] > scores[0] else "equal")
             lines.append(f"| {t} | {c} | {cells[0]} | {cells[1]} | {verdict} |")
     return "\n".join(lines) + "\n"
