@@ -95,7 +95,7 @@ def stable_timestep(params: HopperParams, form: str, base: float, alpha: float =
     return min(base, 0.2 * friction_time_constant(params, alpha))
 
 
-def build_model(
+def stable_model(
     actuator: str, params: HopperParams, form: str, options: mjcf.SimOptions | None = None, alpha: float = PAPER_ALPHA
 ) -> mujoco.MjModel:
     """The hopper compiled with gear friction in `form`, at `stable_timestep` (<= options.timestep).

@@ -180,7 +180,7 @@ def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayRe
     dt = actuation.stable_timestep(params, opt.form, opt.sim.timestep, opt.alpha)
     per_hop = math.ceil(period / dt - 1e-9)
     sim = replace(opt.sim, timestep=period / per_hop)
-    model = actuation.build_model(actuator, params, opt.form, sim, opt.alpha)
+    model = actuation.stable_model(actuator, params, opt.form, sim, opt.alpha)
     data = mujoco.MjData(model)
     x_apex = solution.trajectory.phases[0].x[0]
     set_state(model, data, actuator, x_apex)

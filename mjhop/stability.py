@@ -268,7 +268,7 @@ def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", ti
 
     act, params, period = solution.problem.actuator, solution.params, solution.period
     dt = actuation.stable_timestep(params, form, timestep, solution.alpha)
-    model = actuation.build_model(act, params, form, SimOptions(timestep=dt), solution.alpha)
+    model = actuation.stable_model(act, params, form, SimOptions(timestep=dt), solution.alpha)
     data = mujoco.MjData(model)
     nf = len(z0) - 1
     set_state(model, data, act, z0[:nf])
@@ -299,7 +299,9 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
 
     The coordinates: the apex state without yd, the clock phase theta where the controller runs on the clock
     (open loop, the PEA baseline), and the per-hop controller state c where it has one (the baseline's pump,
-    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it."""
+    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it. The
+    LQR's correction has a direction for raising and one for lowering the hop, so at c = 0 the central
+    difference averages the two sides' slopes."""
     from mjhop import control, lqr
     from mjhop import robustness as rb
 

@@ -18,7 +18,7 @@ P = HopperParams(k=30.0, n_r=20.0, transmission=transmission("knee"))
 
 def _output_force(actuator: str, form: str, ld: float, torque: float) -> float:
     """Joint force of the motor and gear on the motor joint, in flight, at motor-joint speed ld."""
-    m = actuation.build_model(actuator, P, form, SimOptions(timestep=1e-5))
+    m = actuation.stable_model(actuator, P, form, SimOptions(timestep=1e-5))
     d = mujoco.MjData(m)
     d.qpos[0] = 2.0  # high in the air: no contact
     dof = 1 if actuator == "pea" else 2
@@ -87,4 +87,4 @@ def test_friction_time_constant_is_independent_of_n():
 
 def test_unknown_form_is_refused():
     with pytest.raises(ValueError, match="actuation"):
-        actuation.build_model("pea", P, "magic")
+        actuation.stable_model("pea", P, "magic")

@@ -18,7 +18,7 @@ KNEE = HopperParams(k=30.0, n_r=20.0, transmission=transmission("knee"))
 
 
 def _run(actuator, params, form, x0, seconds, torque=lambda t: 0.0, dt=1e-4):
-    m = actuation.build_model(actuator, params, form, SimOptions(timestep=dt))
+    m = actuation.stable_model(actuator, params, form, SimOptions(timestep=dt))
     d = mujoco.MjData(m)
     set_state(m, d, actuator, np.asarray(x0, dtype=float))
     step = m.opt.timestep

@@ -41,9 +41,9 @@ def bench(path: str, repeats: int) -> dict[str, float]:
     steps = int(sol.period / dt)
     ctrl = sol.torque((np.arange(steps) + 0.5) * dt)
     for form in actuation.FORMS:
-        model = actuation.build_model(act, params, form, SimOptions(timestep=dt))
+        model = actuation.stable_model(act, params, form, SimOptions(timestep=dt))
         out[f"loop_{form}"] = 1.0 / _best(lambda m=model, f=form: _loop(m, sol, f, ctrl), repeats)
-    model = actuation.build_model(act, params, "native", SimOptions(timestep=dt))
+    model = actuation.stable_model(act, params, "native", SimOptions(timestep=dt))
     out["rollout_native"] = 1.0 / _best(lambda: _rollout(model, sol, ctrl), repeats)
     return out
 
