@@ -28,7 +28,7 @@ stance, where tracking l would need the whole body's force and saturates the mot
 time at the limit, hopping lost); so by default the PEA's feedback is off in stance (feed-forward only) and
 on in flight, switched per simulation through the batch's per-simulation actuator bias.
 
-Measured (nominal model and every single-parameter error of +-10 %, dt 1e-3, BENCHMARKS.md "Robustness"):
+Measured (nominal model and every single-parameter error of +-10 %, dt 1e-3, `tools/nominal_tracking.py`):
 for SEA the PD at 10 rad/time with re-indexing holds every apex within 1 % and the per-hop cost within 1.07x
 and keeps every +-10 % error hopping. For PEA, motor-side feedback (PD in flight at 5-25 rad/time,
 re-indexing) made hopping worse than the feed-forward on the clock; the stance energy pump at apex_gain 1 is

@@ -50,8 +50,9 @@ class Reintegration:
 
 class _Evaluator:
     """A CasADi Function of dense inputs and one dense output, called through its buffer: about 1 us a call,
-    where the Python call spends about 80 us converting numpy to DM and back (most of a re-integration's
-    time before: 9.3 s for knee SEA C_therm, now 4.8 s). Returns a fresh array (the integrator keeps what it gets)."""
+    where the Python call spends about 80 us converting numpy to DM and back (half of a re-integration's time
+    through the Python call: 9.3 s against 4.8 s for knee SEA C_therm). Returns a fresh array (the integrator
+    keeps what it gets)."""
 
     def __init__(self, fn: ca.Function):
         if fn.n_out() != 1 or not fn.sparsity_out(0).is_dense():

@@ -942,7 +942,7 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     that reached a candidate whose polish failed (the same optimum reached from another start can polish
     where the first one did not), in place into `polished`. A candidate whose polish converged is not
     polished again: the same coarse optimum polishes to the same fine one (no such repeat was cheaper in
-    the 34 of them, 630 s of the 72 polishes' 1124 s, of a full `mjhop reproduce` at 630bf07)."""
+    the 34 such repeats of a full `mjhop reproduce`, which took 630 s of its polishes' 1124 s)."""
     tasks = []
     for p in problems:
         done = chosen[p.name]
