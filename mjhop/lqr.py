@@ -19,6 +19,14 @@ diag(1 / position_scale^2, 1 / velocity_scale^2) per unit time, projected off th
 the gains do not fight a timing error the re-indexing already absorbs. `scale` trades cost against
 robustness (larger: stiffer tracking, more torque).
 
+The per-hop correction c (integral action on the apex height, `BatchLaw.correction_step`) moves the whole
+reference, not only the torque: per unit c a stance torque along the motor's own motion (T_mmax
+omega_ref / max |omega_ref|, left out where the feed-forward already sits at the limit in that direction),
+together with the state this torque produces in the design model (stance and flight up, from the apex of
+the nominal hop). The reference stays a solution of the model, so the LQR carries the correction out
+instead of cancelling it. Raising (c > 0) and lowering (c < 0) the hop are two such families, since the
+torque limit can close one direction and not the other.
+
 Frames and units: states in each phase's layout (`dynamics.LAYOUTS`), lengths [l0], velocities [l0 / time],
 T_m [m0 g l0 / rad]; the gains K [T_m per state unit] give T_m = T_ref - K (x - x_ref), clamped to +-T_mmax
 by the motor.
@@ -36,6 +44,8 @@ from mjhop.dynamics import LAYOUTS, HybridModel, param_vector
 from mjhop.params import ParameterError
 from mjhop.solution import Solution
 from mjhop.stability import _dense, _functions
+
+SATURATED = 0.99  # a feed-forward at this share of T_mmax leaves no room for more torque that way
 
 
 @dataclass(frozen=True)
@@ -66,11 +76,22 @@ class PhaseTable:
 
 
 @dataclass(frozen=True)
+class Correction:
+    """One direction of the per-hop correction, per unit |c|: the stance torque [m0 g l0 / rad] on the stance
+    grid, the reference's state change in stance (stance layout) and flight up (flight layout), and the
+    apex's change per unit of signed c [l0] in the design model (positive when the direction works)."""
+
+    torque: np.ndarray = field(repr=False)
+    stance: np.ndarray = field(repr=False)
+    flight_up: np.ndarray = field(repr=False)
+    rise: float
+
+
+@dataclass(frozen=True)
 class HybridLQR:
-    """The design: per phase its table, the optimum's event times [0, t_td, t_lo, period], the weights, and
-    the closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first), and how
-    much the next apex rises per unit of the per-hop correction c (the stance torque T_ref + c shape, the
-    shape `_correction_shape`), in the same closed-loop linear model."""
+    """The design: per phase its table, the optimum's event times [0, t_td, t_lo, period], the weights, the
+    closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first), and the
+    per-hop correction's two directions (raise: c > 0, lower: c < 0; module doc)."""
 
     name: str
     actuator: str
@@ -78,8 +99,8 @@ class HybridLQR:
     events: np.ndarray
     weights: Weights
     multipliers: np.ndarray = field(repr=False)
-    correction_shape: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))  # on the stance grid
-    correction_sensitivity: float = 0.0  # d(next apex height) / dc [l0] for the stance torque T_ref + c shape
+    raise_: Correction
+    lower: Correction
 
     @property
     def largest_multiplier(self) -> float:
@@ -127,9 +148,8 @@ def design(solution: Solution, weights: Weights | None = None, *, step: float = 
             gains[ph] = K
     tables = tuple(PhaseTable(grids[ph], refs[ph], solution.torque(grids[ph]), gains[ph]) for ph in range(3))
     mult = _closed_loop_multipliers(steps, gains, jumps, model.nx_flight)
-    shape = _correction_shape(solution, refs[1])
-    sensitivity = _correction_sensitivity(steps, gains, jumps, model.nx_flight, shape)
-    return HybridLQR(solution.name, act, tables, events, w, mult, shape, sensitivity)  # type: ignore[arg-type]
+    corrections = [_correction(solution, refs[1], steps, jumps, model.nx_flight, sign) for sign in (1.0, -1.0)]
+    return HybridLQR(solution.name, act, tables, events, w, mult, *corrections)  # type: ignore[arg-type]
 
 
 def _reference(solution: Solution, phase: int, tau: np.ndarray) -> np.ndarray:
@@ -180,26 +200,29 @@ def _jumps(solution, refs, grids, fns, pv, model) -> list[np.ndarray]:
     return [J_td, J_lo, np.eye(nf)]
 
 
-def _correction_shape(solution: Solution, stance: np.ndarray) -> np.ndarray:
-    """The per-hop correction's stance torque per unit c [m0 g l0 / rad]: T_mmax along the reference's motor
-    speed (omega_ref / max |omega_ref|), so c > 0 pushes energy in (power c T_mmax |omega| / max |omega|)
-    wherever the motor moves, and c = 1 asks for the whole torque at the fastest point."""
+def _correction(solution: Solution, stance: np.ndarray, steps, jumps, nf: int, sign: float) -> Correction:
+    """The correction's direction `sign` (+1 raise, -1 lower; module doc): the torque sign T_mmax omega_ref /
+    max |omega_ref| on the stance grid, zero where the feed-forward sits at the limit in that torque's
+    direction, and its open-loop response from the nominal apex through the design model (the touchdown
+    jump's, ZOH steps', the lift-off jump's)."""
     act = solution.problem.actuator
-    rate = LAYOUTS[act].stance.index("ud" if act == "sea" else "yd")
-    omega = stance[:, rate]
-    return solution.params.T_mmax * omega / max(np.abs(omega).max(), 1e-12)
-
-
-def _correction_sensitivity(steps, gains, jumps, nf: int, stance_torque: np.ndarray) -> float:
-    """The next apex's height change [l0] per unit correction c, from the apex through the closed-loop linear
-    model with the stance torque T_ref + c stance_torque (the LQR acting on what the correction does)."""
-    dx = np.zeros(nf)
-    for ph in range(3):
-        for k, (A, B, _) in enumerate(steps[ph]):
-            push = B[:, 0] * stance_torque[k] if ph == 1 else 0.0
-            dx = (A - B @ gains[ph][k : k + 1]) @ dx + push
-        dx = jumps[ph] @ dx
-    return float(dx[0])
+    tmax = solution.params.T_mmax
+    omega = stance[:, LAYOUTS[act].stance.index("ud" if act == "sea" else "yd")]
+    push = sign * tmax * omega / max(np.abs(omega).max(), 1e-12)
+    T_ref = solution.torque(np.linspace(solution.phase_bounds()[1], solution.phase_bounds()[2], len(stance)))
+    at_limit = (np.abs(T_ref) >= SATURATED * tmax) & (np.sign(T_ref) == np.sign(push))
+    torque = np.where(at_limit, 0.0, push)
+    dx = jumps[0] @ np.zeros(nf)
+    in_stance = [dx]
+    for k, (A, B, _) in enumerate(steps[1]):
+        dx = A @ dx + B[:, 0] * torque[k]
+        in_stance.append(dx)
+    dx = jumps[1] @ dx
+    up = [dx]
+    for A, _, _ in steps[2]:
+        dx = A @ dx
+        up.append(dx)
+    return Correction(torque, np.array(in_stance), np.array(up), float(sign * dx[0]))
 
 
 def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
@@ -215,27 +238,29 @@ def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
 
 # --- the law, for many simulations at once -----------------------------------------------------------------------
 MOTOR_COORDINATE = {"pea": "l", "sea": "u"}  # the coordinate the motor drives (MuJoCo's actuated joint)
-MAX_CORRECTION = 0.5  # the per-hop correction's bound, a fraction of the stance feed-forward (anti-windup)
+MAX_CORRECTION = 1.0  # |c| at most: T_mmax at the motor's fastest point on top of the feed-forward (anti-windup)
 CORRECTION_RATE = 0.5  # the share of an apex error the correction removes per hop (in the linear model)
+REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
 DEFAULT_APEX_GAIN = {"pea": 0.0, "sea": 1.0}
-"""Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3, BENCHMARKS.md "Robustness"): the SEA's
-apex drifts off target under the proportional LQR alone (frictionless-sea-el: 60 % of runs within 5 % of the
-fall height over hops 3-20) and the correction brings it back (92 %); the PEA's LQR alone holds the apex
-(frictionless-pea-mech, ballscrew-pea-mech: 100 %) and the correction only costs (ballscrew-pea-mech's median
-cost +65 % against +28 %; frictionless-pea-therm's oscillation ran away)."""
+"""Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3; BENCHMARKS.md "Robustness"): the SEA's
+proportional LQR leaves the apex off target under a parameter error and the correction brings it back
+(frictionless-sea-el and ballscrew-sea-therm: 100 % and 99 % of runs within 5 % of the fall height over
+hops 3-20); under a PEA's LQR a parameter error excites a hop-to-hop alternation that the correction's
+integral action amplifies (ballscrew-pea-therm, k +5 %: the apex swings 1.27-1.35 by hop 12 against
+1.305-1.306 without it), so for PEA it is off."""
 
 
 class BatchLaw:
     """The design applied to a batch of MuJoCo hoppers (states in MuJoCo's flight layout, one row per run).
 
-    Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref), plus c times
-    the correction's shape in stance (`control`). The gains on the motor coordinate and its rate go into
-    MuJoCo's affine actuator bias and act at every step; the others act on the state at the chunk's start.
-    c is the per-hop correction (integral action on the apex height, which a proportional LQR leaves off
-    target under a parameter error): after each apex it moves by -apex_gain x CORRECTION_RATE x (apex
-    error) / sensitivity (the next apex's rise per unit c: the design's linear prediction, or a measurement
-    in the simulation it runs in), bounded by MAX_CORRECTION, and does not grow while the stance torque sits
-    at its limit."""
+    Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref) with the
+    reference moved by the per-hop correction c (`control`; the module doc). The gains on the motor
+    coordinate and its rate go into MuJoCo's affine actuator bias and act at every step; the others act on
+    the state at the chunk's start. After each apex c moves so that the apex offset it holds changes by
+    -apex_gain x CORRECTION_RATE x (apex error), through the rise per unit c of each direction (the
+    design's, or as measured in the simulation it runs in); a direction whose rise at MAX_CORRECTION is below
+    REACH is not used (the torque limit closes it), |c| <= MAX_CORRECTION, and c does not grow while the
+    stance torque sits at its limit."""
 
     def __init__(
         self,
@@ -257,6 +282,7 @@ class BatchLaw:
         self.apex_height = solution.params.apex_height
         self.apex_gain = DEFAULT_APEX_GAIN[act] if apex_gain is None else apex_gain
         self.latency = latency  # how late the simulation sees touchdown and lift-off [time]
+        self.rise = (lqr.raise_.rise, lqr.lower.rise)  # apex change per unit c, raising and lowering [l0]
         self.tau, self.X, self.T, self.K = [], [], [], []
         for ph, table in enumerate(lqr.phases):
             X, K = (table.x, table.K) if ph != 1 else self._embed_stance(act, model, table)
@@ -266,11 +292,39 @@ class BatchLaw:
             self.K.append(K)
         x_td = lqr.phases[0].x[-1]
         self.com_td = x_td[0] - self.foot_share * x_td[1]
-        self.sensitivity = lqr.correction_sensitivity
-        self.shape = lqr.correction_shape
+        m, mv, nf = self.motor, self.motor + self.nq, 2 * self.nq
+        self._others = [j for j in range(nf) if j not in (m, mv)]
+        moves = [self._moves(model, lqr, ph) for ph in range(3)]  # per phase: (raise, lower) x (torque, state)
+        # Per step the law needs only the feed-forward and the motor coordinate's reference and rate, each
+        # with the two directions' changes: one table per phase, interpolated once; the whole state only at
+        # a chunk's start.
+        self._motor_table = [
+            np.column_stack(
+                [self.T[ph], self.X[ph][:, m], self.X[ph][:, mv]]
+                + [col for T, dX in moves[ph] for col in (T, dX[:, m], dX[:, mv])]
+            )
+            for ph in range(3)
+        ]
+        self._start_table = [np.hstack([self.X[ph], self.K[ph], moves[ph][0][1], moves[ph][1][1]]) for ph in range(3)]
+
+    def _moves(self, model: HybridModel, lqr: HybridLQR, ph: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Phase ph's reference changes per unit c, raising and lowering: (torque (N,), state (N, nf))."""
+        n, nf = len(self.tau[ph]), 2 * self.nq
+        out = []
+        for corr in (lqr.raise_, lqr.lower):
+            if ph == 0:
+                out.append((np.zeros(n), np.zeros((n, nf))))
+            elif ph == 1:
+                lift = model.liftoff.map(n)
+                x = lqr.phases[1].x
+                dX = np.asarray(lift((x + corr.stance).T)).T - np.asarray(lift(x.T)).T
+                out.append((corr.torque, dX))
+            else:
+                out.append((np.zeros(n), corr.flight_up))
+        return out
 
     def replaced(self, **changes) -> BatchLaw:
-        """A copy with some attributes changed (apex_gain, sensitivity, latency)."""
+        """A copy with some attributes changed (apex_gain, rise, latency)."""
         import copy
 
         other = copy.copy(self)
@@ -320,34 +374,38 @@ class BatchLaw:
         ctrl = np.empty((n, steps))
         kq, kv = np.empty(n), np.empty(n)
         m, mv = self.motor, self.motor + self.nq
+        up, down = np.maximum(correction, 0.0), np.maximum(-correction, 0.0)
         for ph in range(3):
             rows = np.flatnonzero(phase == ph)
             if not len(rows):
                 continue
-            grid = self.tau[ph]
-            at = lambda values, t, grid=grid: _interp_rows(grid, values, t)  # noqa: E731
-            x_ref0 = at(self.X[ph], tau[rows, 0])  # (r, nf)
-            K0 = at(self.K[ph], tau[rows, 0])
-            others = [j for j in range(nf) if j not in (m, mv)]
-            held = -np.sum(K0[:, others] * (x[rows][:, others] - x_ref0[:, others]), axis=1)
-            T_ref = at(self.T[ph][:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
-            X_ref = at(self.X[ph], tau[rows].ravel()).reshape(len(rows), steps, nf)
-            if ph == 1:
-                shape = at(self.shape[:, None], tau[rows].ravel())[:, 0].reshape(len(rows), steps)
-                T_ref = T_ref + correction[rows, None] * shape
-            ctrl[rows] = T_ref + K0[:, m, None] * X_ref[:, :, m] + K0[:, mv, None] * X_ref[:, :, mv] + held[:, None]
+            at_start = _interp_rows(self.tau[ph], self._start_table[ph], tau[rows, 0])
+            X0, K0, dX_up, dX_down = (at_start[:, i * nf : (i + 1) * nf] for i in range(4))
+            x_ref0 = X0 + up[rows, None] * dX_up + down[rows, None] * dX_down
+            held = -np.sum(K0[:, self._others] * (x[rows][:, self._others] - x_ref0[:, self._others]), axis=1)
+            along = _interp_rows(self.tau[ph], self._motor_table[ph], tau[rows].ravel()).reshape(len(rows), steps, 9)
+            u, d = up[rows, None, None], down[rows, None, None]
+            ref = along[..., 0:3] + u * along[..., 3:6] + d * along[..., 6:9]  # T, motor position, motor rate
+            ctrl[rows] = ref[..., 0] + K0[:, m, None] * ref[..., 1] + K0[:, mv, None] * ref[..., 2] + held[:, None]
             kq[rows], kv[rows] = K0[:, m], K0[:, mv]
         return ctrl, kq, kv
 
     def correction_step(self, apex: np.ndarray, correction: np.ndarray, saturated: np.ndarray) -> np.ndarray:
         """The per-hop correction after apexes at heights `apex` [l0]; `saturated`: the runs whose last stance
         sat at the torque limit, whose correction does not grow further (anti-windup)."""
-        if not self.apex_gain or abs(self.sensitivity) < 1e-9:
+        rise_up, rise_down = self.rise
+        usable_up, usable_down = rise_up * MAX_CORRECTION >= REACH, rise_down * MAX_CORRECTION >= REACH
+        if not self.apex_gain or not (usable_up or usable_down):
             return correction
-        step = -self.apex_gain * CORRECTION_RATE * (apex - self.apex_height) / self.sensitivity
-        grow = np.sign(step) == np.sign(correction + step)
-        step = np.where(saturated & grow, 0.0, step)
-        return np.clip(correction + step, -MAX_CORRECTION, MAX_CORRECTION)
+        held = np.where(correction >= 0, correction * rise_up, correction * rise_down)  # apex offset [l0]
+        wanted = held - self.apex_gain * CORRECTION_RATE * (apex - self.apex_height)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = np.where(
+                wanted >= 0, wanted / rise_up if usable_up else 0.0, wanted / rise_down if usable_down else 0.0
+            )
+        grows = np.abs(new) > np.abs(correction)
+        new = np.where(saturated & grows, correction, new)
+        return np.clip(new, -MAX_CORRECTION, MAX_CORRECTION)
 
 
 def _interp_rows(grid: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -244,7 +244,8 @@ def _chunk_path(out: Path, i: int) -> Path:
 
 def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     """What a chunk's runs were computed from, besides their errors: the solution's content hash, the mode,
-    hops, time step and gains. A saved chunk with another fingerprint (or other errors) is computed again."""
+    hops, time step, gains and weights, and the controller's code (`controller_fingerprint`). A saved chunk
+    with another fingerprint (or other errors) is computed again."""
     import hashlib
     import json
     from dataclasses import asdict
@@ -256,8 +257,48 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
         "timestep": options.timestep,
         "gains": asdict(options.gains),
         "weights": asdict(options.weights),
+        "controller": controller_fingerprint(options.mode),
     }
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
+
+
+CONTROLLER_MODULES = {"open-loop": (), "tracking": ("control",), "lqr": ("lqr",)}
+"""The modules whose code is each controller (besides this module's simulation, which all share)."""
+
+
+def controller_fingerprint(mode: str) -> str:
+    """The fingerprint of the code that makes controller `mode` (CONTROLLER_MODULES, `code_fingerprint`): a
+    published result records it, so a change to a controller's code shows the result as stale."""
+    import importlib
+    import inspect
+
+    if mode not in MODES:
+        raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
+    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in CONTROLLER_MODULES[mode]]
+    return code_fingerprint(mode, *sources)
+
+
+def code_fingerprint(*sources: str) -> str:
+    """sha256 of Python sources as syntax trees without docstrings: formatting, comments and documentation
+    do not count, any change to what the code does does."""
+    import ast
+    import hashlib
+
+    digest = hashlib.sha256()
+    for source in sources:
+        tree = ast.parse(source)
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if isinstance(body, list):
+                node.body = [b for b in body if not _is_docstring(b)] or [ast.Pass()]
+        digest.update(ast.dump(tree).encode())
+    return digest.hexdigest()
+
+
+def _is_docstring(node) -> bool:
+    import ast
+
+    return isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
 
 
 def _save_chunk(out: Path, i: int, runs: Runs, fingerprint: str) -> None:
@@ -304,20 +345,29 @@ def simulate(
 
 def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
     """The LQR's batch law for this simulation: the design (`lqr.design`), the soft contact's detection
-    latency at the study's time step (`detection_latency`), and the per-hop correction's sensitivity as
-    this simulation measures it (the next apex's rise per unit correction, by central differences of one
-    nominal hop), so that its gain is set on the plant it acts on rather than on the design model."""
+    latency at the study's time step (`detection_latency`), and each direction's rise per unit correction as
+    this simulation measures it (one-sided differences of one nominal hop at c = +PROBE, 0, -PROBE), so that
+    the correction's gain is set on the plant it acts on rather than on the design model."""
     law = lqr.BatchLaw(
         lqr.design(solution, options.weights), solution, latency=detection_latency(solution, options.timestep)
     )
-    probe = 0.05
     one_hop = replace(options, hops=1, threads=1)
     runs = _simulate(
-        solution, errors_matrix([{}, {}]), one_hop, law.replaced(apex_gain=0.0), None, None, np.array([probe, -probe])
+        solution,
+        errors_matrix([{}, {}, {}]),
+        one_hop,
+        law.replaced(apex_gain=0.0),
+        None,
+        None,
+        np.array([PROBE, 0.0, -PROBE]),
     )
     if np.all(runs.hops >= 1):
-        law = law.replaced(sensitivity=float((runs.apex[0, 0] - runs.apex[1, 0]) / (2 * probe)))
+        up, mid, down = runs.apex[:, 0]
+        law = law.replaced(rise=(float((up - mid) / PROBE), float((mid - down) / PROBE)))
     return law
+
+
+PROBE = 0.05  # the correction's step [-] when a simulation measures its rise
 
 
 def _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state) -> Runs:
@@ -502,60 +552,101 @@ class _RunState:
 
     def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, on_apex) -> None:
         """Books and events of the chunk just simulated; at each apex the per-hop controller state (`pump`)
-        becomes on_apex(apex heights, pump, whether the last stance sat at the torque limit)."""
+        becomes on_apex(apex heights, pump, whether the last stance sat at the torque limit).
+
+        A run's phase is constant between its events, so the steps up to each run's next event are booked
+        for all runs at once (`_book`) and only the event steps themselves go one by one (`_step`): a few
+        passes per chunk rather than one per step."""
         q, v, force, t = rec["qpos"], rec["qvel"], rec["actuator_force"][..., 0], rec[TIME][..., 0]
+        n, steps = q.shape[:2]
+        nq = self.apex_state.shape[2] // 2
+        rows = np.arange(n)
+        omega = gear * v[:, :, dof]
+        foot = q[:, :, 0] - q[:, :, 1]
+        rising = (v[:, :, 0] > 0) & (v[:, :, 0] - v[:, :, 1] > 0)  # body and foot moving up: not a contact flicker
+        descending = (v[:, :, 0] <= 0) & (foot > 0)
+        cursor = np.zeros(n, int)  # per run: the steps before it are booked
+        index = np.arange(steps)[None, :]
+        while True:
+            ph = self.phase[ids][:, None]
+            since = t - self.t_event[ids][:, None]
+            event = (
+                ((ph == 0) & (foot <= 0))
+                | ((ph == 1) & (foot > 0) & rising & (since > 5 * dt[:, None]))
+                | ((ph == 2) & descending)
+            ) & (index >= cursor[:, None])
+            nxt = np.where(event.any(axis=1), event.argmax(axis=1), steps)
+            self._book(ids, (index >= cursor[:, None]) & (index < nxt[:, None]), force, omega, tmax, K, dt)
+            last = np.clip(nxt - 1, 0, steps - 1)
+            moved = nxt > cursor
+            self.previous[ids[moved]] = np.concatenate(
+                [q[moved, last[moved], :nq], v[moved, last[moved], :nq], t[moved, last[moved], None]], axis=1
+            )
+            hit = rows[nxt < steps]
+            if not len(hit):
+                return
+            j = nxt[hit]
+            self._step(
+                ids[hit], q[hit, j], v[hit, j], force[hit, j], t[hit, j], dof, gear, tmax, K[hit], dt[hit], ref, on_apex
+            )
+            cursor = np.where(nxt < steps, nxt + 1, steps)
+
+    def _book(self, ids, mask, force, omega, tmax, K, dt) -> None:
+        """Cost, torque-limit and time books of the steps in `mask` (len(ids) x steps), in the runs' phases."""
+        mech, therm = force * omega, force**2 / K[:, None]
+        dtm = mask * dt[:, None]
+        self.hop_cost[ids] += np.stack(
+            [(np.maximum(mech, 0) * dtm).sum(1), (therm * dtm).sum(1), (np.maximum(mech + therm, 0) * dtm).sum(1)], 1
+        )
+        at_limit = ((np.abs(force) >= tmax * (1 - 1e-9)) * dtm).sum(1)
+        in_stance = self.phase[ids] == 1
+        self.sat_time[ids] += at_limit
+        self.stance_sat[ids] += at_limit * in_stance
+        self.stance_time[ids] += dtm.sum(1) * in_stance
+        self.sim_time[ids] += dtm.sum(1)
+
+    def _step(self, ids, q, v, torque, t, dof, gear, tmax, K, dt, ref, on_apex) -> None:
+        """One step of the runs `ids` (q, v, torque, t: their values at that step): books, then events."""
         H = self.apex.shape[1]
-        for j in range(q.shape[1]):
-            torque = force[:, j]
-            omega = gear * v[:, j, dof]
-            mech, therm = torque * omega, torque**2 / K
-            self.hop_cost[ids] += np.stack([np.maximum(mech, 0), therm, np.maximum(mech + therm, 0)], 1) * dt[:, None]
-            at_limit = np.abs(torque) >= tmax * (1 - 1e-9)
-            self.sat_time[ids] += at_limit * dt
-            in_stance = self.phase[ids] == 1
-            self.stance_sat[ids] += at_limit * in_stance * dt
-            self.stance_time[ids] += in_stance * dt
-            self.sim_time[ids] += dt
-            foot = q[:, j, 0] - q[:, j, 1]
-            ph = self.phase[ids]
-            touchdown = (ph == 0) & (foot <= 0)
-            rising = (v[:, j, 0] > 0) & (v[:, j, 0] - v[:, j, 1] > 0)  # body and foot moving up: not a contact flicker
-            liftoff = (ph == 1) & (foot > 0) & rising & (t[:, j] - self.t_event[ids] > 5 * dt)
-            apex = (ph == 2) & (v[:, j, 0] <= 0) & (foot > 0)
-            for mask, new in ((touchdown, 1), (liftoff, 2)):
-                self.phase[ids[mask]] = new
-                self.t_event[ids[mask]] = t[mask, j]
-                if self.first_events[ids[mask], new - 1].size:
-                    first = ids[mask][np.isnan(self.first_events[ids[mask], new - 1])]
-                    self.first_events[first, new - 1] = self.t_event[first]
-            if apex.any():
-                a = ids[apex]
-                h = self.hops[a]
-                nq = self.apex_state.shape[2] // 2
-                now = np.concatenate([q[apex, j, :nq], v[apex, j, :nq], t[apex, j, None]], axis=1)
-                before = self.previous[a]
-                frac = (before[:, nq] / np.maximum(before[:, nq] - now[:, nq], 1e-300))[:, None]
-                at = before + np.clip(frac, 0.0, 1.0) * (now - before)  # between the two steps, where yd = 0
-                self.apex[a, h] = at[:, 0]
-                self.apex_state[a, h] = at[:, : 2 * nq]
-                self.apex_time[a, h] = at[:, 2 * nq]
-                self.costs[a, h] = self.hop_cost[a]
-                self.hop_cost[a] = 0.0
-                self.hops[a] += 1
-                self.phase[a] = 0
-                # Flight down is indexed to end at the predicted touchdown: a ballistic fall from this apex to
-                # the optimum's touchdown height, so a low hop meets the ground with the leg where it should be.
-                fall = ref.events[1] * np.sqrt(
-                    np.maximum(q[apex, j, 0] - ref.touchdown_height, 0.0) / (ref.apex_height - ref.touchdown_height)
-                )
-                self.t_event[a] = t[apex, j] + fall - ref.events[1]
-                saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
-                self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
-                self.apex_controller[a, h] = self.pump[a]
-                self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
-                self.alive[a[self.hops[a] >= H]] = False
-            nq = self.apex_state.shape[2] // 2
-            self.previous[ids] = np.concatenate([q[:, j, :nq], v[:, j, :nq], t[:, j, None]], axis=1)
+        self._book(ids, np.ones((len(ids), 1), bool), torque[:, None], gear * v[:, dof, None], tmax, K, dt)
+        foot = q[:, 0] - q[:, 1]
+        ph = self.phase[ids]
+        touchdown = (ph == 0) & (foot <= 0)
+        rising = (v[:, 0] > 0) & (v[:, 0] - v[:, 1] > 0)  # body and foot moving up: not a contact flicker
+        liftoff = (ph == 1) & (foot > 0) & rising & (t - self.t_event[ids] > 5 * dt)
+        apex = (ph == 2) & (v[:, 0] <= 0) & (foot > 0)
+        for mask, new in ((touchdown, 1), (liftoff, 2)):
+            self.phase[ids[mask]] = new
+            self.t_event[ids[mask]] = t[mask]
+            first = ids[mask][np.isnan(self.first_events[ids[mask], new - 1])]
+            self.first_events[first, new - 1] = self.t_event[first]
+        nq = self.apex_state.shape[2] // 2
+        now = np.concatenate([q[:, :nq], v[:, :nq], t[:, None]], axis=1)
+        if apex.any():
+            a = ids[apex]
+            h = self.hops[a]
+            before = self.previous[a]
+            frac = (before[:, nq] / np.maximum(before[:, nq] - now[apex, nq], 1e-300))[:, None]
+            at = before + np.clip(frac, 0.0, 1.0) * (now[apex] - before)  # between the two steps, where yd = 0
+            self.apex[a, h] = at[:, 0]
+            self.apex_state[a, h] = at[:, : 2 * nq]
+            self.apex_time[a, h] = at[:, 2 * nq]
+            self.costs[a, h] = self.hop_cost[a]
+            self.hop_cost[a] = 0.0
+            self.hops[a] += 1
+            self.phase[a] = 0
+            # Flight down is indexed to end at the predicted touchdown: a ballistic fall from this apex to
+            # the optimum's touchdown height, so a low hop meets the ground with the leg where it should be.
+            fall = ref.events[1] * np.sqrt(
+                np.maximum(q[apex, 0] - ref.touchdown_height, 0.0) / (ref.apex_height - ref.touchdown_height)
+            )
+            self.t_event[a] = t[apex] + fall - ref.events[1]
+            saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
+            self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
+            self.apex_controller[a, h] = self.pump[a]
+            self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
+            self.alive[a[self.hops[a] >= H]] = False
+        self.previous[ids] = now
 
     def stop_failed(self, ids, rec, warnings, max_time, period) -> None:
         """Stop runs that fell, diverged, warned, or stayed in one phase longer than a whole hop."""

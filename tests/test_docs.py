@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mjhop import robustness as rb
 from mjhop.solution import load_dir
 from tests.conftest import OPTIMA
 
@@ -13,10 +14,14 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 
 def test_the_robustness_study_is_of_the_shipped_optima():
     """Every row of docs/robustness/robustness.json names the content hash of the optimum it was computed
-    from: a row of a superseded optimum fails here (regenerate with tools/robustness_study.py)."""
+    from and the fingerprint of each controller's code: a row of a superseded optimum or of a changed
+    controller fails here (regenerate with tools/robustness_study.py, which recomputes only what changed)."""
     rows = json.loads((DOCS / "robustness" / "robustness.json").read_text())
     shipped = {name: sol.content_sha256() for name, sol in load_dir(OPTIMA).items()}
     assert set(rows) == set(shipped)
     stale = [name for name, row in rows.items() if row.get("content_sha256") != shipped[name]]
     assert not stale, f"computed on superseded optima: {stale}"
+    code = {mode: rb.controller_fingerprint(mode) for mode in rb.MODES}
+    old = [name for name, row in rows.items() if row.get("controllers") != code]
+    assert not old, f"computed with another controller's code: {old}"
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100

@@ -58,12 +58,38 @@ def test_nominal_lqr_holds_the_optimum_in_mujoco(name):
 
 
 def test_the_correction_is_bounded_and_does_not_wind_up():
-    """The per-hop correction moves against the apex error, stays within MAX_CORRECTION, and does not grow
-    further while the stance torque sits at its limit."""
+    """The per-hop correction moves against the apex error (up after a low apex, down after a high one),
+    stays within MAX_CORRECTION, and does not grow further while the stance torque sits at its limit."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
     law = lqr.BatchLaw(lqr.design(sol), sol, apex_gain=1.0)
-    low = np.array([1.2, 1.2])
-    c = law.correction_step(low, np.zeros(2), np.array([False, False]))
-    assert np.all(np.sign(c) == np.sign(law.sensitivity)) and np.all(np.abs(c) <= lqr.MAX_CORRECTION)
-    held = law.correction_step(low, c, np.array([True, False]))
-    assert held[0] == c[0] and abs(held[1]) >= abs(c[1])
+    low, high = np.array([1.2, 1.2]), np.array([1.4, 1.4])
+    up = law.correction_step(low, np.zeros(2), np.array([False, False]))
+    down = law.correction_step(high, np.zeros(2), np.array([False, False]))
+    assert np.all(up > 0) and np.all(down < 0)
+    assert np.all(np.abs(up) <= lqr.MAX_CORRECTION) and np.all(np.abs(down) <= lqr.MAX_CORRECTION)
+    held = law.correction_step(low, up, np.array([True, False]))
+    assert held[0] == up[0] and held[1] >= up[1]
+
+
+def test_a_direction_the_torque_limit_closes_is_not_used():
+    """knee-sea-el's stance feed-forward sits at T_mmax wherever more torque along the motor's motion would
+    raise the hop: raising it is out of the correction's reach (rise x MAX_CORRECTION < REACH), lowering is
+    not, so a low apex leaves c at 0 and a high one lowers it."""
+    sol = load(OPTIMA / "knee-sea-el.json")
+    design = lqr.design(sol)
+    assert design.raise_.rise * lqr.MAX_CORRECTION < lqr.REACH <= design.lower.rise * lqr.MAX_CORRECTION
+    law = lqr.BatchLaw(design, sol, apex_gain=1.0)
+    c = law.correction_step(np.array([1.2, 1.4]), np.zeros(2), np.zeros(2, bool))
+    assert c[0] == 0.0 and c[1] < 0
+
+
+def test_mujoco_carries_the_correction_out_as_the_design_model_predicts():
+    """The correction moves the reference by the state its torque produces in the design model, so the LQR
+    carries it out instead of cancelling it: the apex rise per unit c that MuJoCo measures (one nominal hop
+    at c = +-PROBE, `robustness.lqr_law`) is the design model's open-loop rise within 20 %, in both
+    directions (a correction that the LQR fought would rise by a few per cent of it)."""
+    sol = load(OPTIMA / "ballscrew-sea-therm.json")
+    design = lqr.design(sol)
+    law = rb.lqr_law(sol, rb.StudyOptions(mode="lqr"))
+    for measured, predicted in zip(law.rise, (design.raise_.rise, design.lower.rise), strict=True):
+        assert predicted > 0.05 and abs(measured / predicted - 1) < 0.2

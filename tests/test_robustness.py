@@ -123,3 +123,14 @@ def test_the_motor_constant_changes_only_the_thermal_cost():
     effect = rb.motor_constant_effect(sol, 0.05)
     assert effect["therm"] == pytest.approx(1 / 1.05 - 1, abs=1e-12)
     assert abs(effect["mech"]) < 1e-12 and effect["therm"] < effect["el"] < 0
+
+
+def test_a_controllers_fingerprint_follows_its_code_not_its_formatting():
+    """A published result records the fingerprint of its controller's code: reformatting, a comment or a
+    docstring leave it, a changed constant or expression changes it, and each mode has its own."""
+    base = 'def gain(x):\n    """Doc."""\n    return 2 * x  # twice\n'
+    same = 'def gain(x):\n    """Another doc."""\n\n    return 2*x\n'
+    other = 'def gain(x):\n    """Doc."""\n    return 3 * x\n'
+    assert rb.code_fingerprint(base) == rb.code_fingerprint(same)
+    assert rb.code_fingerprint(base) != rb.code_fingerprint(other)
+    assert len({rb.controller_fingerprint(mode) for mode in rb.MODES}) == len(rb.MODES)

@@ -16,8 +16,10 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    and the closed loop in MuJoCo under the baseline and the LQR;
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail.
 
-Each row records the content hash of the optimum it was computed from; a row whose hash is not the optimum's
-in --optima is computed again (and `tests/test_docs.py` fails while docs/robustness holds such a row).
+Each row records the content hash of the optimum it was computed from and the fingerprint of each
+controller's code (`robustness.controller_fingerprint`); a row whose optimum changed is computed again, and
+a row whose controller changed has that controller's numbers computed again (`tests/test_docs.py` fails
+while docs/robustness holds a stale row).
 Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
 """
 
@@ -52,10 +54,16 @@ def nominal(sol, mode: str, hops: int = 100) -> dict:
     }
 
 
-def multipliers(sol) -> dict:
-    out = {"open-loop variational": stability.variational_map(sol).largest}
-    out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
+def multipliers(sol, redo: set[str], previous: dict) -> dict:
+    if "open-loop" in redo:
+        out = {"open-loop variational": stability.variational_map(sol).largest}
+        out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
+    else:
+        out = {key: previous[key] for key in ("open-loop variational", "open-loop MuJoCo")}
     for mode in ("tracking", "lqr"):
+        if mode not in redo:
+            out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
+            continue
         try:
             out[f"{mode} MuJoCo"] = stability.closed_loop_map(sol, rb.StudyOptions(mode=mode)).largest
         except RuntimeError:
@@ -63,25 +71,44 @@ def multipliers(sol) -> dict:
     return out
 
 
-def study(sol, samples: int, hops: int) -> dict:
-    out: dict = {
-        "converged": sol.converged,
-        "content_sha256": sol.content_sha256(),
-        "cost": sol.cost,
-        "k": sol.k,
-        "n": sol.n,
+def study(sol, samples: int, hops: int, previous: dict | None = None) -> dict:
+    """One optimum's row; with `previous` (a row of the same optimum), only the controllers whose code
+    changed are computed again."""
+    fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
+    if previous is None or previous.get("content_sha256") != sol.content_sha256():
+        previous = {"nominal": {}, "monte_carlo": {}, "multipliers": {}}
+        out: dict = {"motor_constant": {f"{e:+.0%}": rb.motor_constant_effect(sol, e) for e in (-0.05, 0.05)}}
+        redo = set(CONTROLLERS)
+    else:
+        out = {"motor_constant": previous["motor_constant"]}
+        redo = {m for m in CONTROLLERS if previous.get("controllers", {}).get(m) != fingerprints[m]}
+    out.update(
+        {
+            "converged": sol.converged,
+            "content_sha256": sol.content_sha256(),
+            "controllers": fingerprints,
+            "cost": sol.cost,
+            "k": sol.k,
+            "n": sol.n,
+        }
+    )
+    out["nominal"] = {
+        mode: nominal(sol, mode) if mode in redo else previous["nominal"][mode] for mode in ("tracking", "lqr")
     }
-    out["nominal"] = {mode: nominal(sol, mode) for mode in ("tracking", "lqr")}
     errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
     out["monte_carlo"] = {
         mode: rb.summary(rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=hops)), sol, hops)
+        if mode in redo
+        else previous["monte_carlo"][mode]
         for mode in CONTROLLERS
     }
-    out["motor_constant"] = {f"{e:+.0%}": rb.motor_constant_effect(sol, e) for e in (-0.05, 0.05)}
-    out["multipliers"] = multipliers(sol)
-    grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
-    rows = rb.table(rb.simulate(sol, grid, rb.StudyOptions(mode="lqr", hops=hops)), sol, hops)
-    out["single_failures_lqr"] = [r["errors"] for r in rows if r["hops"] < hops]
+    out["multipliers"] = multipliers(sol, redo, previous["multipliers"])
+    if "lqr" in redo:
+        grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
+        rows = rb.table(rb.simulate(sol, grid, rb.StudyOptions(mode="lqr", hops=hops)), sol, hops)
+        out["single_failures_lqr"] = [r["errors"] for r in rows if r["hops"] < hops]
+    else:
+        out["single_failures_lqr"] = previous["single_failures_lqr"]
     return out
 
 
@@ -168,6 +195,7 @@ def markdown(results: dict, samples: int, hops: int) -> str:
         "multiplier | more robust (on target) |",
         "|---|---|---|---|---|",
     ]
+    winners = {}
     for t in TRANSMISSIONS:
         for c in COST_FUNCTIONS:
             pea, sea = results.get(f"{t}-pea-{c}"), results.get(f"{t}-sea-{c}")
@@ -182,8 +210,31 @@ def markdown(results: dict, samples: int, hops: int) -> str:
                     f"{_m(r['multipliers']['lqr MuJoCo'])}"
                 )
             verdict = "PEA" if scores[0] > scores[1] else ("SEA" if scores[1] > scores[0] else "equal")
+            winners[(t, c)] = verdict
             lines.append(f"| {t} | {c} | {cells[0]} | {cells[1]} | {verdict} |")
+    lines += ["", *_in_words(winners)]
     return "\n".join(lines) + "\n"
+
+
+def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
+    """The PEA-vs-SEA table in sentences, counted from it: overall, by cost function, by transmission."""
+    if not winners:
+        return []
+
+    def count(keys) -> str:
+        tally = {a: sum(winners[k] == a for k in keys) for a in ("PEA", "SEA", "equal")}
+        return ", ".join(f"{a} {n}" for a, n in tally.items() if n) + f" of {len(keys)}"
+
+    pea = sum(v == "PEA" for v in winners.values())
+    sea = sum(v == "SEA" for v in winners.values())
+    by_cost = "; ".join(f"C_{c}: {count([k for k in winners if k[1] == c])}" for c in COST_FUNCTIONS)
+    by_transmission = "; ".join(f"{t}: {count([k for k in winners if k[0] == t])}" for t in TRANSMISSIONS)
+    return [
+        f"In words: with the same controller on both, PEA is on target more often in {pea} of the "
+        f"{len(winners)} (transmission, cost) pairs and SEA in {sea}; the conjecture that PEA's energy-optimal "
+        f"motions are the more fragile holds in the {sea} where SEA is ahead. By cost function ({by_cost}); by "
+        f"transmission ({by_transmission})."
+    ]
 
 
 def main() -> None:
@@ -198,11 +249,13 @@ def main() -> None:
     results = json.loads(path.read_text()) if path.exists() else {}
     order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
     args.out.mkdir(parents=True, exist_ok=True)
+    fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
     for name in [n for n in order if n in sols]:
-        if results.get(name, {}).get("content_sha256") == sols[name].content_sha256():
+        row = results.get(name, {})
+        if row.get("content_sha256") == sols[name].content_sha256() and row.get("controllers") == fingerprints:
             continue
         t0 = time.perf_counter()
-        results[name] = study(sols[name], args.samples, args.hops)
+        results[name] = study(sols[name], args.samples, args.hops, row or None)
         results[name]["wall_s"] = time.perf_counter() - t0
         print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
         atomic_write_text(path, dumps(results, indent=1))
