@@ -1,7 +1,7 @@
 """The `mjhop` command line: composes library calls, owns progress bars and exit codes.
 
 Exit codes: 0 when the command did what it was asked and every check it makes passed; 1 when a check failed
-(a verdict below the requirement in `mjhop.verdicts`, an unconverged optimum, a replay that stopped hopping);
+(a verdict below the requirement in `mjhop.verify.verdicts`, an unconverged optimum, a replay that stopped hopping);
 2 for a user error (a bad value, a bad file, an impossible output path, an unreachable scheduler): one line
 on stderr, no traceback, raised from an option or from deep inside a library call alike (`_Commands`).
 """
@@ -21,7 +21,7 @@ import typer
 from typer.core import TyperGroup
 
 from mjhop.errors import UserInputError
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 
 try:
     from typer import _click as _click_lib  # the click that Typer runs on: its own copy in newer Typer
@@ -125,7 +125,7 @@ class _Progress:
 
 
 def _options(starts: int, linear_solver: str = "mumps"):
-    from mjhop.optimize import SolverOptions, check_linear_solver
+    from mjhop.ocp.optimize import SolverOptions, check_linear_solver
 
     if starts < 1:
         _fail(f"--starts {starts}: need at least 1 start")
@@ -170,9 +170,9 @@ def optimize(
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Optimise one hop; neighbouring solutions already in OUT serve as warm starts."""
-    from mjhop import optimize as opt
     from mjhop.fileio import check_output_folder
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp import optimize as opt
     from mjhop.solution import load_dir
 
     problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
@@ -227,8 +227,8 @@ def reproduce(
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
-    from mjhop import reproduce as rep
     from mjhop.fileio import check_output_folder
+    from mjhop.studies import reproduce as rep
 
     check_output_folder(out)
     t0 = time.perf_counter()
@@ -246,7 +246,7 @@ def reproduce(
             chain=chain,
         )
     typer.echo(result.summary_markdown)
-    from mjhop.report import build
+    from mjhop.present.report import build
 
     files = build(out)
     for note in files.notes:
@@ -278,10 +278,10 @@ def check(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
 ) -> None:
     """Re-integrate optima with an adaptive stiff integrator; exit 1 unless each one converged and meets the
-    re-integration requirement (`mjhop.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
-    from mjhop import verdicts
+    re-integration requirement (`mjhop.verify.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
     from mjhop.fileio import dumps
-    from mjhop.integrate import reintegrate
+    from mjhop.verify import verdicts
+    from mjhop.verify.integrate import reintegrate
 
     failed = 0
     for path, sol in zip(solutions, _load_all(solutions), strict=True):
@@ -317,12 +317,12 @@ def validate(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
 ) -> None:
     """Replay optima open loop in MuJoCo and compare apex, period, costs and energy books; exit 1 unless each
-    one converged, completed every hop, and its first hop meets the MuJoCo requirement (`mjhop.verdicts.REPLAY`:
+    one converged, completed every hop, and its first hop meets the MuJoCo requirement (`mjhop.verify.verdicts.REPLAY`:
     apex within 0.5 %, every cost within 2 %, energy books closed to 1e-3)."""
-    from mjhop import verdicts
     from mjhop.fileio import dumps
-    from mjhop.mjcf import SimOptions
-    from mjhop.replay import ReplayOptions, replay
+    from mjhop.sim.mjcf import SimOptions
+    from mjhop.sim.replay import ReplayOptions, replay
+    from mjhop.verify import verdicts
 
     options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
     failed = 0
@@ -376,8 +376,8 @@ def _validation_text(name: str, s: dict) -> str:
 
 def _replay_for_show(solution: Path, hops: int, mode: str, actuation: str):
     """(solution, replay, verdict) of an open-loop replay for a recording or a video."""
-    from mjhop import verdicts
-    from mjhop.replay import ReplayOptions, replay
+    from mjhop.sim.replay import ReplayOptions, replay
+    from mjhop.verify import verdicts
 
     if mode != "open-loop":
         _fail(
@@ -401,7 +401,7 @@ def replay_cmd(
     """Replay an optimum in MuJoCo and log it (3-D scene, time series, energies, costs) to Rerun; exit 1
     unless the replay passes as in `mjhop validate` (the recording is written either way)."""
     from mjhop.fileio import check_output_file
-    from mjhop.viz import log_replay
+    from mjhop.present.viz import log_replay
 
     if rerun is not None:
         check_output_file(rerun)
@@ -437,7 +437,7 @@ def video(
         _fail(f"--gl {gl!r}: use egl or osmesa")
     if "mujoco" not in sys.modules:
         os.environ["MUJOCO_GL"] = gl  # read by MuJoCo when it is first imported, just below
-    from mjhop import video as vid
+    from mjhop.present import video as vid
 
     check_output_file(out)
     options = vid.VideoOptions(width=width, height=height, fps=fps, speed=speed)
@@ -458,7 +458,7 @@ def report(
 ) -> None:
     """Rebuild DIR/report.md (figures, tables, videos) from saved results, without re-solving."""
     from mjhop.fileio import check_output_folder
-    from mjhop.report import build
+    from mjhop.present.report import build
 
     if not directory.is_dir():
         _fail(f"{directory}: no such folder (run `mjhop reproduce --out {directory}` first)")
@@ -501,8 +501,8 @@ def robustness(
     --require-* option, a verdict: exit 1 when the study misses it."""
     import numpy as np
 
-    from mjhop import robustness as rb
     from mjhop.fileio import atomic_write_text, check_output_folder, dumps
+    from mjhop.studies import robustness as rb
 
     _check_executor(executor, address)
     requirements = {
@@ -592,8 +592,9 @@ def sweep_cmd(
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
     """Optimal PEA and SEA costs along one design quantity, and where the better actuator switches."""
-    from mjhop import figures, summary, sweep
     from mjhop.fileio import atomic_write_text, check_output_folder, jsonable
+    from mjhop.present import figures
+    from mjhop.studies import summary, sweep
 
     try:
         values = sweep.log_points(start, stop, points)
@@ -646,14 +647,14 @@ def sweep_cmd(
 
 def _confirm_crossovers(points, crossovers, quantity: str):
     """MuJoCo's PEA-vs-SEA order at the sweep points on either side of each crossover."""
-    from mjhop import confirm
+    from mjhop.studies import confirm
 
     checked = []
     for x in crossovers:
         for value in x.grid_bracket or ():
             point = next(p for p in points if p.value == value)
             pea, sea = point.solutions[f"pea-{x.cost_fn}"], point.solutions[f"sea-{x.cost_fn}"]
-            checked.append(confirm.compare(f"{x.cost_fn}, {quantity} = {value:.4g}", pea, sea))
+            checked.append(confirm.compare_in_mujoco(f"{x.cost_fn}, {quantity} = {value:.4g}", pea, sea))
     return checked
 
 
@@ -668,9 +669,9 @@ def model(
 ) -> None:
     """Write the MuJoCo model (MJCF) of a design or of an optimum."""
     from mjhop.fileio import atomic_write_text, check_output_file
-    from mjhop.mjcf import build_spec
-    from mjhop.params import HopperParams
-    from mjhop.params import transmission as tr
+    from mjhop.model.params import HopperParams
+    from mjhop.model.params import transmission as tr
+    from mjhop.sim.mjcf import build_spec
 
     check_output_file(out)
     if solution is not None:

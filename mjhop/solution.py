@@ -32,13 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from mjhop.collocation import Grid, PhaseArrays, Trajectory
-from mjhop.costs import Breakdown
-from mjhop.dynamics import LAYOUTS
 from mjhop.errors import UserInputError
 from mjhop.fileio import atomic_write, jsonable
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
-from mjhop.problem import Problem
+from mjhop.model.costs import Breakdown
+from mjhop.model.dynamics import LAYOUTS
+from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
+from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Grid, PhaseArrays, Trajectory
 
 SCHEMA = "mjhop.solution/2"
 SCHEMAS = (SCHEMA, "mjhop.solution/1")
@@ -170,7 +170,7 @@ class Solution:
 
     def unified(self) -> dict[str, np.ndarray]:
         """The whole hop on one time axis in flight layout (see module docstring)."""
-        from mjhop.dynamics import HybridModel
+        from mjhop.model.dynamics import HybridModel
 
         model = HybridModel(self.problem.actuator)
         bounds = self.phase_bounds()

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from mjhop.collocation import Grid
-from mjhop.optimize import SolverOptions, solve
-from mjhop.problem import make_problem
+from mjhop.model.problem import make_problem
+from mjhop.model.trajectory import Grid
+from mjhop.ocp.optimize import SolverOptions, solve
 
 OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"  # the solutions behind models/
 COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=2)

@@ -4,10 +4,10 @@ import json
 import math
 from dataclasses import replace
 
-from mjhop.accuracy import check_all, miss, refine_inaccurate
-from mjhop.collocation import Grid
-from mjhop.integrate import reintegrate
+from mjhop.model.trajectory import Grid
 from mjhop.solution import load, solution_path
+from mjhop.verify.accuracy import check_all, miss, refine_inaccurate
+from mjhop.verify.integrate import reintegrate
 from tests.conftest import COARSE
 
 
@@ -60,7 +60,7 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
 def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeypatch):
     """Where the refinement from the optimum with k and n_r free fails, it is tried once more with the
     optimum's own k and n_r held on the finer mesh first, then set free; both attempts join the record."""
-    from mjhop import optimize
+    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     real = optimize.release

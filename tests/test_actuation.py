@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjhop import actuation
-from mjhop.dynamics import PAPER_ALPHA
-from mjhop.mjcf import SimOptions
-from mjhop.params import HopperParams, transmission
+from mjhop.model.dynamics import PAPER_ALPHA
+from mjhop.model.params import HopperParams, transmission
+from mjhop.sim import actuation
+from mjhop.sim.mjcf import SimOptions
 
 P = HopperParams(k=30.0, n_r=20.0, transmission=transmission("knee"))
 

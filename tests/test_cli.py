@@ -56,7 +56,7 @@ def test_model_from_a_solution(coarse_solution, tmp_path):
     import mujoco
 
     m = mujoco.MjModel.from_xml_path(str(out))
-    # MuJoCo's to_xml() writes 6 significant digits (documented in mjhop.mjcf)
+    # MuJoCo's to_xml() writes 6 significant digits (documented in mjhop.sim.mjcf)
     assert m.tendon_stiffness[0] == pytest.approx(coarse_solution.k, rel=1e-5)
     assert m.actuator_gear[0, 0] == pytest.approx(coarse_solution.n, rel=1e-5)
 
@@ -164,7 +164,7 @@ def test_sweep_bad_arguments():
 def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
     """--release-siblings, --no-chain and --no-refine reach the study; by default siblings are off, the chain
     and the accuracy refinement on."""
-    from mjhop import reproduce as rep
+    from mjhop.studies import reproduce as rep
 
     seen = {}
 
@@ -185,7 +185,7 @@ def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
 
 def test_a_linear_solver_ipopt_cannot_load_is_refused_before_the_study(tmp_path):
     """Without HSL's library, ma27 fails every IPOPT solve (Invalid_Option): the CLI says so, exit 2, at once."""
-    from mjhop.optimize import check_linear_solver
+    from mjhop.ocp.optimize import check_linear_solver
 
     check_linear_solver("mumps")
     try:

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from mjhop import confirm
 from mjhop.solution import load
+from mjhop.studies import confirm
 from tests.conftest import OPTIMA
 
 
 def test_mujoco_orders_pea_and_sea_as_the_optimiser_does():
     """Frictionless C_el: SEA (0.119) is cheaper than PEA (0.254); MuJoCo measures both within 2 %."""
-    c = confirm.compare(
+    c = confirm.compare_in_mujoco(
         "frictionless el", load(OPTIMA / "frictionless-pea-el.json"), load(OPTIMA / "frictionless-sea-el.json"), hops=5
     )
     assert c.sign("optimiser") == 1 and c.confirmed
@@ -25,4 +25,4 @@ def test_mujoco_orders_pea_and_sea_as_the_optimiser_does():
 def test_compare_refuses_a_mismatched_pair():
     pea = load(OPTIMA / "frictionless-pea-el.json")
     with pytest.raises(ValueError, match="a PEA and a SEA optimum of one cost function"):
-        confirm.compare("x", pea, load(OPTIMA / "frictionless-sea-mech.json"))
+        confirm.compare_in_mujoco("x", pea, load(OPTIMA / "frictionless-sea-mech.json"))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mjhop import robustness as rb
 from mjhop.solution import load_dir
+from mjhop.studies import robustness as rb
 from tests.conftest import OPTIMA
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"

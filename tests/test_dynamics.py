@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mjhop.costs import softplus
-from mjhop.dynamics import HybridModel, param_vector, smooth_max0, smooth_sign
-from mjhop.params import HopperParams, transmission
+from mjhop.model.costs import softplus
+from mjhop.model.dynamics import HybridModel, param_vector, smooth_max0, smooth_sign
+from mjhop.model.params import HopperParams, transmission
 
 KNEE = HopperParams(k=30.0, n_r=120.0, transmission=transmission("knee"))
 

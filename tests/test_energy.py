@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjhop import actuation
-from mjhop.energy import books, costs
-from mjhop.mjcf import SimOptions, set_state
-from mjhop.params import HopperParams, transmission
-from mjhop.trace import record
+from mjhop.model.params import HopperParams, transmission
+from mjhop.sim import actuation
+from mjhop.sim.energy import books, costs
+from mjhop.sim.mjcf import SimOptions, set_state
+from mjhop.sim.trace import record
 
 KNEE = HopperParams(k=30.0, n_r=20.0, transmission=transmission("knee"))
 

@@ -8,9 +8,9 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from mjhop import figures
+from mjhop.present import figures
 from mjhop.solution import load_dir
-from mjhop.summary import published
+from mjhop.studies.summary import published
 from tests.conftest import OPTIMA
 
 SOLUTIONS = load_dir(OPTIMA)
@@ -43,7 +43,7 @@ def test_loss_breakdown_stacks_to_the_total_loss():
 
 
 def _order(name: str) -> tuple[int, int]:
-    from mjhop.params import ACTUATORS, TRANSMISSIONS
+    from mjhop.model.params import ACTUATORS, TRANSMISSIONS
 
     t, a, _ = name.split("-")
     return list(TRANSMISSIONS).index(t), ACTUATORS.index(a)
@@ -68,7 +68,7 @@ def test_sensitivity_figure_draws_one_line_per_parameter_and_marks_failures():
     """k x 0.2 cannot carry the hop: that run is drawn as a failure cross, the others as a line per parameter."""
     import numpy as np
 
-    from mjhop import robustness as rb
+    from mjhop.studies import robustness as rb
 
     sol = SOLUTIONS["frictionless-sea-el"]
     grid = rb.one_at_a_time({"k": np.array([-0.8, 0.05]), "m1": np.array([-0.05, 0.05])})
@@ -84,7 +84,7 @@ def test_sensitivity_figure_draws_one_line_per_parameter_and_marks_failures():
 def test_sweep_panel_marks_unconverged_points_instead_of_leaving_silent_gaps():
     from types import SimpleNamespace
 
-    from mjhop.sweep import Point
+    from mjhop.studies.sweep import Point
 
     def solution(cost, converged, feasible=False):
         return SimpleNamespace(cost=cost, converged=converged, feasible=feasible)

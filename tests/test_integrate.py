@@ -2,7 +2,7 @@
 
 import pytest
 
-from mjhop.integrate import reintegrate
+from mjhop.verify.integrate import reintegrate
 
 
 def test_reintegration_reaches_the_apex_and_cost(coarse_solution):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjhop import lqr
-from mjhop import robustness as rb
+from mjhop.sim import lqr
 from mjhop.solution import load
+from mjhop.studies import robustness as rb
 from tests.conftest import OPTIMA
 
 
@@ -16,7 +16,7 @@ def test_the_design_stabilises_its_own_linear_model(name):
     """Along the optimum, with the re-indexed jumps, the closed-loop linear apex-to-apex map contracts: every
     multiplier well inside the unit circle (the open loop's largest: 0.73 and 1.29), at soft and stiff
     weights alike."""
-    from mjhop.stability import variational_map
+    from mjhop.studies.stability import variational_map
 
     sol = load(OPTIMA / f"{name}.json")
     open_loop = variational_map(sol).largest
@@ -30,17 +30,16 @@ def test_the_design_stabilises_its_own_linear_model(name):
 def test_the_jump_at_touchdown_absorbs_a_timing_error():
     """A deviation along the flow just before touchdown is only a timing error: the re-indexed reference
     restarts at the actual touchdown, so the deviation after the jump is zero (J f- = 0)."""
-    from mjhop.dynamics import HybridModel, param_vector
-    from mjhop.stability import _dense, _functions
+    from mjhop.model.dynamics import HybridModel, dense, linearisation, param_vector
 
     sol = load(OPTIMA / "frictionless-sea-el.json")
-    model, fns = HybridModel("sea"), _functions("sea")
+    model, fns = HybridModel("sea"), linearisation("sea")
     pv = param_vector(sol.params, sol.alpha)
     events = sol.phase_bounds()
     grids = [np.linspace(events[p], events[p + 1], 20) for p in range(3)]
     refs = [lqr._reference(sol, p, grids[p]) for p in range(3)]
     J_td = lqr._jumps(sol, refs, grids, fns, pv, model)[0]
-    f = _dense(fns["flight"](refs[0][-1], sol.torque(events[1]), pv)[0])[0][:, 0]
+    f = dense(fns["flight"](refs[0][-1], sol.torque(events[1]), pv)[0])[0][:, 0]
     assert np.abs(J_td @ f).max() < 1e-9 * np.abs(J_td).max() * np.abs(f).max()
 
 

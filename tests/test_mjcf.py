@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjhop.mjcf import MOTOR_BODY_MASS, SimOptions, build_model, build_spec, get_state, set_state
-from mjhop.params import HopperParams, transmission
+from mjhop.model.params import HopperParams, transmission
+from mjhop.sim.mjcf import MOTOR_BODY_MASS, SimOptions, build_model, build_spec, get_state, set_state
 
 P = HopperParams(k=30.0, n_r=100.0, transmission=transmission("knee"))
 STATES = {"pea": np.array([1.2, 1.05, 0.0, 0.3]), "sea": np.array([1.2, 1.05, 0.03, 0.0, 0.3, 0.1])}

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import mujoco
 
-from mjhop.mjcf import model_xml
+from mjhop.sim.mjcf import model_xml
 from mjhop.solution import load_dir
 
 MODELS = Path(__file__).resolve().parent.parent / "models"

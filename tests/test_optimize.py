@@ -5,11 +5,12 @@ import itertools
 import numpy as np
 import pytest
 
-from mjhop.collocation import Grid, Transcription
-from mjhop.guesses import GuessSpec, build, default_specs
-from mjhop.optimize import SolverOptions, adapt, transcription
-from mjhop.params import HopperParams
-from mjhop.problem import make_problem
+from mjhop.model.params import HopperParams
+from mjhop.model.problem import make_problem
+from mjhop.model.trajectory import Grid
+from mjhop.ocp.collocation import Transcription
+from mjhop.ocp.guesses import GuessSpec, build, default_specs
+from mjhop.ocp.optimize import SolverOptions, adapt, transcription
 
 
 def test_coarse_solve_converges_near_the_paper(coarse_solution):
@@ -117,7 +118,7 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
     """eps_max = n_r^gamma: the ballscrew's guesses (n_r <= 4) keep the sharp path on every odd start; the
     knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout; without friction (frictionless, or n_r
     held at 1: T_f = 0) alpha multiplies nothing and no start is sharp."""
-    from mjhop.optimize import _sharp, cold_guesses
+    from mjhop.ocp.optimize import _sharp, cold_guesses
 
     opts = SolverOptions()
     cases = (
@@ -136,7 +137,7 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
 
 
 def test_polish_candidates_are_distinct_optima():
-    from mjhop.optimize import StartOutcome, _polish_candidates
+    from mjhop.ocp.optimize import StartOutcome, _polish_candidates
     from mjhop.solution import StartRecord
 
     def outcome(cost, label):
@@ -150,7 +151,7 @@ def test_polish_candidates_are_distinct_optima():
 def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     """With k and n_r held, the cold starts' designs collapse onto the held one: the SEA's 8 specs give 6
     distinct guesses; the repeats (deterministic solves, nothing new to find) are dropped, the rest kept."""
-    from mjhop.optimize import _Task, _unique_starts, cold_guesses
+    from mjhop.ocp.optimize import _Task, _unique_starts, cold_guesses
 
     held = make_problem("sea", "el", "ballscrew", fix_k=23.4, fix_nr=2.5)
     tasks = [_Task("start", held, g, SolverOptions()) for g in cold_guesses(held, 8)]
@@ -165,7 +166,7 @@ def test_repeated_cold_starts_of_a_held_design_are_solved_once():
 def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start(monkeypatch):
     """Frictionless SEA at the paper's C_el design: its 8 cold specs collapse onto 4 distinct guesses, each
     solved once (the sharp path would repeat the gentle one exactly: alpha multiplies T_f = 0)."""
-    import mjhop.optimize as optimize
+    import mjhop.ocp.optimize as optimize
 
     held = make_problem("sea", "el", "frictionless", fix_k=186.0, fix_nr=797.0)
     seen = []
@@ -185,7 +186,7 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
     Returns the list of coarse labels polished, in order."""
     from dataclasses import replace
 
-    from mjhop import optimize
+    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     seen: list[str] = []
@@ -214,7 +215,7 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
 def _coarse_outcomes(problem, costs: dict[str, float]):
     from dataclasses import replace
 
-    from mjhop import optimize
+    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     guess = build(problem.actuator, problem.params, default_specs(problem.actuator, 1.0, 1)[0])
@@ -231,7 +232,7 @@ def _coarse_outcomes(problem, costs: dict[str, float]):
 def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monkeypatch):
     """The same coarse optimum polishes to the same fine one: a second start that reached it takes a free
     polish slot only where the first start's polish failed."""
-    from mjhop import optimize
+    from mjhop.ocp import optimize
 
     problem = make_problem("pea", "el", "frictionless")
     coarse = _coarse_outcomes(problem, {"a": 0.25, "b": 0.25 * (1 + 1e-7)})
@@ -257,7 +258,7 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
     and reports no optimum (a coarse start is never one); a start that reaches a new one is polished."""
     from dataclasses import replace
 
-    from mjhop import optimize
+    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     problem = coarse_solution.problem
@@ -290,7 +291,7 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
 def test_the_coarse_costs_a_record_shows_polished():
     """Polish records name their coarse start by label; a failed polish, a coarse start without a polish, a
     label shared by coarse starts of different costs and a solve on another grid give nothing."""
-    from mjhop.optimize import polished_coarse_costs
+    from mjhop.ocp.optimize import polished_coarse_costs
     from mjhop.solution import StartRecord
 
     def rec(label, cost, converged=True, grid=(2, 2, 2)):
@@ -320,7 +321,7 @@ def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
     """Ordinary polishes starved of CPU time fail; the long polish (own budget) converges; without it, none."""
     from dataclasses import replace
 
-    from mjhop.optimize import solve
+    from mjhop.ocp.optimize import solve
     from tests.conftest import COARSE
 
     problem = make_problem("pea", "el", "frictionless")
@@ -342,7 +343,7 @@ class _StepLimitedSolver:
     def __call__(self, *, x0, p, **_):
         import numpy as np
 
-        from mjhop.dynamics import PARAM_NAMES
+        from mjhop.model.dynamics import PARAM_NAMES
 
         alpha = float(np.asarray(p).ravel()[PARAM_NAMES.index("alpha")])
         self.log.append(alpha)
@@ -361,7 +362,7 @@ def _run_schedule(monkeypatch, schedule, max_ratio, **options):
     """solve_start over `schedule` with the step-limited stand-in; (record, alphas tried)."""
     from dataclasses import replace
 
-    import mjhop.optimize as opt
+    import mjhop.ocp.optimize as opt
     from tests.conftest import COARSE
 
     log: list[float] = []
@@ -396,7 +397,7 @@ def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
 
 
 def test_the_polish_has_the_fallbacks_and_the_multistart_not():
-    from mjhop.optimize import _attempts
+    from mjhop.ocp.optimize import _attempts
 
     opts = SolverOptions()
     kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
@@ -454,8 +455,8 @@ def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solu
     still unconverged and labelled with its origin. Other transmissions (other constraints) are not used."""
     from dataclasses import replace
 
-    from mjhop.optimize import best_feasible
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp.optimize import best_feasible
 
     el = coarse_solution  # frictionless PEA C_el
     failed = replace(
@@ -482,8 +483,8 @@ def test_a_fixed_design_optimum_stands_for_the_free_problem_not_the_reverse(coar
     constraints, a free optimum at another design does not satisfy the fixed problem's."""
     from dataclasses import replace
 
-    from mjhop.optimize import best_feasible
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp.optimize import best_feasible
 
     free = coarse_solution
     held = make_problem("pea", "el", "frictionless", fix_k=free.k, fix_nr=free.n_r)
@@ -501,7 +502,7 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
     artefact of the coarse grid), up to extra_polishes. Polishes near their coarse cost stop it."""
     from dataclasses import replace
 
-    from mjhop import optimize
+    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     problem = make_problem("sea", "mech", "frictionless")
@@ -548,7 +549,7 @@ def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_s
     optimum, cheaper than the held one. A release that stops at its iteration limit only joins the record."""
     from dataclasses import replace
 
-    from mjhop.optimize import release_many, release_sources
+    from mjhop.ocp.optimize import release_many, release_sources
     from tests.conftest import COARSE
 
     free, held = coarse_solution, held_solution
@@ -572,8 +573,8 @@ def test_a_sibling_optimum_is_held_for_this_cost_then_released(coarse_solution):
     C_therm optimum no dearer than the C_el design costs in C_therm, and its record says both calls."""
     from dataclasses import replace
 
-    from mjhop.optimize import release_many, release_sources
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp.optimize import release_many, release_sources
     from tests.conftest import COARSE
 
     el = coarse_solution
@@ -595,8 +596,8 @@ def test_sticking_motor_converges_with_the_scaled_motor_velocity():
     limit of 120 s after 4406 iterations."""
     from dataclasses import replace
 
-    from mjhop.optimize import solve_start
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp.optimize import solve_start
     from mjhop.solution import load
     from tests.conftest import OPTIMA
 

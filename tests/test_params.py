@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from mjhop.params import (
+from mjhop.model.params import (
     TRANSMISSIONS,
     HopperParams,
     ParameterError,

@@ -1,4 +1,4 @@
-"""Open-loop replays of the optima in MuJoCo agree with the optimiser (`mjhop.verdicts.REPLAY`).
+"""Open-loop replays of the optima in MuJoCo agree with the optimiser (`mjhop.verify.verdicts.REPLAY`).
 
 The optima come from models/optima (written by tools/make_models.py from a `mjhop reproduce` run). The
 default run replays one optimum per transmission and actuator; `pytest -m slow` replays all 18.
@@ -12,10 +12,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mjhop.integrate import reintegrate
-from mjhop.mjcf import CONTACT_SOLREF, SimOptions
-from mjhop.replay import ReplayOptions, replay
+from mjhop.sim.mjcf import CONTACT_SOLREF, SimOptions
+from mjhop.sim.replay import ReplayOptions, replay
 from mjhop.solution import load
+from mjhop.verify.integrate import reintegrate
 from tests.conftest import OPTIMA
 
 ALL = sorted(p.stem for p in OPTIMA.glob("*.json"))

@@ -5,14 +5,14 @@ import json
 
 import pytest
 
-from mjhop import reproduce, summary
 from mjhop.solution import load, solution_path
+from mjhop.studies import reproduce, summary
 
 from .conftest import COARSE
 
 
 def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tmp_path, monkeypatch):
-    from mjhop import accuracy
+    from mjhop.verify import accuracy
 
     refined = []  # what goes through the accuracy refinement
     real = accuracy.refine_inaccurate
@@ -109,7 +109,7 @@ def test_a_feasible_design_decides_the_winner_only_below_the_other_optimum(coars
     it wins; dearer, nothing is decided. Without feasibility (a failed attempt) it never decides."""
     from dataclasses import replace
 
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
 
     pea = coarse_solution  # frictionless PEA C_el, converged
     sea_problem = make_problem("sea", "el", "frictionless")
@@ -139,7 +139,7 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
     saved sibling optimum that satisfies its constraints; the default resume leaves it out (to be re-solved)."""
     from dataclasses import replace
 
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
 
     mech = make_problem("pea", "mech", "frictionless")
     attempt = replace(coarse_solution.trajectory, label="polish[cold-0]")
@@ -170,7 +170,7 @@ def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_so
     A problem loaded on a resume (not in solved_now) is left alone."""
     from dataclasses import replace
 
-    from mjhop.problem import make_problem
+    from mjhop.model.problem import make_problem
 
     mech = make_problem("pea", "mech", "frictionless")
     dear = {**coarse_solution.costs_smoothed, "mech": 10.0 * coarse_solution.costs_smoothed["mech"]}

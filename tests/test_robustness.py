@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjhop import control
-from mjhop import robustness as rb
+from mjhop.sim import control
 from mjhop.solution import load
+from mjhop.studies import robustness as rb
 from tests.conftest import OPTIMA
 
 SMALL = rb.StudyOptions(mode="tracking", hops=3, chunk_runs=2, threads=1)
@@ -104,7 +104,7 @@ def test_monte_carlo_is_seeded_and_bad_input_is_refused():
 def test_return_map_multiplier_predicts_open_loop_error_growth(name):
     """|lambda_max| < 1: a perturbed apex state returns to the orbit; > 1: it leaves it (hops 5 to 10)."""
     sol = load(OPTIMA / f"{name}.json")
-    from mjhop.stability import closed_loop_map
+    from mjhop.studies.stability import closed_loop_map
 
     lam = closed_loop_map(sol, rb.StudyOptions(mode="open-loop")).largest
     opts = rb.StudyOptions(mode="open-loop", hops=10)

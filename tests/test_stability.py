@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjhop import stability
 from mjhop.solution import load
+from mjhop.studies import stability
 from tests.conftest import OPTIMA
 
 

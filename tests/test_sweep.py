@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from mjhop import summary, sweep
 from mjhop.cli import app
-from mjhop.optimize import solve
-from mjhop.problem import Problem, make_problem
-from mjhop.report import _sweep_section
+from mjhop.model.problem import Problem, make_problem
+from mjhop.ocp.optimize import solve
+from mjhop.present.report import _sweep_section
+from mjhop.studies import summary, sweep
 from tests.conftest import COARSE
 
 
@@ -208,8 +208,8 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
     misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
     grid's optima meet the re-integration requirement, so the test asks for an apex within 1e-5 instead."""
-    from mjhop import accuracy, verdicts
-    from mjhop.collocation import Grid
+    from mjhop.model.trajectory import Grid
+    from mjhop.verify import accuracy, verdicts
 
     monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-5)
     shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)

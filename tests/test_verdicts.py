@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from mjhop import verdicts
+from mjhop.verify import verdicts
 
 
 def _replay_summary(apex=1e-4, cost=1e-3, residual=1e-5, failure=""):

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjhop import video
-from mjhop.replay import ReplayOptions, replay
+from mjhop.present import video
+from mjhop.sim.replay import ReplayOptions, replay
 from mjhop.solution import load
 
 OPTIMUM = Path(__file__).resolve().parent.parent / "models" / "optima" / "frictionless-pea-mech.json"

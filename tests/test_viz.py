@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjhop.replay import ReplayOptions, replay
+from mjhop.present.viz import log_replay
+from mjhop.sim.replay import ReplayOptions, replay
 from mjhop.solution import load
-from mjhop.viz import log_replay
 
 OPTIMUM = Path(__file__).resolve().parent.parent / "models" / "optima" / "frictionless-sea-el.json"
 

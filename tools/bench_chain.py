@@ -17,9 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjhop import reproduce
-from mjhop.optimize import SolverOptions
-from mjhop.problem import all_problems
+from mjhop.model.problem import all_problems
+from mjhop.ocp.optimize import SolverOptions
+from mjhop.studies import reproduce
 
 
 def main() -> None:

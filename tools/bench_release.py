@@ -19,10 +19,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from mjhop import reproduce
-from mjhop.optimize import SolverOptions
-from mjhop.problem import all_problems
+from mjhop.model.problem import all_problems
+from mjhop.ocp.optimize import SolverOptions
 from mjhop.solution import load_dir
+from mjhop.studies import reproduce
 
 
 def main() -> None:

@@ -19,8 +19,8 @@ OPTIMUM = "models/optima/frictionless-sea-el.json"
 
 
 def child(frames: int, shadows: bool) -> None:
-    from mjhop import video
-    from mjhop.replay import ReplayOptions, replay
+    from mjhop.present import video
+    from mjhop.sim.replay import ReplayOptions, replay
     from mjhop.solution import load
 
     sol = load(OPTIMUM)

@@ -2,7 +2,7 @@
 
 python tools/bench_replay.py [SOLUTION.json ...] [--repeats 3]
 
-For each optimum: the recorded replay (`mjhop.replay`, which stores forces for the energy books) with the
+For each optimum: the recorded replay (`mjhop.sim.replay`, which stores forces for the energy books) with the
 callback and native actuation; the bare stepping loop without recording (callback, native); and
 `mujoco.rollout` of the native model with the same control sequence (one thread). All at the same time
 step (the callback form's stable step) so the numbers are per step of the same work. Best of --repeats.
@@ -18,9 +18,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from mjhop import actuation
-from mjhop.mjcf import SimOptions, set_state
-from mjhop.replay import ReplayOptions, replay
+from mjhop.sim import actuation
+from mjhop.sim.mjcf import SimOptions, set_state
+from mjhop.sim.replay import ReplayOptions, replay
 from mjhop.solution import load
 
 DEFAULT = ["models/optima/ballscrew-sea-el.json", "models/optima/frictionless-pea-el.json"]

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjhop.optimize import SolverOptions
+from mjhop.ocp.optimize import SolverOptions
 from mjhop.solution import load_dir
 
 

@@ -3,7 +3,7 @@
 python tools/bench_robustness.py [SOLUTION.json] [--samples 1000] [--hops 20] [--mode tracking|lqr|open-loop]
     [--repeats 1]
 
-The study: `mjhop.robustness` with SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f),
+The study: `mjhop.studies.robustness` with SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f),
 HOPS hops each, dt 1e-3, on every core. The baseline: `mujoco.rollout.rollout` of the same compiled model
 (open loop, a fixed control array, as many threads), SAMPLES simulations of one period x HOPS steps, and
 the same steps through `mujoco.batch` in calls of `robustness.CHUNK_STEPS` steps recording what the study
@@ -23,10 +23,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from mjhop import control
-from mjhop import robustness as rb
-from mjhop.mjcf import SimOptions
+from mjhop.sim import control
+from mjhop.sim.mjcf import SimOptions
 from mjhop.solution import load
+from mjhop.studies import robustness as rb
 
 
 def bare_rollout(sol, samples: int, hops: int, threads: int) -> float:

@@ -18,8 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-from mjhop import sweep
-from mjhop.optimize import open_pool
+from mjhop.ocp.optimize import open_pool
+from mjhop.studies import sweep
 
 
 def main() -> None:

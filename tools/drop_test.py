@@ -8,8 +8,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjhop.mjcf import SimOptions, build_model, set_state
-from mjhop.params import HopperParams, transmission
+from mjhop.model.params import HopperParams, transmission
+from mjhop.sim.mjcf import SimOptions, build_model, set_state
 
 
 def drop(actuator: str, dt: float, params: HopperParams) -> float:

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mjhop import lqr
-from mjhop import robustness as rb
 from mjhop.fileio import atomic_write_text
-from mjhop.params import COST_FUNCTIONS
+from mjhop.model.params import COST_FUNCTIONS
+from mjhop.sim import lqr
 from mjhop.solution import load
+from mjhop.studies import robustness as rb
 
 DEFAULT = ("frictionless-pea-therm", "frictionless-pea-mech", "frictionless-sea-el")
 
@@ -52,7 +52,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mjhop import figures
+    from mjhop.present import figures
 
     lines = [
         "# The LQR's weight: cost against robustness",

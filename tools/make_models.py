@@ -12,7 +12,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-from mjhop.mjcf import write_models
+from mjhop.sim.mjcf import write_models
 from mjhop.solution import load_dir
 
 

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mjhop import robustness as rb
 from mjhop.fileio import atomic_write_text
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.solution import load_dir
+from mjhop.studies import robustness as rb
 
 
 def check(sol, hops: int, timestep: float) -> dict:

@@ -2,9 +2,9 @@
 
 python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200] [--hops 20]
 
-Controllers (`mjhop.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.control`: SEA
+Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.sim.control`: SEA
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
-(`mjhop.lqr`), all in MuJoCo at dt 1e-3 with native gear friction. Per optimum:
+(`mjhop.sim.lqr`), all in MuJoCo at dt 1e-3 with native gear friction. Per optimum:
 
 1. nominal: 100 hops under the LQR and the baseline: hops sustained, worst apex error over hops 3-100, mean
    per-hop cost / the optimiser's;
@@ -12,7 +12,7 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
    and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
-4. return-map multipliers: open loop from the variational equations and from MuJoCo (`mjhop.stability`),
+4. return-map multipliers: open loop from the variational equations and from MuJoCo (`mjhop.studies.stability`),
    and the closed loop in MuJoCo under the baseline and the LQR;
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail.
 
@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mjhop import robustness as rb
-from mjhop import stability
 from mjhop.fileio import atomic_write_text, dumps
-from mjhop.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.solution import load_dir
+from mjhop.studies import robustness as rb
+from mjhop.studies import stability
 
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
@@ -127,7 +127,7 @@ def markdown(results: dict, samples: int, hops: int) -> str:
         f"Made by `python tools/robustness_study.py --samples {samples} --hops {hops} --out docs/robustness` "
         "from `models/optima` (each row keyed by the optimum's content hash). Controllers: open loop (T_m(t) "
         "on the clock), the baseline (SEA: PD with re-indexing; PEA: feed-forward on the clock with the "
-        "stance energy pump) and the periodic hybrid LQR of `mjhop.lqr` (the same design for both).",
+        "stance energy pump) and the periodic hybrid LQR of `mjhop.sim.lqr` (the same design for both).",
         "",
         f"Monte Carlo: {samples} draws of 5 % normal errors on k, zeta, m1, m2, j_rot, T_f (seed 0), "
         f"{hops} hops. Survival: every hop made, of any height. On target: every apex of hops 3-{hops} "

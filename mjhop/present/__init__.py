@@ -1,0 +1,1 @@
+"""What a reader sees: figures, Rerun recordings, videos and the report."""

@@ -1,0 +1,1 @@
+"""MuJoCo: models from the same parameters, gear friction, energy books, replay, and the controllers."""

@@ -1,0 +1,800 @@
+"""Robustness of an optimum to the errors a designer makes: many MuJoCo hoppers at once, under a controller.
+
+A run is the optimum's hopper with relative parameter errors e (value x (1 + e)), started from its apex state
+and driven for H hops open loop, by a baseline of `mjhop.sim.control`, or by the periodic hybrid LQR of
+`mjhop.sim.lqr` (MODES). Parameters (PARAMETERS): k (spring stiffness), zeta (spring damping,
+b), m1, m2, j_rot (reflected inertia j_o), T_f (gear friction), K (motor constant: the thermal cost only),
+contact (the floor's time constant; MuJoCo clamps it to at least 2 time steps, so only softer has an effect),
+timestep, and apex (initial apex height). Per run: hops sustained out of H, apex height per hop, C_mech,
+C_therm and C_el per hop, fraction of time at the torque limit. A study is a list of runs:
+`one_at_a_time` (a grid per parameter) or `monte_carlo` (seeded, relative normal or uniform errors).
+
+Runs go in chunks through `mujoco.batch` (threads, no Python per simulation per step); each chunk is written
+atomically to DIR/chunk-NNNNN.npz with its errors, so an interrupted study resumes without recomputing
+finished chunks. The executor is local (chunks in turn, batch threads on every core) or Dask
+(`dask.distributed.Client(address)`: one task per chunk); the errors are drawn up front from the seed, so both
+give identical results.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjhop.executor import dask_client
+from mjhop.fileio import atomic_write
+from mjhop.model.params import COST_FUNCTIONS, ParameterError
+from mjhop.sim import control, lqr
+from mjhop.sim.mjcf import SimOptions, motor_dof
+from mjhop.solution import Solution, load
+
+PARAMETERS = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "K", "contact", "timestep", "apex")
+FALL_HEIGHT = 0.3  # [l0]: a body this low has fallen
+TIME = mujoco.mjtState.mjSTATE_TIME
+MODES = ("open-loop", "tracking", "lqr")
+"""open-loop: T_m(t) on the clock; tracking: the baselines of `mjhop.sim.control` (SEA: PD with re-indexing,
+PEA: feed-forward on the clock with the stance energy pump); lqr: `mjhop.sim.lqr`'s periodic hybrid LQR."""
+TIMESTEP_MAX = 0.005  # [time]: the largest step that still resolves a stance
+CHUNK_STEPS = 10  # substeps per batch call; events re-index the reference at this resolution at worst
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    mode: str = "tracking"
+    hops: int = 20
+    timestep: float = 1e-3
+    gains: control.TrackingGains = field(default_factory=control.TrackingGains)
+    weights: lqr.Weights = field(default_factory=lqr.Weights)  # the LQR's (mode "lqr")
+    chunk_runs: int = 250
+    threads: int = 0  # 0: one per core
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ParameterError(f"mode {self.mode!r}: use one of {', '.join(MODES)}")
+        if self.hops < 1:
+            raise ParameterError(f"hops = {self.hops}: need at least 1")
+        if not 0 < self.timestep <= TIMESTEP_MAX:
+            raise ParameterError(f"timestep = {self.timestep}: use (0, {TIMESTEP_MAX:g}] time units")
+        if self.chunk_runs < 1:
+            raise ParameterError(f"chunk_runs = {self.chunk_runs}: need at least 1")
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Results of n runs (arrays, first axis the run)."""
+
+    errors: np.ndarray  # (n, len(PARAMETERS)) relative errors
+    hops: np.ndarray  # (n,) hops sustained
+    apex: np.ndarray  # (n, H) apex height per hop [l0], nan after a failure
+    costs: np.ndarray  # (n, H, 3) C_mech, C_therm, C_el per hop [m0 g l0]
+    saturated: np.ndarray  # (n,) fraction of the simulated time at |T_m| >= T_mmax
+    steps: int
+    wall_s: float
+    apex_state: np.ndarray | None = field(default=None, repr=False)  # (n, H, 2 nq) state at each apex
+    first_events: np.ndarray | None = field(default=None, repr=False)  # (n, 2) first touchdown, lift-off
+    apex_time: np.ndarray | None = field(default=None, repr=False)  # (n, H) [time]
+    apex_controller: np.ndarray | None = field(default=None, repr=False)  # (n, H) per-hop controller state
+
+    @classmethod
+    def concat(cls, parts: list[Runs]) -> Runs:
+        return cls(
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("errors", "hops", "apex", "costs", "saturated")),
+            sum(p.steps for p in parts),
+            sum(p.wall_s for p in parts),
+        )
+
+
+# --- studies -------------------------------------------------------------------------------------------
+def errors_matrix(rows: list[dict[str, float]]) -> np.ndarray:
+    """Relative errors as an (n, len(PARAMETERS)) matrix; unknown names are refused."""
+    out = np.zeros((len(rows), len(PARAMETERS)))
+    for i, row in enumerate(rows):
+        for name, value in row.items():
+            if name not in PARAMETERS:
+                raise ParameterError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+            if not value > -1.0:
+                raise ParameterError(f"{name} error {value}: must be above -1 (the value x (1 + error) > 0)")
+            out[i, PARAMETERS.index(name)] = value
+    return out
+
+
+def one_at_a_time(grids: dict[str, np.ndarray]) -> np.ndarray:
+    """One run per value of each parameter's grid, the others nominal."""
+    return errors_matrix([{name: float(v)} for name, values in grids.items() for v in values])
+
+
+def monte_carlo(samples: int, seed: int, spread: dict[str, tuple[str, float]]) -> np.ndarray:
+    """`samples` runs with joint errors: spread[name] = ("normal", sd) or ("uniform", half-width), relative."""
+    if samples < 1:
+        raise ParameterError(f"samples = {samples}: need at least 1")
+    rng = np.random.default_rng(seed)
+    out = np.zeros((samples, len(PARAMETERS)))
+    for name, (kind, width) in sorted(spread.items()):
+        if name not in PARAMETERS:
+            raise ParameterError(f"unknown parameter {name!r}: use one of {', '.join(PARAMETERS)}")
+        if kind not in ("normal", "uniform"):
+            raise ParameterError(f"{name}: distribution {kind!r}; use normal or uniform")
+        col = rng.normal(0.0, width, samples) if kind == "normal" else rng.uniform(-width, width, samples)
+        out[:, PARAMETERS.index(name)] = np.clip(col, -0.9, None)
+    return out
+
+
+DEFAULT_SPREAD = {name: ("normal", 0.05) for name in ("k", "zeta", "m1", "m2", "j_rot", "T_f")}
+"""The Monte Carlo's errors on the dynamics. K (the motor constant) is left out: it changes no motion, only
+the thermal cost (C_therm scales as 1 / K exactly), so its effect is reported apart (`motor_constant_effect`)."""
+
+MEMORY_SHARE = 0.5  # a study may hold at most this share of the machine's memory in its results
+
+
+def study_bytes(runs: int, hops: int, actuator: str) -> int:
+    """Memory the results of a study hold [bytes]: per run its errors, and per hop its apex, three costs and
+    apex state (float64)."""
+    nstate = 4 if actuator == "pea" else 6
+    return 8 * runs * (len(PARAMETERS) + 3 + hops * (1 + 3 + nstate))
+
+
+def check_study_size(runs: int, hops: int, actuator: str) -> None:
+    """Refuse, before anything is allocated, a study whose results would not fit in MEMORY_SHARE of memory."""
+    need = study_bytes(runs, hops, actuator)
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > MEMORY_SHARE * have:
+        raise ParameterError(
+            f"{runs} runs x {hops} hops need about {need / 2**30:.3g} GiB for their results, "
+            f"more than {MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB: use fewer "
+            "runs or hops, or split the study"
+        )
+
+
+_DESIGN_FIELDS = {"k": "k", "zeta": "zeta", "m1": "m1", "m2": "m2", "j_rot": "j_rot", "K": "K", "apex": "apex_height"}
+
+
+def check_errors(errors: np.ndarray, params, options: StudyOptions) -> None:
+    """Refuse errors that give a design outside the parameters' own bounds (`HopperParams`) or a time step
+    outside StudyOptions' range, naming the parameter and the error; checked at each column's extremes."""
+    for name, field_name in _DESIGN_FIELDS.items():
+        col = errors[:, PARAMETERS.index(name)]
+        for e in {float(col.min()), float(col.max())} if len(col) else ():
+            try:
+                params.replace(**{field_name: getattr(params, field_name) * (1.0 + e)})
+            except ParameterError as exc:
+                raise ParameterError(f"{name} error {e:+.4g}: {exc}") from None
+    col = errors[:, PARAMETERS.index("timestep")]
+    if len(col) and not 0 < options.timestep * (1.0 + col.max()) <= TIMESTEP_MAX:
+        raise ParameterError(
+            f"timestep error {col.max():+.4g}: the time step {options.timestep * (1 + col.max()):.4g} "
+            f"is outside (0, {TIMESTEP_MAX:g}] time units"
+        )
+
+
+# --- running ---------------------------------------------------------------------------------------------
+def run_study(
+    solution_path: str | Path,
+    errors: np.ndarray,
+    options: StudyOptions,
+    out: str | Path | None = None,
+    *,
+    executor: str = "local",
+    address: str | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> Runs:
+    """Simulate every row of `errors`, in chunks (resumed from `out` when given).
+
+    executor "dask": `address` is a scheduler address ("tcp://host:8786") or a `dask.distributed.Client`.
+    """
+    solution = load(solution_path)
+    check_study_size(len(errors), options.hops, solution.problem.actuator)
+    check_errors(errors, solution.params, options)
+    key = study_fingerprint(solution, options)
+    chunks = [errors[i : i + options.chunk_runs] for i in range(0, len(errors), options.chunk_runs)]
+    results: list[Runs | None] = [None] * len(chunks)
+    out = Path(out) if out is not None else None
+    todo = []
+    for i, chunk in enumerate(chunks):
+        saved = _load_chunk(out, i, chunk, key) if out else None
+        if saved is None:
+            todo.append(i)
+        results[i] = saved
+    done = len(chunks) - len(todo)
+    if progress:
+        progress("runs", done * options.chunk_runs, len(errors))
+    for i, runs in _execute(str(solution_path), [(i, chunks[i]) for i in todo], options, executor, address):
+        results[i] = runs
+        if out is not None:
+            _save_chunk(out, i, runs, key)
+        done += 1
+        if progress:
+            progress("runs", min(done * options.chunk_runs, len(errors)), len(errors))
+    return Runs.concat([r for r in results if r is not None])
+
+
+def _execute(path: str, chunks: list[tuple[int, np.ndarray]], options: StudyOptions, executor: str, address):
+    if executor == "local":
+        solution = load(path)
+        for i, chunk in chunks:
+            yield i, simulate(solution, chunk, options)
+        return
+    if executor != "dask":
+        raise ParameterError(f"executor {executor!r}: use local or dask")
+    from dask.distributed import as_completed
+
+    client = dask_client(address)
+    try:
+        futures = {client.submit(_simulate_file, path, chunk, options, pure=False): i for i, chunk in chunks}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        if isinstance(address, str):
+            client.close()
+
+
+def _simulate_file(path: str, errors: np.ndarray, options: StudyOptions) -> Runs:
+    return simulate(load(path), errors, options)
+
+
+def _chunk_path(out: Path, i: int) -> Path:
+    return out / f"chunk-{i:05d}.npz"
+
+
+def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
+    """What a chunk's runs were computed from, besides their errors: the solution's content hash, the mode,
+    hops, time step, gains and weights, and the controller's code (`controller_fingerprint`). A saved chunk
+    with another fingerprint (or other errors) is computed again."""
+    import hashlib
+    import json
+    from dataclasses import asdict
+
+    what = {
+        "solution": solution.content_sha256(),
+        "mode": options.mode,
+        "hops": options.hops,
+        "timestep": options.timestep,
+        "gains": asdict(options.gains),
+        "weights": asdict(options.weights),
+        "controller": controller_fingerprint(options.mode),
+    }
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
+
+
+CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr",)}
+"""The modules whose code is each controller (besides this module's simulation, which all share)."""
+
+
+def controller_fingerprint(mode: str) -> str:
+    """The fingerprint of the code that makes controller `mode` (CONTROLLER_MODULES, `code_fingerprint`): a
+    published result records it, so a change to a controller's code shows the result as stale."""
+    import importlib
+    import inspect
+
+    if mode not in MODES:
+        raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
+    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in CONTROLLER_MODULES[mode]]
+    return code_fingerprint(mode, *sources)
+
+
+def code_fingerprint(*sources: str) -> str:
+    """sha256 of Python sources as syntax trees without docstrings: formatting, comments and documentation
+    do not count, any change to what the code does does."""
+    import ast
+    import hashlib
+
+    digest = hashlib.sha256()
+    for source in sources:
+        tree = ast.parse(source)
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if isinstance(body, list):
+                node.body = [b for b in body if not _is_docstring(b)] or [ast.Pass()]
+        digest.update(ast.dump(tree).encode())
+    return digest.hexdigest()
+
+
+def _is_docstring(node) -> bool:
+    import ast
+
+    return isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+
+
+def _save_chunk(out: Path, i: int, runs: Runs, fingerprint: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {f: getattr(runs, f) for f in ("errors", "hops", "apex", "costs", "saturated")}
+    arrays.update(steps=np.array(runs.steps), wall_s=np.array(runs.wall_s), fingerprint=np.array(fingerprint))
+    atomic_write(_chunk_path(out, i), lambda f: np.savez(f, **arrays))
+
+
+def _load_chunk(out: Path, i: int, errors: np.ndarray, fingerprint: str) -> Runs | None:
+    path = _chunk_path(out, i)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "fingerprint" not in z.files or str(z["fingerprint"]) != fingerprint:
+                return None  # computed from another solution or with other settings: recompute
+            if z["errors"].shape != errors.shape or not np.array_equal(z["errors"], errors):
+                return None  # another study's chunk: recompute
+            return Runs(
+                z["errors"], z["hops"], z["apex"], z["costs"], z["saturated"], int(z["steps"]), float(z["wall_s"])
+            )
+    except (OSError, KeyError, ValueError):
+        return None  # damaged: recompute
+
+
+# --- the batch simulation ------------------------------------------------------------------------------
+def simulate(
+    solution: Solution,
+    errors: np.ndarray,
+    options: StudyOptions,
+    state_offsets: np.ndarray | None = None,
+    *,
+    clock_offsets: np.ndarray | None = None,
+    controller_state: np.ndarray | None = None,
+) -> Runs:
+    """Run every row of `errors` (see module doc) in one `mujoco.batch`; `state_offsets` (n, 2 nq), if given,
+    are added to each run's initial apex state (flight layout), `clock_offsets` (n,) [time] to where each
+    run's clock starts (open loop and the clock-driven baseline), `controller_state` (n,) is each run's
+    initial per-hop controller state (the pump's gain, or the LQR's correction)."""
+    law = lqr_law(solution, options) if options.mode == "lqr" else None
+    return _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state)
+
+
+def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
+    """The LQR's batch law for this simulation: the design (`lqr.design`), the soft contact's detection
+    latency at the study's time step (`detection_latency`), and each direction's rise per unit correction as
+    this simulation measures it (one-sided differences of one nominal hop at c = +PROBE, 0, -PROBE), so that
+    the correction's gain is set on the plant it acts on rather than on the design model."""
+    law = lqr.BatchLaw(
+        lqr.design(solution, options.weights), solution, latency=detection_latency(solution, options.timestep)
+    )
+    one_hop = replace(options, hops=1, threads=1)
+    runs = _simulate(
+        solution,
+        errors_matrix([{}, {}, {}]),
+        one_hop,
+        law.replaced(apex_gain=0.0),
+        None,
+        None,
+        np.array([PROBE, 0.0, -PROBE]),
+    )
+    if np.all(runs.hops >= 1):
+        up, mid, down = runs.apex[:, 0]
+        law = law.replaced(rise=(float((up - mid) / PROBE), float((mid - down) / PROBE)))
+    return law
+
+
+PROBE = 0.05  # the correction's step [-] when a simulation measures its rise
+
+
+def _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state) -> Runs:
+    from mujoco import batch
+
+    actuator, params = solution.problem.actuator, solution.params
+    gains = options.gains if options.mode == "tracking" else control.OPEN_LOOP
+    model = control.batch_model(actuator, params, gains, SimOptions(timestep=options.timestep))
+    ref = control.reference(solution)
+    n, H = len(errors), options.hops
+    threads = options.threads or max(1, len(os.sched_getaffinity(0)))
+    b = batch.Batch(model, nsim=n, nthread=min(threads, n))
+    col = {name: errors[:, i] for i, name in enumerate(PARAMETERS)}
+    _perturb(b, model, col)
+    dof = motor_dof(model)
+    nq = model.nq
+    qpos, qvel = b.bind("qpos"), b.bind("qvel")
+    x0 = ref.x0
+    qpos[:, :nq], qvel[:, :nq] = x0[:nq], x0[nq:]
+    qpos[:, 0] *= 1.0 + col["apex"]
+    if state_offsets is not None:
+        qpos[:, :nq] += state_offsets[:, :nq]
+        qvel[:, :nq] += state_offsets[:, nq:]
+    b.forward()
+    kp, kd = gains.pd(actuator, params)
+    stance_fb = gains.feedback_in_stance(actuator)
+    bias = b.expand("actuator_biasprm")
+    gear, tmax = params.n, params.T_mmax
+    K = params.K * (1.0 + col["K"])
+    dt = model.opt.timestep * (1.0 + col["timestep"])
+    state = _RunState.start(n, H, 2 * nq)
+    if clock_offsets is not None:
+        state.clock_offset[:] = clock_offsets
+    if controller_state is not None:
+        state.pump[:] = controller_state
+    state.previous[:] = np.concatenate([qpos[:, :nq], qvel[:, :nq], np.zeros((n, 1))], axis=1)
+    pump_gain = gains.pump_gain(actuator)
+
+    def pump(apex, c, saturated):
+        return c + control.pump_step(ref, apex, pump_gain)
+
+    on_apex = law.correction_step if law is not None else pump
+    t0 = time.perf_counter()
+    steps, max_time = 0, 3.0 * H * ref.period
+    control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+    while state.alive.any():
+        ids = np.flatnonzero(state.alive)
+        sim_t = b.bind("time")[ids][:, None] + dt[ids, None] * np.arange(CHUNK_STEPS)[None, :]
+        if law is not None:
+            x_now = np.hstack([qpos[ids, :nq], qvel[ids, :nq]])
+            tau = law.clock(state.phase[ids], sim_t, state.t_event[ids], x_now)
+            ctrl, kq, kv = law.control(state.phase[ids], tau, x_now, state.pump[ids])
+            bias[ids, 0, 1], bias[ids, 0, 2] = -kq / gear, -kv / gear
+            ctrl = ctrl[..., None]
+        else:
+            tau = state.clock(ids, sim_t, ref.events, options.mode == "open-loop" or not gains.reindexes(actuator))
+            rq, rqd, ff = ref.at(tau)
+            stance = state.phase[ids] == 1
+            on = np.ones(len(ids)) if stance_fb else (~stance).astype(float)
+            bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
+            ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
+        rec = b.rollout(
+            CHUNK_STEPS,
+            control=ctrl,
+            control_spec=control_spec,
+            record=("qpos", "qvel", "actuator_force", TIME),
+            ids=ids,
+        )
+        steps += len(ids) * CHUNK_STEPS
+        state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, on_apex)
+        state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
+    wall = time.perf_counter() - t0
+    return Runs(
+        errors,
+        state.hops,
+        state.apex,
+        state.costs,
+        state.sat_time / np.maximum(state.sim_time, 1e-12),
+        steps,
+        wall,
+        state.apex_state,
+        state.first_events,
+        state.apex_time,
+        state.apex_controller,
+    )
+
+
+def detection_latency(solution: Solution, timestep: float) -> tuple[float, float]:
+    """How late this simulation detects touchdown and lift-off (the foot crossing the floor) against the
+    optimiser's events [time], measured on one nominal open-loop hop at `timestep`. The soft contact lets
+    the foot sink under load, so lift-off is seen a few ms after the ground force has vanished; an
+    event-indexed controller subtracts the latency so its reference stays on the hop's own timing."""
+    nominal = StudyOptions(mode="open-loop", hops=1, timestep=timestep, threads=1)
+    runs = simulate(solution, errors_matrix([{}]), nominal)
+    if runs.hops[0] < 1:
+        return 0.0, 0.0
+    events = solution.phase_bounds()
+    return float(runs.first_events[0, 0] - events[1]), float(runs.first_events[0, 1] - events[2])
+
+
+def _perturb(b, model: mujoco.MjModel, col: dict[str, np.ndarray]) -> None:
+    scale = {name: 1.0 + col[name] for name in col}
+    if np.any(col["k"]):
+        b.expand("tendon_stiffness")[:, 0] = model.tendon_stiffness[0] * scale["k"]
+    if np.any(col["zeta"]):
+        b.expand("tendon_damping")[:, 0] = model.tendon_damping[0] * scale["zeta"]
+    if np.any(col["m1"]) or np.any(col["m2"]):
+        mass = b.expand("body_mass")
+        mass[:, model.body("body").id] = model.body_mass[model.body("body").id] * scale["m1"]
+        mass[:, model.body("foot").id] = model.body_mass[model.body("foot").id] * scale["m2"]
+    dof = motor_dof(model)
+    if np.any(col["j_rot"]):
+        b.expand("dof_armature")[:, dof] = model.dof_armature[dof] * scale["j_rot"]
+    if np.any(col["T_f"]):
+        b.expand("dof_frictionloss")[:, dof] = model.dof_frictionloss[dof] * scale["T_f"]
+    if np.any(col["contact"]):
+        solref = b.expand("geom_solref")
+        solref[:, :, 0] = model.geom_solref[None, :, 0] * scale["contact"][:, None]
+    if np.any(col["timestep"]):
+        b.expand("opt.timestep")[:] = model.opt.timestep * scale["timestep"]
+        sol = b.expand("dof_solref")  # the friction constraint's time constant follows the step (2 dt)
+        sol[:, :, 0] = model.dof_solref[None, :, 0] * scale["timestep"][:, None]
+    b.set_const()
+
+
+@dataclass
+class _RunState:
+    """Per-run bookkeeping of the event-driven reference clock and the per-hop books."""
+
+    alive: np.ndarray
+    phase: np.ndarray  # 0 flight down, 1 stance, 2 flight up
+    t_event: np.ndarray
+    hops: np.ndarray
+    pump: np.ndarray  # per-hop controller state: stance velocity gain c_h (pump), or the LQR's correction
+    apex: np.ndarray
+    costs: np.ndarray
+    hop_cost: np.ndarray
+    sat_time: np.ndarray
+    sim_time: np.ndarray
+    apex_state: np.ndarray  # (n, H, 2 nq)
+    stance_sat: np.ndarray  # time at the torque limit in the current or last stance
+    stance_time: np.ndarray  # time in that stance
+    first_events: np.ndarray  # (n, 2) the first touchdown and lift-off as detected [time]
+    clock_offset: np.ndarray  # (n,) where each run's clock starts on the optimum's [time]
+    previous: np.ndarray  # (n, 2 nq + 1) the state and time at the last step (apex interpolation)
+    apex_time: np.ndarray  # (n, H) [time]
+    apex_controller: np.ndarray  # (n, H) the per-hop controller state after each apex
+
+    @classmethod
+    def start(cls, n: int, H: int, nstate: int) -> _RunState:
+        z, zi = np.zeros(n), np.zeros(n, int)
+        nan = np.nan
+        return cls(
+            np.ones(n, bool),
+            zi.copy(),
+            z.copy(),
+            zi.copy(),
+            z.copy(),
+            np.full((n, H), nan),
+            np.full((n, H, 3), nan),
+            np.zeros((n, 3)),
+            z.copy(),
+            z.copy(),
+            np.full((n, H, nstate), nan),
+            z.copy(),
+            z.copy(),
+            np.full((n, 2), nan),
+            z.copy(),
+            np.full((n, nstate + 1), nan),
+            np.full((n, H), nan),
+            np.full((n, H), nan),
+        )
+
+    def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
+        """The reference time tau of each run at times sim_t (len(ids) x steps): the optimum's clock (open
+        loop), or restarted at the run's own events and held at a phase's end (tracking)."""
+        if on_clock:
+            return np.mod(sim_t + self.clock_offset[ids, None], events[-1])
+        ph = self.phase[ids]
+        start, end = events[ph], events[ph + 1]
+        return np.clip(start[:, None] + (sim_t - self.t_event[ids, None]), start[:, None], end[:, None])
+
+    def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, on_apex) -> None:
+        """Books and events of the chunk just simulated; at each apex the per-hop controller state (`pump`)
+        becomes on_apex(apex heights, pump, whether the last stance sat at the torque limit).
+
+        A run's phase is constant between its events, so the steps up to each run's next event are booked
+        for all runs at once (`_book`) and only the event steps themselves go one by one (`_step`): a few
+        passes per chunk rather than one per step."""
+        q, v, force, t = rec["qpos"], rec["qvel"], rec["actuator_force"][..., 0], rec[TIME][..., 0]
+        n, steps = q.shape[:2]
+        nq = self.apex_state.shape[2] // 2
+        rows = np.arange(n)
+        omega = gear * v[:, :, dof]
+        foot = q[:, :, 0] - q[:, :, 1]
+        rising = (v[:, :, 0] > 0) & (v[:, :, 0] - v[:, :, 1] > 0)  # body and foot moving up: not a contact flicker
+        descending = (v[:, :, 0] <= 0) & (foot > 0)
+        cursor = np.zeros(n, int)  # per run: the steps before it are booked
+        index = np.arange(steps)[None, :]
+        while True:
+            ph = self.phase[ids][:, None]
+            since = t - self.t_event[ids][:, None]
+            event = (
+                ((ph == 0) & (foot <= 0))
+                | ((ph == 1) & (foot > 0) & rising & (since > 5 * dt[:, None]))
+                | ((ph == 2) & descending)
+            ) & (index >= cursor[:, None])
+            nxt = np.where(event.any(axis=1), event.argmax(axis=1), steps)
+            self._book(ids, (index >= cursor[:, None]) & (index < nxt[:, None]), force, omega, tmax, K, dt)
+            last = np.clip(nxt - 1, 0, steps - 1)
+            moved = nxt > cursor
+            self.previous[ids[moved]] = np.concatenate(
+                [q[moved, last[moved], :nq], v[moved, last[moved], :nq], t[moved, last[moved], None]], axis=1
+            )
+            hit = rows[nxt < steps]
+            if not len(hit):
+                return
+            j = nxt[hit]
+            self._step(
+                ids[hit], q[hit, j], v[hit, j], force[hit, j], t[hit, j], dof, gear, tmax, K[hit], dt[hit], ref, on_apex
+            )
+            cursor = np.where(nxt < steps, nxt + 1, steps)
+
+    def _book(self, ids, mask, force, omega, tmax, K, dt) -> None:
+        """Cost, torque-limit and time books of the steps in `mask` (len(ids) x steps), in the runs' phases."""
+        mech, therm = force * omega, force**2 / K[:, None]
+        dtm = mask * dt[:, None]
+        self.hop_cost[ids] += np.stack(
+            [(np.maximum(mech, 0) * dtm).sum(1), (therm * dtm).sum(1), (np.maximum(mech + therm, 0) * dtm).sum(1)], 1
+        )
+        at_limit = ((np.abs(force) >= tmax * (1 - 1e-9)) * dtm).sum(1)
+        in_stance = self.phase[ids] == 1
+        self.sat_time[ids] += at_limit
+        self.stance_sat[ids] += at_limit * in_stance
+        self.stance_time[ids] += dtm.sum(1) * in_stance
+        self.sim_time[ids] += dtm.sum(1)
+
+    def _step(self, ids, q, v, torque, t, dof, gear, tmax, K, dt, ref, on_apex) -> None:
+        """One step of the runs `ids` (q, v, torque, t: their values at that step): books, then events."""
+        H = self.apex.shape[1]
+        self._book(ids, np.ones((len(ids), 1), bool), torque[:, None], gear * v[:, dof, None], tmax, K, dt)
+        foot = q[:, 0] - q[:, 1]
+        ph = self.phase[ids]
+        touchdown = (ph == 0) & (foot <= 0)
+        rising = (v[:, 0] > 0) & (v[:, 0] - v[:, 1] > 0)  # body and foot moving up: not a contact flicker
+        liftoff = (ph == 1) & (foot > 0) & rising & (t - self.t_event[ids] > 5 * dt)
+        apex = (ph == 2) & (v[:, 0] <= 0) & (foot > 0)
+        for mask, new in ((touchdown, 1), (liftoff, 2)):
+            self.phase[ids[mask]] = new
+            self.t_event[ids[mask]] = t[mask]
+            first = ids[mask][np.isnan(self.first_events[ids[mask], new - 1])]
+            self.first_events[first, new - 1] = self.t_event[first]
+        nq = self.apex_state.shape[2] // 2
+        now = np.concatenate([q[:, :nq], v[:, :nq], t[:, None]], axis=1)
+        if apex.any():
+            a = ids[apex]
+            h = self.hops[a]
+            before = self.previous[a]
+            frac = (before[:, nq] / np.maximum(before[:, nq] - now[apex, nq], 1e-300))[:, None]
+            at = before + np.clip(frac, 0.0, 1.0) * (now[apex] - before)  # between the two steps, where yd = 0
+            self.apex[a, h] = at[:, 0]
+            self.apex_state[a, h] = at[:, : 2 * nq]
+            self.apex_time[a, h] = at[:, 2 * nq]
+            self.costs[a, h] = self.hop_cost[a]
+            self.hop_cost[a] = 0.0
+            self.hops[a] += 1
+            self.phase[a] = 0
+            # Flight down is indexed to end at the predicted touchdown: a ballistic fall from this apex to
+            # the optimum's touchdown height, so a low hop meets the ground with the leg where it should be.
+            fall = ref.events[1] * np.sqrt(
+                np.maximum(q[apex, 0] - ref.touchdown_height, 0.0) / (ref.apex_height - ref.touchdown_height)
+            )
+            self.t_event[a] = t[apex] + fall - ref.events[1]
+            saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
+            self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
+            self.apex_controller[a, h] = self.pump[a]
+            self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
+            self.alive[a[self.hops[a] >= H]] = False
+        self.previous[ids] = now
+
+    def stop_failed(self, ids, rec, warnings, max_time, period) -> None:
+        """Stop runs that fell, diverged, warned, or stayed in one phase longer than a whole hop."""
+        y = rec["qpos"][:, -1, 0]
+        t = rec[TIME][:, -1, 0]
+        stuck = t - self.t_event[ids] > 1.5 * period
+        bad = (~np.isfinite(y)) | (y < FALL_HEIGHT) | (t > max_time) | stuck | (warnings[:, :, 1].sum(axis=1) > 0)
+        self.alive[ids[bad]] = False
+
+
+# --- summaries -------------------------------------------------------------------------------------------
+ON_TARGET = 0.05  # a run is on target when every apex is within 5 % of the optimum's
+
+
+STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after the per-hop correction has acted
+
+
+def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
+    """A study's numbers, each over the runs.
+
+    survival: all hops, of any height. on_target: all hops, every apex within ON_TARGET of the apex height.
+    on_target_fall / on_target_fall_steady: every apex within ON_TARGET of the fall height (apex minus the
+    optimum's touchdown body height: the same band for a PEA, which touches down near y = 1.00, and a SEA,
+    near 1.13), over all hops / over hops STEADY_FROM + 1 to H. apex_error_p95 (all apexes) and
+    apex_error_p95_steady (hops STEADY_FROM + 1 to H), relative to the apex height. cost_increase_median:
+    the mean per-hop cost against the optimiser's; cost_per_energy_increase_median: the same for the cost per
+    hop divided by the hop's fall energy m g (apex - touchdown height), so a lower hop is not counted as
+    cheaper. saturation_median: the fraction of time at the torque limit."""
+    params = solution.problem.params
+    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
+    nominal = solution.costs_exact[solution.problem.cost_fn]
+    y_td = float(solution.trajectory.phases[0].x[-1, 0])
+    fall = params.apex_height - y_td
+    apex_err = np.abs(runs.apex - params.apex_height) / params.apex_height
+    fall_err = np.abs(runs.apex - params.apex_height) / fall
+    energy = (params.m1 + params.m2) * params.g * (runs.apex - y_td)
+    per_run = _finite_mean(runs.costs[:, :, c]) / nominal - 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_energy = (
+            _finite_mean(runs.costs[:, :, c] / energy) / (nominal / ((params.m1 + params.m2) * params.g * fall)) - 1.0
+        )
+    survived = runs.hops >= hops
+
+    def within(err, first=0):
+        worst = np.max(np.where(np.isfinite(err[:, first:]), err[:, first:], np.inf), axis=1, initial=0.0)
+        return float(np.mean(survived & (worst <= ON_TARGET)))
+
+    return {
+        "runs": len(runs.hops),
+        "survival": float(np.mean(survived)),
+        "on_target": within(apex_err),
+        "on_target_fall": within(fall_err),
+        "on_target_fall_steady": within(fall_err, STEADY_FROM),
+        "apex_error_p95": _p95(apex_err),
+        "apex_error_p95_steady": _p95(apex_err[:, STEADY_FROM:]),
+        "cost_increase_median": _median(per_run),
+        "cost_per_energy_increase_median": _median(per_energy),
+        "saturation_median": float(np.median(runs.saturated)) if len(runs.saturated) else math.nan,
+        "steps_per_s": runs.steps / max(runs.wall_s, 1e-12),
+        "steps": int(runs.steps),
+        "wall_s": float(runs.wall_s),
+    }
+
+
+def _p95(a: np.ndarray) -> float:
+    finite = a[np.isfinite(a)]
+    return float(np.percentile(finite, 95)) if len(finite) else math.nan
+
+
+def _median(a: np.ndarray) -> float:
+    finite = a[np.isfinite(a)]
+    return float(np.median(finite)) if len(finite) else math.nan
+
+
+def motor_constant_effect(solution: Solution, error: float) -> dict[str, float]:
+    """The relative change of each cost when K is off by `error` (K x (1 + error)) and nothing else: K enters
+    only the thermal loss T_m^2 / K, so C_therm scales by 1 / (1 + error) and C_el by its thermal share."""
+    from mjhop.verify.integrate import reintegrate
+
+    base = reintegrate(solution)
+    other = reintegrate(
+        replace(
+            solution,
+            problem=replace(
+                solution.problem, params=solution.problem.params.replace(K=solution.problem.params.K * (1.0 + error))
+            ),
+        )
+    )
+    return {k: other.costs_exact[k] / base.costs_exact[k] - 1.0 for k in COST_FUNCTIONS if base.costs_exact[k]}
+
+
+MAX_GRID = 100_000  # values in one --param grid
+
+
+def parse_grid(text: str) -> tuple[str, np.ndarray]:
+    """'k=-0.2:0.2:9' -> ("k", 9 values from -0.2 to 0.2); clear errors for anything else."""
+    name, _, spec = text.partition("=")
+    parts = spec.split(":")
+    if name not in PARAMETERS or len(parts) != 3:
+        raise ParameterError(f"--param {text!r}: write NAME=FROM:TO:COUNT with NAME one of {', '.join(PARAMETERS)}")
+    try:
+        lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError as exc:
+        raise ParameterError(f"--param {text!r}: FROM and TO are numbers, COUNT an integer") from exc
+    if not (math.isfinite(lo) and math.isfinite(hi)) or count < 1 or lo <= -1 or hi <= -1:
+        raise ParameterError(f"--param {text!r}: COUNT >= 1 and finite errors above -1")
+    if count > MAX_GRID:
+        raise ParameterError(f"--param {text!r}: COUNT at most {MAX_GRID} (use --samples for large studies)")
+    return name, np.linspace(lo, hi, count)
+
+
+def _finite_mean(a: np.ndarray) -> np.ndarray:
+    """Mean over the last axis of each row's finite values; NaN for a row with none (and no warning)."""
+    ok = np.isfinite(a)
+    count = ok.sum(axis=-1)
+    total = np.where(ok, a, 0.0).sum(axis=-1)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def parse_grids(texts: list[str]) -> dict[str, np.ndarray]:
+    """Several --param grids by name; a parameter given twice is refused (one grid each)."""
+    grids: dict[str, np.ndarray] = {}
+    for text in texts:
+        name, values = parse_grid(text)
+        if name in grids:
+            raise ParameterError(f"--param {name} given twice: give one grid per parameter")
+        grids[name] = values
+    return grids
+
+
+def table(runs: Runs, solution: Solution, hops: int) -> list[dict[str, float | str]]:
+    """One row per run: its non-zero errors, hops sustained, worst apex error, cost increase, saturation."""
+    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
+    nominal = solution.costs_exact[solution.problem.cost_fn]
+    y_star = solution.problem.params.apex_height
+    rows = []
+    for i in range(len(runs.hops)):
+        errs = ", ".join(f"{p} {runs.errors[i, j]:+.3g}" for j, p in enumerate(PARAMETERS) if runs.errors[i, j])
+        apex = runs.apex[i][np.isfinite(runs.apex[i])]
+        cost = runs.costs[i, :, c][np.isfinite(runs.costs[i, :, c])]
+        rows.append(
+            {
+                "errors": errs or "nominal",
+                "hops": int(runs.hops[i]),
+                "of": hops,
+                "apex_error_max": float(np.max(np.abs(apex - y_star)) / y_star) if len(apex) else math.nan,
+                "cost_increase": float(np.mean(cost) / nominal - 1.0) if len(cost) else math.nan,
+                "saturated": float(runs.saturated[i]),
+            }
+        )
+    return rows

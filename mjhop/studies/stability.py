@@ -1,0 +1,323 @@
+"""Stability of an optimum's hop: the apex-to-apex return map and its multipliers, measured two ways.
+
+The section is the apex (body velocity yd falling through 0). The map acts on the apex state without yd
+(which is 0 there) and on the clock phase theta of the open-loop torque T_m(theta): a hop that starts
+late on the clock meets a torque shifted in time, so the phase is part of the state. Coordinates
+(`coordinates`): PEA (y, l, ld, theta), SEA (y, l, u, ld, ud, theta), lengths [l0], rates [l0 / time],
+theta [time]. The map's eigenvalues are its multipliers; a hop is self-stabilising when all have modulus
+below 1. One multiplier per coordinate: for a periodically forced system this spectrum is that of the
+stroboscopic time-T map.
+
+- `variational_map`: the optimiser's own hybrid model (`mjhop.model.dynamics`, friction smoothed as optimised),
+  its variational equations integrated along the hop by scipy's Radau IIA, with the saltation matrices of
+  touchdown and lift-off (reset map and guard, the lift-off guard depending on T_m(theta)) and the apex
+  section's projection. Exact up to the integrator's tolerance.
+- `mujoco_map`: central finite differences of one open-loop MuJoCo hop (callback actuation: the same
+  smoothed friction), from perturbed apex states and clock phases to the next apex, located by linear
+  interpolation between steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cache
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from mjhop.model.dynamics import LAYOUTS, Evaluator, HybridModel, dense, linearisation, param_vector
+from mjhop.solution import Solution
+
+
+@dataclass(frozen=True)
+class ReturnMap:
+    """The linearised apex-to-apex map of one optimum. jacobian: (n x n) on `coordinates`; method says how
+    it was measured; multipliers: its eigenvalues, largest modulus first."""
+
+    name: str
+    method: str
+    coordinates: tuple[str, ...]
+    jacobian: np.ndarray
+
+    @property
+    def multipliers(self) -> np.ndarray:
+        eig = np.linalg.eigvals(self.jacobian)
+        return eig[np.argsort(-np.abs(eig), kind="stable")]
+
+    @property
+    def largest(self) -> float:
+        """The largest multiplier's modulus."""
+        return float(np.abs(self.multipliers[0]))
+
+
+def coordinates(actuator: str) -> tuple[str, ...]:
+    """The section's coordinates: the flight state without yd, and the clock phase theta."""
+    return (*(n for n in LAYOUTS[actuator].flight if n != "yd"), "theta")
+
+
+# --- the optimiser's model -------------------------------------------------------------------------------------
+@cache
+def _variational(actuator: str, phase: str, cols: int) -> tuple[ca.Function, ca.Function]:
+    """(rhs, jacobian) of w = (x, theta, vec(Phi)) for one phase, Phi of `cols` columns: x' = f(x, T_m),
+    theta' = 1, Phi' = A Phi with A the Jacobian of (f, 1) in (x, theta), T_m = T(theta) of slope s."""
+    m = HybridModel(actuator)
+    nx = m.nx_flight if phase == "flight" else m.nx_stance
+    rhs = m.flight_rhs if phase == "flight" else m.stance_rhs
+    n = nx + 1
+    w = ca.SX.sym("w", n + n * cols)
+    T, slope = ca.SX.sym("T"), ca.SX.sym("s")
+    p = ca.SX.sym("p", m.flight_rhs.size1_in(2))
+    x = w[:nx]
+    f = rhs(x, T, p)
+    A = ca.horzcat(ca.jacobian(f, x), ca.jacobian(f, T) * slope)
+    A = ca.vertcat(A, ca.DM.zeros(1, n))
+    Phi = ca.reshape(w[n:], cols, n).T  # row-major vec, as numpy's ravel
+    dPhi = ca.reshape((A @ Phi).T, n * cols, 1) if cols else ca.DM.zeros(0, 1)
+    dw = ca.vertcat(f, 1.0, dPhi)
+    args = [w, T, slope, p]
+    return (
+        ca.Function(f"var_{phase}", args, [dw]),
+        ca.Function(f"var_jac_{phase}", args, [ca.densify(ca.jacobian(dw, w))]),
+    )
+
+
+class _Clocked:
+    """T_m(theta) of an optimum, piecewise linear and periodic, with its slope."""
+
+    def __init__(self, solution: Solution):
+        self.t = solution.trajectory.control_t
+        self.T = solution.trajectory.control_T
+        self.period = solution.period
+
+    def __call__(self, theta: float) -> float:
+        return float(np.interp(np.mod(theta, self.period), self.t, self.T))
+
+    def slope(self, theta: float) -> float:
+        tau = np.mod(theta, self.period)
+        i = int(np.clip(np.searchsorted(self.t, tau, side="right") - 1, 0, len(self.t) - 2))
+        return float((self.T[i + 1] - self.T[i]) / (self.t[i + 1] - self.t[i]))
+
+    def knots_between(self, a: float, b: float) -> np.ndarray:
+        """Clock values in (a, b) where the slope changes (integration stops there, never steps over one)."""
+        first = np.floor(a / self.period)
+        knots = np.concatenate([self.t + (first + k) * self.period for k in range(3)])
+        return knots[(knots > a + 1e-12) & (knots < b - 1e-12)]
+
+
+def variational_map(solution: Solution, *, rtol: float = 1e-8, atol: float = 1e-10) -> ReturnMap:
+    """The open-loop return map of `solution` from the variational equations of its own model (module doc)."""
+    act = solution.problem.actuator
+    nf = HybridModel(act).nx_flight
+    z0 = np.append(solution.trajectory.phases[0].x[0], 0.0)
+    _, Phi = _hop(solution, z0, np.eye(nf + 1), rtol=rtol, atol=atol)
+    keep = [i for i in range(nf + 1) if i != nf // 2]
+    return ReturnMap(
+        solution.name, "variational equations of the optimiser's model", coordinates(act), Phi[np.ix_(keep, keep)]
+    )
+
+
+def _hop(solution: Solution, z0: np.ndarray, Phi0: np.ndarray, *, rtol: float, atol: float):
+    """(z, Phi) at the first apex after one hop from the augmented flight state z0 = (x, theta), with the
+    variational matrix carried from Phi0 (zero columns: the state alone)."""
+    act = solution.problem.actuator
+    fns = linearisation(act)
+    pv = param_vector(solution.params, solution.alpha)
+    clock = _Clocked(solution)
+    model = HybridModel(act)
+    nf, ns = model.nx_flight, model.nx_stance
+    horizon = z0[-1] + 2.0 * solution.period
+
+    def augmented_field(phase: str, x: np.ndarray, theta: float) -> np.ndarray:
+        """The field of (x, theta)."""
+        f = dense(fns[phase](x, clock(theta), pv)[0])[0]
+        return np.append(f[:, 0], 1.0)
+
+    def run(phase: str, z: np.ndarray, Phi: np.ndarray, event, t_max: float):
+        n, cols = len(z), Phi.shape[1]
+        rhs_fn, jac_fn = (Evaluator(f) for f in _variational(act, phase, cols))
+
+        def rhs(t, w):
+            return rhs_fn(w, clock(w[n - 1]), clock.slope(w[n - 1]), pv).ravel()
+
+        def jac(t, w):
+            return jac_fn(w, clock(w[n - 1]), clock.slope(w[n - 1]), pv)
+
+        event.terminal = True
+        w = np.concatenate([z, Phi.ravel()])
+        t = z[-1]
+        for t_next in [*clock.knots_between(t, t_max), t_max]:
+            sol = solve_ivp(rhs, (t, t_next), w, method="Radau", jac=jac, rtol=rtol, atol=atol, events=event)
+            if sol.status < 0:
+                raise RuntimeError(f"variational integration failed in {phase}: {sol.message}")
+            if sol.status == 1:
+                w = sol.y_events[0][0]
+                return w[:n], w[n:].reshape(n, cols)
+            w, t = sol.y[:, -1], t_next
+        raise RuntimeError(f"no {event.__name__} event before t = {t_max:g} in {phase}")
+
+    def touchdown(t, w):
+        return w[0] - w[1]
+
+    touchdown.direction = -1
+
+    def liftoff(t, w):
+        return float(dense(fns["grf"](w[:ns], clock(w[ns]), pv)[0])[0][0, 0])
+
+    liftoff.direction = -1
+    nq = nf // 2
+
+    def apex(t, w):
+        return w[nq]
+
+    apex.direction = -1
+
+    # flight down
+    z, Phi = run("flight", z0, Phi0, touchdown, horizon)
+    F_minus = augmented_field("flight", z[:nf], z[nf])
+    x_st, R = dense(*fns["touchdown"](z[:nf], pv))
+    z_plus = np.append(x_st[:, 0], z[nf])
+    DR = np.zeros((ns + 1, nf + 1))
+    DR[:ns, :nf], DR[ns, nf] = R, 1.0
+    grad = np.zeros(nf + 1)
+    grad[0], grad[1] = 1.0, -1.0
+    Phi = _saltation(DR, augmented_field("stance", z_plus[:ns], z_plus[ns]), F_minus, grad) @ Phi
+    # stance, to lift-off at zero ground force (a guard that moves with T_m(theta))
+    z, Phi = run("stance", z_plus, Phi, liftoff, horizon)
+    F_minus = augmented_field("stance", z[:ns], z[ns])
+    _, lam_x, lam_T = dense(*fns["grf"](z[:ns], clock(z[ns]), pv))
+    x_fl, L = dense(*fns["liftoff"](z[:ns]))
+    z_plus = np.append(x_fl[:, 0], z[ns])
+    DR = np.zeros((nf + 1, ns + 1))
+    DR[:nf, :ns], DR[nf, ns] = L, 1.0
+    grad = np.append(lam_x[0], lam_T[0, 0] * clock.slope(z[ns]))
+    Phi = _saltation(DR, augmented_field("flight", z_plus[:nf], z_plus[nf]), F_minus, grad) @ Phi
+    # flight up, to the apex section yd = 0
+    z, Phi = run("flight", z_plus, Phi, apex, horizon)
+    F = augmented_field("flight", z[:nf], z[nf])
+    section = np.zeros(nf + 1)
+    section[nq] = 1.0
+    return z, (np.eye(nf + 1) - np.outer(F, section) / (section @ F)) @ Phi
+
+
+def _saltation(DR: np.ndarray, F_plus: np.ndarray, F_minus: np.ndarray, guard_gradient: np.ndarray) -> np.ndarray:
+    """Saltation matrix of a reset DR at a guard with gradient `guard_gradient` (the guard's rate along the
+    field before the event, grad . F_minus, in the denominator)."""
+    return DR + np.outer(F_plus - DR @ F_minus, guard_gradient) / (guard_gradient @ F_minus)
+
+
+# --- MuJoCo -----------------------------------------------------------------------------------------------------
+def mujoco_map(solution: Solution, *, form: str = "callback", timestep: float = 5e-5, step: float = 1e-3) -> ReturnMap:
+    """The open-loop return map of `solution` in MuJoCo by central differences of size `step` [l0, l0 / time
+    or time] on each coordinate (module doc); `form`: the gear friction's actuation form.
+
+    The step is large against the time step on purpose: a smaller perturbation moves touchdown by less than a
+    step, where the discrete contact's texture (which step first penetrates) dominates the difference."""
+    act = solution.problem.actuator
+    names = coordinates(act)
+    nf = len(LAYOUTS[act].flight)
+    nq = nf // 2
+    keep = [i for i in range(nf + 1) if i != nq]
+    z0 = np.append(solution.trajectory.phases[0].x[0], 0.0)
+    jac = np.zeros((len(keep), len(keep)))
+    for col, i in enumerate(keep):
+        ends = []
+        for sign in (1.0, -1.0):
+            z = z0.copy()
+            z[i] += sign * step
+            ends.append(mujoco_hop(solution, z, form=form, timestep=timestep)[keep])
+        jac[:, col] = (ends[0] - ends[1]) / (2 * step)
+    return ReturnMap(solution.name, f"MuJoCo finite differences ({form}, dt {timestep:g})", names, jac)
+
+
+def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", timestep: float = 1e-4) -> np.ndarray:
+    """One open-loop MuJoCo hop from the apex state and clock phase z0 = (x, theta): the next apex's (x,
+    theta - period), interpolated between the two steps around the yd zero crossing after lift-off."""
+    import mujoco
+
+    from mjhop.sim import actuation
+    from mjhop.sim.mjcf import SimOptions, set_state
+    from mjhop.sim.trace import record
+
+    act, params, period = solution.problem.actuator, solution.params, solution.period
+    dt = actuation.stable_timestep(params, form, timestep, solution.alpha)
+    model = actuation.stable_model(act, params, form, SimOptions(timestep=dt), solution.alpha)
+    data = mujoco.MjData(model)
+    nf = len(z0) - 1
+    set_state(model, data, act, z0[:nf])
+    steps = int(np.ceil(1.5 * period / model.opt.timestep))
+    t_mid = (np.arange(steps) + 0.5) * model.opt.timestep + z0[nf]
+    schedule = np.interp(np.mod(t_mid, period), solution.trajectory.control_t, solution.trajectory.control_T)
+    with actuation.installed(params, form, solution.alpha):
+        trace = record(model, data, act, steps, lambda i, d: schedule[i])
+    state = np.hstack([trace.qpos, trace.qvel])
+    yd, foot = trace.qvel[:, 0], trace.qpos[:, 0] - trace.qpos[:, 1]
+    touched = np.flatnonzero(foot <= 0)
+    if not len(touched):
+        raise RuntimeError(f"{solution.name}: no touchdown in MuJoCo within 1.5 periods")
+    rising = touched[0] + np.flatnonzero(yd[touched[0] :] > 0)
+    falling = rising[0] + np.flatnonzero(yd[rising[0] :] <= 0) if len(rising) else []
+    if not len(falling):
+        raise RuntimeError(f"{solution.name}: no apex after lift-off in MuJoCo within 1.5 periods")
+    j = int(falling[0])
+    frac = yd[j - 1] / (yd[j - 1] - yd[j])
+    x = state[j - 1] + frac * (state[j] - state[j - 1])
+    t_apex = trace.t[j - 1] + frac * (trace.t[j] - trace.t[j - 1])
+    return np.append(x, t_apex + z0[nf] - period)
+
+
+def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> ReturnMap:
+    """The return map of `solution` in MuJoCo under a study's controller (`robustness.StudyOptions`: open
+    loop, the baselines or the LQR, at its time step, native friction), by central differences of one hop.
+
+    The coordinates: the apex state without yd, the clock phase theta where the controller runs on the clock
+    (open loop, the PEA baseline), and the per-hop controller state c where it has one (the baseline's pump,
+    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it. The
+    LQR's correction has a direction for raising and one for lowering the hop, so at c = 0 the central
+    difference averages the two sides' slopes."""
+    from mjhop.sim import control, lqr
+    from mjhop.studies import robustness as rb
+
+    act, mode = solution.problem.actuator, options.mode
+    gains = options.gains
+    on_clock = mode == "open-loop" or (mode == "tracking" and not gains.reindexes(act))
+    ref = control.reference(solution)
+    apex = solution.problem.params.apex_height
+    if mode == "lqr":
+        law = lqr.BatchLaw(lqr.design(solution, options.weights), solution)
+        c_step = abs(float(law.correction_step(np.array([apex + step]), np.zeros(1), np.zeros(1, bool))[0]))
+    elif mode == "tracking" and gains.pump_gain(act) > 0:
+        c_step = abs(float(control.pump_step(ref, np.array([apex + step]), gains.pump_gain(act))[0]))
+    else:
+        c_step = 0.0
+    nf = len(LAYOUTS[act].flight)
+    nq = nf // 2
+    state_coords = [i for i in range(nf) if i != nq]
+    names = [LAYOUTS[act].flight[i] for i in state_coords] + (["theta"] if on_clock else []) + (["c"] if c_step else [])
+    dim = len(names)
+    offsets, clocks, cs = np.zeros((2 * dim, nf)), np.zeros(2 * dim), np.zeros(2 * dim)
+    steps = [step] * len(state_coords) + ([step] if on_clock else []) + ([c_step] if c_step else [])
+    for k in range(dim):
+        for r, sign in ((2 * k, 1.0), (2 * k + 1, -1.0)):
+            if k < len(state_coords):
+                offsets[r, state_coords[k]] = sign * steps[k]
+            elif names[k] == "theta":
+                clocks[r] = sign * steps[k]
+            else:
+                cs[r] = sign * steps[k]
+    one_hop = replace(options, hops=1)
+    runs = rb.simulate(
+        solution, rb.errors_matrix([{}] * (2 * dim)), one_hop, offsets, clock_offsets=clocks, controller_state=cs
+    )
+    if np.any(runs.hops < 1):
+        raise RuntimeError(f"{solution.name}: a perturbed hop failed under {mode}")
+    ends = [runs.apex_state[:, 0, state_coords]]
+    if on_clock:
+        ends.append((runs.apex_time[:, 0] + clocks - solution.period)[:, None])
+    if c_step:
+        ends.append(runs.apex_controller[:, 0, None])
+    end = np.hstack(ends)
+    jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / (2 * steps[k]) for k in range(dim)])
+    return ReturnMap(
+        solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", tuple(names), jac
+    )

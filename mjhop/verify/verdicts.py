@@ -1,0 +1,114 @@
+"""The requirements an optimum must meet, held in one place, and the verdicts that apply them.
+
+Two checks stand between an optimum and a reader:
+
+- re-integration (`mjhop.verify.integrate`): the optimiser's own equations stepped by an adaptive stiff integrator
+  reach the apex within REINTEGRATION["apex"] and the optimised cost within REINTEGRATION["cost"];
+- MuJoCo, one open-loop hop (`mjhop.sim.replay`): apex within REPLAY["apex"], every one of the three costs
+  within REPLAY["cost"] of the optimiser's exact costs, and the energy books closed to
+  REPLAY["energy_residual"] of the positive motor work; every requested hop completed.
+
+All bounds are relative. A solution that did not converge is not an optimum: its verdict never passes,
+whatever the numbers, so nothing downstream can mistake it for one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+REINTEGRATION: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
+"""Re-integration: |apex error| and |cost error| relative to the optimiser's."""
+
+REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e-3}
+"""MuJoCo, one open-loop hop: |apex error|, the largest |cost error| of the three costs, and |energy residual|
+relative to the positive motor work."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a check passed. misses: each requirement missed, in words (empty when it passes);
+    bounds: the requirement's numbers; measured: the numbers it was judged on (same keys)."""
+
+    check: str
+    converged: bool
+    misses: tuple[str, ...]
+    bounds: Mapping[str, float]
+    measured: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def passes(self) -> bool:
+        return self.converged and not self.misses
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "check": self.check,
+            "passes": self.passes,
+            "converged": self.converged,
+            "misses": list(self.misses),
+            "bounds": dict(self.bounds),
+            "measured": dict(self.measured),
+        }
+
+    def line(self) -> str:
+        """One line for a terminal: PASS, or FAIL with every reason."""
+        if self.passes:
+            return f"PASS ({self.check})"
+        return f"FAIL ({self.check}): " + "; ".join(self.reasons())
+
+    def reasons(self) -> list[str]:
+        return ([] if self.converged else ["not converged, not an optimum"]) + list(self.misses)
+
+
+def _misses(measured: Mapping[str, float], bounds: Mapping[str, float], words: Mapping[str, str]) -> tuple[str, ...]:
+    out = []
+    for key, bound in bounds.items():
+        value = measured[key]
+        if not (math.isfinite(value) and abs(value) <= bound):
+            out.append(f"{words[key]} {value:+.2e} outside +-{bound:g}")
+    return tuple(out)
+
+
+def reintegration(apex_error: float, cost_rel_error: float, *, converged: bool) -> Verdict:
+    """The re-integration verdict from its relative apex and cost errors."""
+    measured = {"apex": float(apex_error), "cost": float(cost_rel_error)}
+    words = {"apex": "apex error", "cost": "cost error"}
+    return Verdict("re-integration", converged, _misses(measured, REINTEGRATION, words), REINTEGRATION, measured)
+
+
+def reintegration_miss(apex_error: float, cost_rel_error: float) -> float:
+    """The larger of |apex_error| and |cost_rel_error|, each over its bound (below 1: the requirement is met;
+    it ranks two attempts at the same optimum)."""
+    return max(abs(apex_error) / REINTEGRATION["apex"], abs(cost_rel_error) / REINTEGRATION["cost"])
+
+
+def replay(summary: Mapping[str, Any] | None, *, converged: bool) -> Verdict:
+    """The MuJoCo verdict from a replay's summary (`ReplayResult.summary()`, its first hop at the top level).
+
+    A replay that failed (stopped hopping, diverged, warned) or recorded no hop misses with its failure."""
+    if not summary or "apex_error" not in summary:
+        failure = (summary or {}).get("failure") or "no hop recorded"
+        return Verdict("MuJoCo one hop", converged, (f"replay failed: {failure}",), REPLAY)
+    errors = cost_errors(summary)
+    worst = max(errors.values(), key=abs, default=math.nan)
+    measured = {
+        "apex": float(summary["apex_error"]),
+        "cost": float(worst),
+        "energy_residual": float(summary["energy_residual"]),
+    }
+    words = {
+        "apex": "apex error",
+        "cost": f"cost error (C_{max(errors, key=lambda k: abs(errors[k]), default='?')})",
+        "energy_residual": "energy residual",
+    }
+    misses = _misses(measured, REPLAY, words)
+    if summary.get("failure"):
+        misses = (f"replay failed: {summary['failure']}", *misses)
+    return Verdict("MuJoCo one hop", converged, misses, REPLAY, measured)
+
+
+def cost_errors(summary: Mapping[str, Any]) -> dict[str, float]:
+    """Relative error of each simulated cost against the optimiser's (a zero optimiser cost is left out)."""
+    return {k: (summary["costs_sim"][k] - o) / o for k, o in summary["costs_opt"].items() if o}
