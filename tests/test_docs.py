@@ -25,3 +25,10 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     old = [name for name, row in rows.items() if row.get("controllers") != code]
     assert not old, f"computed with another controller's code: {old}"
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100
+
+
+def test_the_lqr_trade_off_is_of_todays_lqr():
+    """docs/robustness/lqr_tradeoff.md names the fingerprint of the LQR code it ran: a changed LQR fails here
+    (regenerate with tools/lqr_tradeoff.py)."""
+    text = (DOCS / "robustness" / "lqr_tradeoff.md").read_text()
+    assert f"LQR code: `{rb.controller_fingerprint('lqr')}`" in text

@@ -61,6 +61,8 @@ def main() -> None:
         "over 20 hops against the optimiser's, and the Monte Carlo share on target (hops 3-20, 5 % of the fall "
         "height), per `lqr.Weights.scale` (MuJoCo, dt 1e-3).",
         "",
+        f"LQR code: `{rb.controller_fingerprint('lqr')}` (`robustness.controller_fingerprint`).",
+        "",
         "| optimum | scale | nominal hops | nominal cost ratio | MC on target | MC median cost increase |",
         "|---|---|---|---|---|---|",
     ]

@@ -238,7 +238,11 @@ def _closed_loop_multipliers(steps, gains, jumps, nf: int) -> np.ndarray:
 # --- the law, for many simulations at once -----------------------------------------------------------------------
 MOTOR_COORDINATE = {"pea": "l", "sea": "u"}  # the coordinate the motor drives (MuJoCo's actuated joint)
 MAX_CORRECTION = 1.0  # |c| at most: T_mmax at the motor's fastest point on top of the feed-forward (anti-windup)
-CORRECTION_RATE = 0.5  # the share of an apex error the correction removes per hop (in the linear model)
+CORRECTION_RATE = 0.7
+"""The share of an apex error the correction removes per hop (in the linear model). Measured (MuJoCo closed-loop
+return map, largest multiplier): 0.7 puts the correction's own mode at 0.24-0.42 on the SEA optima whose stance
+torque has room both ways (0.31-0.53 at 0.5); 0.8 and 1.0 make it erratic where one direction is nearly closed
+(ballscrew-sea-mech 1.00 at 0.8)."""
 REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
 DEFAULT_APEX_GAIN = {"pea": 0.0, "sea": 1.0}
 """Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3; BENCHMARKS.md "Robustness"): the SEA's
