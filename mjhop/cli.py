@@ -21,7 +21,7 @@ import typer
 from typer.core import TyperGroup
 
 from mjhop.errors import UserInputError
-from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.model.params import COST_FUNCTIONS, Actuator, CostFunction, TransmissionName
 
 try:
     from typer import _click as _click_lib  # the click that Typer runs on: its own copy in newer Typer
@@ -159,9 +159,9 @@ def _jobs(jobs: int | None) -> int:
 
 @app.command()
 def optimize(
-    actuator: Annotated[str, typer.Option(help=f"one of {', '.join(ACTUATORS)}")],
-    cost: Annotated[str, typer.Option(help=f"one of {', '.join(COST_FUNCTIONS)}")],
-    transmission: Annotated[str, typer.Option(help=f"one of {', '.join(TRANSMISSIONS)}")],
+    actuator: Annotated[Actuator, typer.Option(help="the actuator")],
+    cost: Annotated[CostFunction, typer.Option(help="the cost function")],
+    transmission: Annotated[TransmissionName, typer.Option(help="the paper's transmission")],
     starts: Annotated[int, typer.Option(help="cold starts")] = 8,
     fix_k: Annotated[float | None, typer.Option(help="hold the stiffness k [m0 g / l0]")] = None,
     fix_nr: Annotated[float | None, typer.Option(help="hold the gearbox ratio n_r [-]")] = None,
@@ -175,7 +175,7 @@ def optimize(
     from mjhop.ocp import optimize as opt
     from mjhop.solution import load_dir
 
-    problem = make_problem(actuator, cost, transmission, fix_k=fix_k, fix_nr=fix_nr)
+    problem = make_problem(actuator.value, cost.value, transmission.value, fix_k=fix_k, fix_nr=fix_nr)
     options = _options(starts, linear_solver)
     check_output_folder(out)
     existing = load_dir(out) if out.exists() else {}
@@ -661,8 +661,10 @@ def _confirm_crossovers(points, crossovers, quantity: str):
 @app.command()
 def model(
     solution: Annotated[Path | None, typer.Argument(help="a solution .json")] = None,
-    actuator: Annotated[str | None, typer.Option(help=f"one of {', '.join(ACTUATORS)}")] = None,
-    transmission: Annotated[str, typer.Option(help=f"one of {', '.join(TRANSMISSIONS)}")] = "frictionless",
+    actuator: Annotated[Actuator | None, typer.Option(help="the actuator")] = None,
+    transmission: Annotated[TransmissionName, typer.Option(help="the paper's transmission")] = (
+        TransmissionName.FRICTIONLESS
+    ),
     k: Annotated[float | None, typer.Option(help="spring stiffness [m0 g / l0]")] = None,
     n_r: Annotated[float | None, typer.Option(help="gearbox ratio [-]")] = None,
     out: Annotated[Path, typer.Option(help="MJCF file to write")] = Path("hopper.xml"),
@@ -680,7 +682,7 @@ def model(
     else:
         if actuator is None or k is None or n_r is None:
             _fail("give a SOLUTION.json, or all of --actuator, --k and --n-r")
-        act, params = actuator, HopperParams(k=k, n_r=n_r, transmission=tr(transmission))
+        act, params = actuator.value, HopperParams(k=k, n_r=n_r, transmission=tr(transmission.value))
     xml = build_spec(act, params).to_xml()
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, xml)

@@ -11,9 +11,18 @@ runner = CliRunner()
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["optimize", "--actuator", "xea", "--cost", "el", "--transmission", "knee"], "unknown actuator 'xea'"),
-        (["optimize", "--actuator", "pea", "--cost", "work", "--transmission", "knee"], "unknown cost function"),
-        (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "gear"], "unknown transmission"),
+        (
+            ["optimize", "--actuator", "xea", "--cost", "el", "--transmission", "knee"],
+            "'xea' is not one of 'pea', 'sea'",
+        ),
+        (
+            ["optimize", "--actuator", "pea", "--cost", "work", "--transmission", "knee"],
+            "'work' is not one of 'mech', 'therm', 'el'",
+        ),
+        (
+            ["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "gear"],
+            "'gear' is not one of 'frictionless', 'ballscrew'",
+        ),
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--fix-k", "-3"], "fix_k"),
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--fix-nr", "0.2"], "fix_nr"),
         (["optimize", "--actuator", "pea", "--cost", "el", "--transmission", "knee", "--starts", "0"], "--starts"),

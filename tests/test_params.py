@@ -98,3 +98,20 @@ def test_round_trip_through_dict():
     assert HopperParams.from_dict(p.to_dict()) == p
     with pytest.raises(ParameterError, match="unknown HopperParams fields"):
         HopperParams.from_dict({**p.to_dict(), "mass": 1.0})
+
+
+def test_the_named_choices_are_the_paper_s():
+    """The enums the CLI offers as choices name exactly the actuators, cost functions and transmissions that
+    files, tables and problem names carry, in the paper's order."""
+    from mjhop.model.params import (
+        ACTUATORS,
+        COST_FUNCTIONS,
+        TRANSMISSIONS,
+        Actuator,
+        CostFunction,
+        TransmissionName,
+    )
+
+    assert tuple(Actuator) == ACTUATORS == ("pea", "sea")
+    assert tuple(CostFunction) == COST_FUNCTIONS == ("mech", "therm", "el")
+    assert tuple(TransmissionName) == tuple(TRANSMISSIONS) == ("frictionless", "ballscrew", "knee")

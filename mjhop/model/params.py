@@ -13,12 +13,38 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
+from enum import StrEnum
 from typing import Any
 
 from mjhop.errors import UserInputError
 
-ACTUATORS = ("pea", "sea")
-COST_FUNCTIONS = ("mech", "therm", "el")
+
+class Actuator(StrEnum):
+    """Parallel-elastic (the spring beside the motor, on the leg) or series-elastic (between motor and leg)."""
+
+    PEA = "pea"
+    SEA = "sea"
+
+
+class CostFunction(StrEnum):
+    """C_mech (positive motor work), C_therm (copper loss T_m^2 / K), C_el (their sum's positive part)."""
+
+    MECH = "mech"
+    THERM = "therm"
+    EL = "el"
+
+
+class TransmissionName(StrEnum):
+    """The paper's three transmissions (`TRANSMISSIONS`)."""
+
+    FRICTIONLESS = "frictionless"
+    BALLSCREW = "ballscrew"
+    KNEE = "knee"
+
+
+# The names as plain strings, in the paper's order: what files, tables and problem names carry.
+ACTUATORS = tuple(a.value for a in Actuator)
+COST_FUNCTIONS = tuple(c.value for c in CostFunction)
 
 
 class ParameterError(UserInputError):
