@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjhop.sim import lqr
+from mjhop.sim import batch, lqr
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
 from tests.conftest import OPTIMA
@@ -85,10 +85,10 @@ def test_a_direction_the_torque_limit_closes_is_not_used():
 def test_mujoco_carries_the_correction_out_as_the_design_model_predicts():
     """The correction moves the reference by the state its torque produces in the design model, so the LQR
     carries it out instead of cancelling it: the apex rise per unit c that MuJoCo measures (one nominal hop
-    at c = +-PROBE, `robustness.lqr_law`) is the design model's open-loop rise within 20 %, in both
+    at c = +-PROBE, `batch.lqr_law`) is the design model's open-loop rise within 20 %, in both
     directions (a correction that the LQR fought would rise by a few per cent of it)."""
     sol = load(OPTIMA / "ballscrew-sea-therm.json")
     design = lqr.design(sol)
-    law = rb.lqr_law(sol, rb.StudyOptions(mode="lqr"))
+    law = batch.lqr_law(sol, rb.StudyOptions(mode="lqr"))
     for measured, predicted in zip(law.rise, (design.raise_.rise, design.lower.rise), strict=True):
         assert predicted > 0.05 and abs(measured / predicted - 1) < 0.2

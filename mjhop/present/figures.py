@@ -345,7 +345,7 @@ def robustness_bars(ax, results: dict[str, dict]) -> None:
 def figure_sensitivity(title: str, runs_by_mode: dict, solution, hops: int):
     """One optimum's one-at-a-time study: for each parameter, the worst apex error and the mean cost change
     against the relative error, one column per mode (open loop, tracking). A run that did not sustain all
-    `hops` hops is drawn as a cross at the top of the apex panel. runs_by_mode: {mode: robustness.Runs}."""
+    `hops` hops is drawn as a cross at the top of the apex panel. runs_by_mode: {mode: batch.Runs}."""
     import matplotlib.pyplot as plt
 
     from mjhop.studies.robustness import PARAMETERS, table
