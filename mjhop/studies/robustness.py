@@ -187,7 +187,7 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
 
 
 CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr",)}
-"""The modules whose code is each controller (besides this module's simulation, which all share)."""
+"""The modules whose code is each controller (besides `mjhop.sim.batch`, the simulation and books all share)."""
 
 
 def controller_fingerprint(mode: str) -> str:
