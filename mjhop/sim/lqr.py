@@ -147,7 +147,7 @@ def design(solution: Solution, weights: Weights | None = None, *, step: float = 
             gains[ph] = K
     tables = tuple(PhaseTable(grids[ph], refs[ph], solution.torque(grids[ph]), gains[ph]) for ph in range(3))
     mult = _closed_loop_multipliers(steps, gains, jumps, model.nx_flight)
-    corrections = [_correction(solution, refs[1], steps, jumps, model.nx_flight, sign) for sign in (1.0, -1.0)]
+    corrections = [_correction(solution, tables[1], steps, jumps, sign) for sign in (1.0, -1.0)]
     return HybridLQR(solution.name, act, tables, events, w, mult, *corrections)  # type: ignore[arg-type]
 
 
@@ -199,19 +199,18 @@ def _jumps(solution, refs, grids, fns, pv, model) -> list[np.ndarray]:
     return [J_td, J_lo, np.eye(nf)]
 
 
-def _correction(solution: Solution, stance: np.ndarray, steps, jumps, nf: int, sign: float) -> Correction:
+def _correction(solution: Solution, stance: PhaseTable, steps, jumps, sign: float) -> Correction:
     """The correction's direction `sign` (+1 raise, -1 lower; module doc): the torque sign T_mmax omega_ref /
     max |omega_ref| on the stance grid, zero where the feed-forward sits at the limit in that torque's
-    direction, and its open-loop response from the nominal apex through the design model (the touchdown
-    jump's, ZOH steps', the lift-off jump's)."""
+    direction, and its open-loop response through the design model's stance ZOH steps and lift-off jump
+    (the deviation is zero at touchdown: the correction starts there)."""
     act = solution.problem.actuator
     tmax = solution.params.T_mmax
-    omega = stance[:, LAYOUTS[act].stance.index("ud" if act == "sea" else "yd")]
+    omega = stance.x[:, LAYOUTS[act].stance.index("ud" if act == "sea" else "yd")]
     push = sign * tmax * omega / max(np.abs(omega).max(), 1e-12)
-    T_ref = solution.torque(np.linspace(solution.phase_bounds()[1], solution.phase_bounds()[2], len(stance)))
-    at_limit = (np.abs(T_ref) >= SATURATED * tmax) & (np.sign(T_ref) == np.sign(push))
+    at_limit = (np.abs(stance.T) >= SATURATED * tmax) & (np.sign(stance.T) == np.sign(push))
     torque = np.where(at_limit, 0.0, push)
-    dx = jumps[0] @ np.zeros(nf)
+    dx = np.zeros(stance.x.shape[1])
     in_stance = [dx]
     for k, (A, B, _) in enumerate(steps[1]):
         dx = A @ dx + B[:, 0] * torque[k]
