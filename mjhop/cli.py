@@ -125,7 +125,7 @@ class _Progress:
 
 
 def _options(starts: int, linear_solver: str = "mumps"):
-    from mjhop.ocp.optimize import SolverOptions, check_linear_solver
+    from mjhop.ocp.options import SolverOptions, check_linear_solver
 
     if starts < 1:
         _fail(f"--starts {starts}: need at least 1 start")
@@ -172,16 +172,18 @@ def optimize(
     """Optimise one hop; neighbouring solutions already in OUT serve as warm starts."""
     from mjhop.fileio import check_output_folder
     from mjhop.model.problem import make_problem
-    from mjhop.ocp import optimize as opt
+    from mjhop.ocp import search
     from mjhop.solution import load_dir
 
     problem = make_problem(actuator.value, cost.value, transmission.value, fix_k=fix_k, fix_nr=fix_nr)
     options = _options(starts, linear_solver)
     check_output_folder(out)
     existing = load_dir(out) if out.exists() else {}
-    warm = {problem.name: opt.warm_guesses(problem, existing, related_only=False)}
+    warm = {problem.name: search.warm_guesses(problem, existing, related_only=False)}
     with _Progress() as bar:
-        sols = opt.solve_many([problem], options, jobs=_jobs(jobs), progress=bar, warm=warm, siblings=existing.values())
+        sols = search.solve_many(
+            [problem], options, jobs=_jobs(jobs), progress=bar, warm=warm, siblings=existing.values()
+        )
     sol = sols.get(problem.name)
     if sol is None:
         _fail("no start returned a trajectory", code=1)

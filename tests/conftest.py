@@ -8,7 +8,8 @@ import pytest
 
 from mjhop.model.problem import make_problem
 from mjhop.model.trajectory import Grid
-from mjhop.ocp.optimize import SolverOptions, solve
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import solve
 
 OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"  # the solutions behind models/
 COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=2)

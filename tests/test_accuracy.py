@@ -60,10 +60,11 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
 def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeypatch):
     """Where the refinement from the optimum with k and n_r free fails, it is tried once more with the
     optimum's own k and n_r held on the finer mesh first, then set free; both attempts join the record."""
-    from mjhop.ocp import optimize
+    from mjhop.ocp import fallbacks, solver
+    from mjhop.ocp import tasks as ocp_tasks
     from mjhop.solution import StartRecord
 
-    real = optimize.release
+    real = solver.release
 
     def free_fails(problem, design, grid, options, *, hold=False):
         if hold:
@@ -71,14 +72,14 @@ def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeyp
         record = StartRecord(
             f"release[{design.label}]", "Maximum_CpuTime_Exceeded", False, math.nan, 9, 1.0, grid.intervals
         )
-        return optimize.StartOutcome(problem.name, record, None)
+        return solver.StartOutcome(problem.name, record, None)
 
-    monkeypatch.setattr(optimize, "release", free_fails)
+    monkeypatch.setattr(ocp_tasks, "release", free_fails)
     options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
-    got = optimize.refine_many([coarse_solution], options)[coarse_solution.name]
+    got = fallbacks.refine_many([coarse_solution], options)[coarse_solution.name]
     labels = [r.label for r in got.starts[-2:]]
     assert got.converged and got.grid == Grid((24, 20, 24))
     assert labels[0].startswith("release[refine[") and labels[1].startswith("release[hold[refine[")
     assert not got.starts[-2].converged and got.starts[-1].converged
-    monkeypatch.setattr(optimize, "release", lambda *a, **k: free_fails(*a, **{**k, "hold": False}))
-    assert optimize.refine_many([coarse_solution], options) == {}
+    monkeypatch.setattr(ocp_tasks, "release", lambda *a, **k: free_fails(*a, **{**k, "hold": False}))
+    assert fallbacks.refine_many([coarse_solution], options) == {}

@@ -194,7 +194,7 @@ def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
 
 def test_a_linear_solver_ipopt_cannot_load_is_refused_before_the_study(tmp_path):
     """Without HSL's library, ma27 fails every IPOPT solve (Invalid_Option): the CLI says so, exit 2, at once."""
-    from mjhop.ocp.optimize import check_linear_solver
+    from mjhop.ocp.options import check_linear_solver
 
     check_linear_solver("mumps")
     try:

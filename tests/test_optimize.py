@@ -1,6 +1,7 @@
 """One problem solved on a coarse grid inside the default test run, and its books."""
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,9 +9,13 @@ import pytest
 from mjhop.model.params import HopperParams
 from mjhop.model.problem import make_problem
 from mjhop.model.trajectory import Grid
+from mjhop.ocp import search, solver
+from mjhop.ocp import tasks as ocp_tasks
 from mjhop.ocp.collocation import Transcription
 from mjhop.ocp.guesses import GuessSpec, build, default_specs
-from mjhop.ocp.optimize import SolverOptions, adapt, transcription
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import adapt
+from mjhop.ocp.solver import transcription
 
 
 def test_coarse_solve_converges_near_the_paper(coarse_solution):
@@ -118,7 +123,7 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
     """eps_max = n_r^gamma: the ballscrew's guesses (n_r <= 4) keep the sharp path on every odd start; the
     knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout; without friction (frictionless, or n_r
     held at 1: T_f = 0) alpha multiplies nothing and no start is sharp."""
-    from mjhop.ocp.optimize import _sharp, cold_guesses
+    from mjhop.ocp.search import _sharp, cold_guesses
 
     opts = SolverOptions()
     cases = (
@@ -137,7 +142,8 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
 
 
 def test_polish_candidates_are_distinct_optima():
-    from mjhop.ocp.optimize import StartOutcome, _polish_candidates
+    from mjhop.ocp.search import _polish_candidates
+    from mjhop.ocp.solver import StartOutcome
     from mjhop.solution import StartRecord
 
     def outcome(cost, label):
@@ -151,22 +157,22 @@ def test_polish_candidates_are_distinct_optima():
 def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     """With k and n_r held, the cold starts' designs collapse onto the held one: the SEA's 8 specs give 6
     distinct guesses; the repeats (deterministic solves, nothing new to find) are dropped, the rest kept."""
-    from mjhop.ocp.optimize import _Task, _unique_starts, cold_guesses
+    from mjhop.ocp.search import _unique_starts, cold_guesses
+    from mjhop.ocp.tasks import Task
 
     held = make_problem("sea", "el", "ballscrew", fix_k=23.4, fix_nr=2.5)
-    tasks = [_Task("start", held, g, SolverOptions()) for g in cold_guesses(held, 8)]
+    tasks = [Task("start", held, g, SolverOptions()) for g in cold_guesses(held, 8)]
     labels = [t.guess.label for t in tasks]
     assert len(set(labels)) < len(labels)
     kept = _unique_starts(tasks)
     assert sorted(t.guess.label for t in kept) == sorted(set(labels))
     free = make_problem("sea", "el", "ballscrew")
-    assert len(_unique_starts([_Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
+    assert len(_unique_starts([Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
 
 
 def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start(monkeypatch):
     """Frictionless SEA at the paper's C_el design: its 8 cold specs collapse onto 4 distinct guesses, each
     solved once (the sharp path would repeat the gentle one exactly: alpha multiplies T_f = 0)."""
-    import mjhop.ocp.optimize as optimize
 
     held = make_problem("sea", "el", "frictionless", fix_k=186.0, fix_nr=797.0)
     seen = []
@@ -175,8 +181,8 @@ def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start(m
         seen.extend((t.guess.label, t.sharp) for t in tasks)
         return []
 
-    monkeypatch.setattr(optimize, "_map", record)
-    optimize._rounds([held], SolverOptions(), None, None, {})
+    monkeypatch.setattr(search, "map_tasks", record)
+    search._rounds([held], SolverOptions(), None, None, {})
     labels = [label for label, _ in seen]
     assert len(labels) == len(set(labels)) == 4 and not any(sharp for _, sharp in seen)
 
@@ -186,7 +192,6 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
     Returns the list of coarse labels polished, in order."""
     from dataclasses import replace
 
-    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     seen: list[str] = []
@@ -205,22 +210,21 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
                 0.1,
                 (48, 40, 48),
             )
-            out.append(optimize.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
+            out.append(solver.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
         return out
 
-    monkeypatch.setattr(optimize, "_map", fake_map)
+    monkeypatch.setattr(search, "map_tasks", fake_map)
     return seen
 
 
 def _coarse_outcomes(problem, costs: dict[str, float]):
     from dataclasses import replace
 
-    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     guess = build(problem.actuator, problem.params, default_specs(problem.actuator, 1.0, 1)[0])
     return [
-        optimize.StartOutcome(
+        solver.StartOutcome(
             problem.name,
             StartRecord(label, "Solve_Succeeded", True, c, 10, 0.1, (24, 20, 24)),
             replace(guess, label=label),
@@ -232,23 +236,22 @@ def _coarse_outcomes(problem, costs: dict[str, float]):
 def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monkeypatch):
     """The same coarse optimum polishes to the same fine one: a second start that reached it takes a free
     polish slot only where the first start's polish failed."""
-    from mjhop.ocp import optimize
 
     problem = make_problem("pea", "el", "frictionless")
     coarse = _coarse_outcomes(problem, {"a": 0.25, "b": 0.25 * (1 + 1e-7)})
     options = SolverOptions(polish_candidates=2, extra_polishes=0)
     for fine_a, expected in ((0.24, ["a"]), (None, ["a", "b"])):
         seen = _fake_polish(monkeypatch, {"a": fine_a, "b": 0.24})
-        chosen = {problem.name: optimize._polish_candidates(coarse, 2)}
-        polished = optimize._group(
-            optimize._map(
-                [optimize._Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]],
+        chosen = {problem.name: search._polish_candidates(coarse, 2)}
+        polished = solver.by_problem(
+            search.map_tasks(
+                [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]],
                 None,
                 "polish",
                 None,
             )
         )
-        optimize._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, None, None)
+        search._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, None, None)
         assert seen == expected
         assert [o.record.converged for o in polished[problem.name]] == [fine_a is not None, True][: len(expected)]
 
@@ -258,7 +261,6 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
     and reports no optimum (a coarse start is never one); a start that reaches a new one is polished."""
     from dataclasses import replace
 
-    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     problem = coarse_solution.problem
@@ -274,16 +276,16 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
                 label = f"polish[{label}]"
             cost = {"x": 0.25, "y": 0.27}[t.guess.label] * (0.9 if t.kind == "polish" else 1.0)
             record = StartRecord(label, "Solve_Succeeded", True, cost, 10, 0.1, grid)
-            out.append(optimize.StartOutcome(problem.name, record, replace(coarse_solution.trajectory, label=label)))
+            out.append(solver.StartOutcome(problem.name, record, replace(coarse_solution.trajectory, label=label)))
         return out
 
-    monkeypatch.setattr(optimize, "_map", fake_map)
+    monkeypatch.setattr(search, "map_tasks", fake_map)
     warm = {problem.name: [replace(coarse_solution.trajectory, label=x) for x in ("x", "y")]}
     options = replace(SolverOptions(), fine_grid=coarse_solution.grid, extra_polishes=0)
-    run = optimize.solve_many
+    run = search.solve_many
     nothing_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25, 0.27)})
     assert polishes == [] and not nothing_new[problem.name].converged
-    assert nothing_new[problem.name].status == optimize.NOT_POLISHED
+    assert nothing_new[problem.name].status == search.NOT_POLISHED
     one_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25 * (1 + 1e-7),)})
     assert polishes == ["y"] and one_new[problem.name].converged
 
@@ -291,7 +293,7 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
 def test_the_coarse_costs_a_record_shows_polished():
     """Polish records name their coarse start by label; a failed polish, a coarse start without a polish, a
     label shared by coarse starts of different costs and a solve on another grid give nothing."""
-    from mjhop.ocp.optimize import polished_coarse_costs
+    from mjhop.ocp.search import polished_coarse_costs
     from mjhop.solution import StartRecord
 
     def rec(label, cost, converged=True, grid=(2, 2, 2)):
@@ -321,7 +323,7 @@ def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
     """Ordinary polishes starved of CPU time fail; the long polish (own budget) converges; without it, none."""
     from dataclasses import replace
 
-    from mjhop.ocp.optimize import solve
+    from mjhop.ocp.search import solve
     from tests.conftest import COARSE
 
     problem = make_problem("pea", "el", "frictionless")
@@ -362,15 +364,14 @@ def _run_schedule(monkeypatch, schedule, max_ratio, **options):
     """solve_start over `schedule` with the step-limited stand-in; (record, alphas tried)."""
     from dataclasses import replace
 
-    import mjhop.ocp.optimize as opt
     from tests.conftest import COARSE
 
     log: list[float] = []
     fake = _StepLimitedSolver(log, max_ratio)
-    monkeypatch.setattr(opt, "_solver", lambda *a, **k: fake)
+    monkeypatch.setattr(solver, "_solver", lambda *a, **k: fake)
     problem = make_problem("pea", "el", "knee")
-    guess = opt.cold_guesses(problem, 1)[0]
-    out = opt.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)
+    guess = search.cold_guesses(problem, 1)[0]
+    out = solver.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)
     return out.record, log
 
 
@@ -397,7 +398,7 @@ def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
 
 
 def test_the_polish_has_the_fallbacks_and_the_multistart_not():
-    from mjhop.ocp.optimize import _attempts
+    from mjhop.ocp.solver import _attempts
 
     opts = SolverOptions()
     kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
@@ -456,7 +457,7 @@ def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solu
     from dataclasses import replace
 
     from mjhop.model.problem import make_problem
-    from mjhop.ocp.optimize import best_feasible
+    from mjhop.ocp.feasible import best_feasible
 
     el = coarse_solution  # frictionless PEA C_el
     failed = replace(
@@ -484,7 +485,7 @@ def test_a_fixed_design_optimum_stands_for_the_free_problem_not_the_reverse(coar
     from dataclasses import replace
 
     from mjhop.model.problem import make_problem
-    from mjhop.ocp.optimize import best_feasible
+    from mjhop.ocp.feasible import best_feasible
 
     free = coarse_solution
     held = make_problem("pea", "el", "frictionless", fix_k=free.k, fix_nr=free.n_r)
@@ -500,9 +501,7 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
     """Candidates go to the fine grid cheapest first; while the best polish converged more than the margin
     above the next distinct coarse optimum's cost, that one is polished too (a coarse optimum can be an
     artefact of the coarse grid), up to extra_polishes. Polishes near their coarse cost stop it."""
-    from dataclasses import replace
 
-    from mjhop.ocp import optimize
     from mjhop.solution import StartRecord
 
     problem = make_problem("sea", "mech", "frictionless")
@@ -510,7 +509,7 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
 
     def outcome(label, cost, converged=True):
         record = StartRecord(label, "Solve_Succeeded", converged, cost, 10, 0.1, (24, 20, 24))
-        return optimize.StartOutcome(problem.name, record, replace(guess, label=label))
+        return solver.StartOutcome(problem.name, record, replace(guess, label=label))
 
     coarse = [outcome(f"c{i}", c) for i, c in enumerate((0.20, 0.201, 0.23, 0.24, 0.25))]
     fine = {"c0": 1.1, "c1": 1.1, "c2": 1.05, "c3": 0.22, "c4": 0.21}  # what polishing each would give
@@ -520,26 +519,24 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
         polished_labels.extend(t.guess.label for t in tasks)
         return [outcome(f"polish[{t.guess.label}]", fine[t.guess.label]) for t in tasks]
 
-    monkeypatch.setattr(optimize, "_map", fake_map)
+    monkeypatch.setattr(search, "map_tasks", fake_map)
     options = SolverOptions(polish_candidates=2, extra_polishes=3, extra_polish_margin=0.1)
     polished = {
         problem.name: fake_map(
-            [optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
+            [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
         )
     }
-    optimize._polish_further([problem], {problem.name: coarse}, polished, options, None, None)
+    search._polish_further([problem], {problem.name: coarse}, polished, options, None, None)
     assert polished_labels == ["c0", "c1", "c2", "c3"]  # c3's 0.22 is within 10 % of c4's 0.25: stop
     assert min(o.record.cost for o in polished[problem.name]) == 0.22
 
     polished_labels.clear()
     polished = {
         problem.name: fake_map(
-            [optimize._Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
+            [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
         )
     }
-    optimize._polish_further(
-        [problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None, None
-    )
+    search._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None, None)
     assert polished_labels == ["c0", "c1", "c2"]  # the cap
 
 
@@ -549,7 +546,7 @@ def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_s
     optimum, cheaper than the held one. A release that stops at its iteration limit only joins the record."""
     from dataclasses import replace
 
-    from mjhop.ocp.optimize import release_many, release_sources
+    from mjhop.ocp.fallbacks import release_many, release_sources
     from tests.conftest import COARSE
 
     free, held = coarse_solution, held_solution
@@ -574,7 +571,7 @@ def test_a_sibling_optimum_is_held_for_this_cost_then_released(coarse_solution):
     from dataclasses import replace
 
     from mjhop.model.problem import make_problem
-    from mjhop.ocp.optimize import release_many, release_sources
+    from mjhop.ocp.fallbacks import release_many, release_sources
     from tests.conftest import COARSE
 
     el = coarse_solution
@@ -597,7 +594,7 @@ def test_sticking_motor_converges_with_the_scaled_motor_velocity():
     from dataclasses import replace
 
     from mjhop.model.problem import make_problem
-    from mjhop.ocp.optimize import solve_start
+    from mjhop.ocp.solver import solve_start
     from mjhop.solution import load
     from tests.conftest import OPTIMA
 

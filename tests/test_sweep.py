@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from mjhop.cli import app
 from mjhop.model.problem import Problem, make_problem
-from mjhop.ocp.optimize import solve
+from mjhop.ocp.search import solve
 from mjhop.present.report import _sweep_section
 from mjhop.studies import summary, sweep
 from tests.conftest import COARSE
@@ -231,7 +231,7 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
 
 def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution, tmp_path, monkeypatch):
     """After the multistart, the optima solved at a point are solved once more from the point's other optima
-    (`optimize.chain_many`); what the chain returns is what the point keeps and saves. Saved optima loaded on a
+    (`fallbacks.chain_many`); what the chain returns is what the point keeps and saves. Saved optima loaded on a
     resume are not chained again."""
     value = 200.0
     opts = sweep.SweepOptions("n_l", (value, 300.0), cost_fns=("el", "mech"), solver=COARSE)

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from mjhop.model.problem import all_problems
-from mjhop.ocp.optimize import SolverOptions
+from mjhop.ocp.options import SolverOptions
 from mjhop.studies import reproduce
 
 

@@ -4,7 +4,7 @@
 
 STUDY is a `mjhop reproduce` folder (free optima and fixed/). Its files are copied into DIR (default: a
 temporary folder); every unconverged free problem there (or the --only ones) is released
-(`optimize.release_many`) from its fixed-design optimum and, with --siblings, from its siblings' optima,
+(`fallbacks.release_many`) from its fixed-design optimum and, with --siblings, from its siblings' optima,
 each held first. Prints the wall time and, per problem, every release attempt (status, iterations, wall
 seconds, cost) and the solution kept; the results are saved in DIR.
 """
@@ -20,7 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mjhop.model.problem import all_problems
-from mjhop.ocp.optimize import SolverOptions
+from mjhop.ocp.options import SolverOptions
 from mjhop.solution import load_dir
 from mjhop.studies import reproduce
 

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjhop.ocp.optimize import SolverOptions
+from mjhop.ocp.options import SolverOptions
 from mjhop.solution import load_dir
 
 

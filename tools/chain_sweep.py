@@ -1,4 +1,4 @@
-"""The sweep's chain pass over points saved before the sweep had it (`optimize.chain_many`, in place).
+"""The sweep's chain pass over points saved before the sweep had it (`fallbacks.chain_many`, in place).
 
     python tools/chain_sweep.py DIR [--quantity n_l] [--values 2,200] [--jobs N]
 
@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from mjhop.ocp.optimize import open_pool
+from mjhop.ocp.tasks import open_pool
 from mjhop.studies import sweep
 
 

@@ -20,16 +20,11 @@ from pathlib import Path
 
 from mjhop.fileio import atomic_write_text
 from mjhop.model.problem import Problem, all_problems, make_problem
-from mjhop.ocp.optimize import (
-    Progress,
-    SolverOptions,
-    best_feasible,
-    chain_many,
-    open_pool,
-    release_many,
-    solve_many,
-    warm_guesses,
-)
+from mjhop.ocp.fallbacks import chain_many, release_many
+from mjhop.ocp.feasible import best_feasible
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import solve_many, warm_guesses
+from mjhop.ocp.tasks import Progress, open_pool
 from mjhop.sim.replay import ReplayOptions
 from mjhop.solution import Solution, SolutionFileError, load, solution_path
 from mjhop.studies.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
@@ -74,7 +69,7 @@ def _load_existing(directory: Path, problems: list[Problem], *, unconverged: boo
 
 def _with_feasible_designs(directory: Path, solutions: dict[str, Solution], designs) -> dict[str, Solution]:
     """Each unconverged solution replaced (and saved) by the cheapest feasible design among it and the
-    converged `designs` (`optimize.best_feasible`): saved optima of sibling problems on a resume that keeps
+    converged `designs` (`feasible.best_feasible`): saved optima of sibling problems on a resume that keeps
     unconverged problems, and the fixed-design optima (a design held at the paper's k, n_r satisfies the
     free problem's constraints)."""
     designs = list(designs)
@@ -100,7 +95,7 @@ def _solve_missing(problems, directory, existing, options, pool, progress, warm_
 
 
 def _chain(problems, directory, solutions, solved_now, options, pool, progress) -> dict[str, Solution]:
-    """The chain pass (`optimize.chain_many`) over the converged optima solved in this run, each saved.
+    """The chain pass (`fallbacks.chain_many`) over the converged optima solved in this run, each saved.
     Problems loaded on a resume are left as they are, and so are unconverged ones: their failing polishes
     made the pass cost 29 minutes on 2 cores with them, and a resume retries them anyway."""
     targets = [p.name for p in problems if p.name in solved_now]
@@ -113,7 +108,7 @@ def _chain(problems, directory, solutions, solved_now, options, pool, progress) 
 def _release(directory, solutions, designs, options, pool, progress) -> dict[str, Solution]:
     """Each unconverged free problem solved again from its converged fixed-design optimum (and, with
     `options.release_siblings`, from its siblings' optima) with k and n_r set free
-    (`optimize.release_many`), saved whether it converged or not (its record grows by the attempts)."""
+    (`fallbacks.release_many`), saved whether it converged or not (its record grows by the attempts)."""
     released = release_many(solutions, designs, options, pool=pool, progress=progress)
     for sol in released.values():
         sol.save(directory)

@@ -5,7 +5,7 @@ height [l0]) and motor_mass (the motor's mass [kg], sized by the paper's regress
 Each point solves PEA and SEA for each cost function; a point is warm-started from the optima of the point
 before it (continuation), and every `recheck_every`-th point (and the first) also runs the fresh cold
 multistart, to catch a switch to another branch; then each optimum solved there is solved once more from
-the point's other optima of its actuator (`optimize.chain_many`), as `mjhop reproduce` does. Results are
+the point's other optima of its actuator (`fallbacks.chain_many`), as `mjhop reproduce` does. Results are
 solution files under DIR/<quantity>=<value>/, written as they are solved: a sweep resumes where it stopped.
 
 The crossover of a cost function is where the cheaper actuator changes between two points where it is
@@ -37,7 +37,11 @@ from mjhop.model.params import (
     transmission,
 )
 from mjhop.model.problem import Problem
-from mjhop.ocp.optimize import SolverOptions, adapt, best_feasible, chain_many, open_pool, solve_many
+from mjhop.ocp.fallbacks import chain_many
+from mjhop.ocp.feasible import best_feasible
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import adapt, solve_many
+from mjhop.ocp.tasks import open_pool
 from mjhop.solution import Solution, SolutionFileError, cheaper, load
 from mjhop.verify import accuracy
 
@@ -200,7 +204,7 @@ def saved_values(out: str | Path, quantity: str) -> list[float]:
 def _saved(out: Path, options: SweepOptions, value: float, cost_fns: tuple[str, ...]):
     """(problems, saved solutions or None) of one point, keyed "<actuator>-<cost>". A saved unconverged
     solution comes as the cheapest feasible design among it and the point's saved optima
-    (`optimize.best_feasible`; files from before that rule hold the attempt, which may not be a hop)."""
+    (`feasible.best_feasible`; files from before that rule hold the attempt, which may not be a hop)."""
     params = params_at(options.quantity, value)
     problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns}
     folder = _folder(out, options.quantity, value)
@@ -277,7 +281,7 @@ def solve_point(
 
 
 def chain_point(out: Path, options: SweepOptions, value: float, *, pool: cf.Executor | None = None) -> Point:
-    """The chain pass (`optimize.chain_many`) over every converged optimum saved at one point, the cheaper
+    """The chain pass (`fallbacks.chain_many`) over every converged optimum saved at one point, the cheaper
     optima saved in place: for points saved before `solve_point` chained what it solved (a resumed sweep
     loads those as they are). Nothing else is solved."""
     folder = _folder(out, options.quantity, value)
@@ -288,7 +292,7 @@ def chain_point(out: Path, options: SweepOptions, value: float, *, pool: cf.Exec
 def _chain(
     folder: Path, solutions: dict[str, Solution], targets: list[str], solver: SolverOptions, pool: cf.Executor | None
 ) -> dict[str, Solution]:
-    """`solutions` with the targets chained (`optimize.chain_many`), each chained one saved in `folder`."""
+    """`solutions` with the targets chained (`fallbacks.chain_many`), each chained one saved in `folder`."""
     chained = chain_many(solutions, targets, solver, pool=pool)
     for sol in chained.values():
         sol.save(folder)

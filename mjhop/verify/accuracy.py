@@ -18,7 +18,9 @@ from dataclasses import asdict
 from pathlib import Path
 
 from mjhop.fileio import atomic_write_text, read_json_record
-from mjhop.ocp.optimize import Progress, SolverOptions, open_pool, refine_many
+from mjhop.ocp.fallbacks import refine_many
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.tasks import Progress, open_pool
 from mjhop.solution import Solution, load, solution_path
 from mjhop.verify import verdicts
 from mjhop.verify.integrate import reintegrate
@@ -76,7 +78,7 @@ def refine_inaccurate(
     progress: Progress | None = None,
 ) -> tuple[dict[str, Solution], dict[str, dict]]:
     """(`solutions`, `checks`) with each converged optimum whose check misses the accuracy requirement (`miss`
-    of at least 1) solved again on the finer mesh (`optimize.refine_many`): the refined optimum replaces it
+    of at least 1) solved again on the finer mesh (`fallbacks.refine_many`): the refined optimum replaces it
     (saved in `folder`) where it converged and its own re-integration misses by less, and that
     re-integration replaces its check (in folder/checks.json too, so it is not computed again)."""
     todo = [s for name, s in solutions.items() if s.converged and miss(checks.get(name, {})) >= 1]

@@ -1,0 +1,167 @@
+"""The passes after the multistart, for what it leaves short: release an unconverged free problem from a held or
+sibling design, refine an optimum on a finer mesh where its re-integration is not accurate enough, and chain
+each optimum from its neighbours' polished optima."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import time
+from collections.abc import Iterable
+from dataclasses import replace
+
+from mjhop.ocp.feasible import admissible
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import polished_coarse_costs, solve_many, warm_guesses
+from mjhop.ocp.solver import by_problem, cheapest_first, finish
+from mjhop.ocp.tasks import Progress, Task, map_tasks, open_pool
+from mjhop.solution import Solution
+
+
+def release_sources(solution: Solution, designs: Iterable[Solution], *, siblings: bool) -> list[tuple[Solution, bool]]:
+    """What an unconverged free problem can be released from, as (design, hold) pairs (see `release`): the
+    cheapest converged optimum of the same problem (actuator, cost function, parameters, smoothing) with its
+    design held; with `siblings`, also every converged free optimum of another cost function (hold True)."""
+    if solution.converged or solution.problem.is_fixed:
+        return []
+    p = solution.problem
+    ok = [d for d in designs if d.converged and d.name != solution.name and admissible(d, solution)]
+    held = [d for d in ok if d.problem.is_fixed and d.problem.cost_fn == p.cost_fn]
+    out = [(min(held, key=lambda d: d.cost), False)] if held else []
+    if siblings:
+        out += [(d, True) for d in ok if not d.problem.is_fixed and d.problem.cost_fn != p.cost_fn]
+    return out
+
+
+def release_many(
+    solutions: dict[str, Solution],
+    designs: Iterable[Solution],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
+    """Each unconverged free solution released from its `release_sources` (siblings as
+    `options.release_siblings` says; in parallel, on `pool` or `jobs` local processes); the cheapest converged
+    release replaces the solution, and every attempt joins its record. Returns {name: solution} for the
+    solutions that were tried."""
+    if options.release_max_cpu_s <= 0:
+        return {}
+    designs = list(designs)
+    tasks = [
+        Task("release", s.problem, d.trajectory, options, grid=d.grid, hold=hold)
+        for s in solutions.values()
+        for d, hold in release_sources(s, designs, siblings=options.release_siblings)
+    ]
+    if not tasks:
+        return {}
+    t0 = time.perf_counter()
+    with open_pool(min(jobs, len(tasks)), pool) as workers:
+        outcomes = by_problem(map_tasks(tasks, workers, "release", progress))
+    out = {}
+    for name, got in outcomes.items():
+        old = solutions[name]
+        starts = (*old.starts, *(o.record for o in got))
+        solve_s = old.solve_s + time.perf_counter() - t0
+        best = cheapest_first(got)
+        out[name] = (
+            finish(old.problem, best[0], options, starts, solve_s)
+            if best
+            else replace(old, starts=starts, solve_s=round(solve_s, 3))
+        )
+    return out
+
+
+def refine_many(
+    solutions: Iterable[Solution],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
+    """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
+    call at the paper's smoothing on the release budget, see `release`, with k and n_r free); where that
+    fails, once more with its own k and n_r held first on the finer mesh and then set free (`release` with
+    hold). Returns {name: refined solution, its record grown by the attempts} for those that converged
+    there; one that did not is left out (the caller keeps the solution as it was).
+
+    Why: where the motor sticks and slips (SEA with gear friction) an optimum on the 48/40/48 polish grid
+    can miss the accuracy requirement of its re-integration (ballscrew SEA C_mech: cost -7.1e-3 against
+    0.5 %); re-solved on 72/60/72 it converged in 74 iterations (6 s) with a cost error of -4.4e-3. The
+    sweep's knee SEA C_therm at n_l = 2 (apex -1.004e-3) did not converge directly (CPU limit at 150 and
+    300 s); held first, then set free, it converged (2540 iterations, 396 s): 0.5772, apex -5.6e-4."""
+    solutions = [s for s in solutions if s.converged]
+    if options.refine_grid is None or options.release_max_cpu_s <= 0 or not solutions:
+        return {}
+    tasks = [
+        Task(
+            "release",
+            s.problem,
+            replace(s.trajectory, label=f"refine[{s.trajectory.label}]"),
+            options,
+            grid=options.refine_grid,
+        )
+        for s in solutions
+    ]
+    t0 = time.perf_counter()
+    with open_pool(min(jobs, len(tasks)), pool) as workers:
+        outcomes = [[o] for o in map_tasks(tasks, workers, "accuracy refinement", progress)]
+        failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
+        held = [replace(tasks[i], hold=True) for i in failed]
+        for i, o in zip(
+            failed, map_tasks(held, workers, "accuracy refinement, held first", progress) if held else [], strict=True
+        ):
+            outcomes[i].append(o)
+    out = {}
+    for old, got in zip(solutions, outcomes, strict=True):
+        last = got[-1]
+        if last.record.converged and last.trajectory is not None:
+            solve_s = old.solve_s + time.perf_counter() - t0
+            out[old.name] = finish(old.problem, last, options, (*old.starts, *(o.record for o in got)), solve_s)
+    return out
+
+
+def chain_many(
+    solutions: dict[str, Solution],
+    targets: Iterable[str],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
+    """Each converged target (a key of `solutions`) solved once more from the other converged solutions of
+    its actuator that share its cost function or transmission (`warm_guesses`; these warm starts alone);
+    a coarse optimum its record shows polished already is not polished again (`polished_coarse_costs`).
+    Returns {key: the cheaper of its old and new optimum, with both records} for the targets tried.
+
+    Why: the multistart's neighbour round starts from the neighbours' coarse-grid optima, while a
+    neighbour's polished optimum can lie in a cheaper basin (ballscrew SEA C_el: 0.2186 from the
+    frictionless SEA C_el optimum, against 0.2268 from the multistart; the sweep's knee SEA C_el at n_l = 2:
+    1.0788 from its SEA C_mech optimum, against 1.0914)."""
+    todo = {key: solutions[key] for key in targets if solutions[key].converged}
+    warm = {s.name: warm_guesses(s.problem, solutions, related_only=True) for s in todo.values()}
+    todo = {key: s for key, s in todo.items() if warm[s.name]}
+    if not todo:
+        return {}
+    polished = {s.name: polished_coarse_costs(s, options.grid) for s in todo.values()}
+    again = solve_many(
+        [s.problem for s in todo.values()],
+        options,
+        jobs=jobs,
+        pool=pool,
+        progress=progress,
+        warm=warm,
+        warm_only=True,
+        polished_before=polished,
+    )
+    out = {}
+    for key, old in todo.items():
+        new = again.get(old.name)
+        if new is None:
+            continue
+        better = new.converged and new.cost < old.cost * (1 - 1e-6)  # not the same optimum found again
+        kept = new if better else old
+        out[key] = replace(kept, starts=(*old.starts, *new.starts), solve_s=round(old.solve_s + new.solve_s, 3))
+    return out

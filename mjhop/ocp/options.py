@@ -1,0 +1,181 @@
+"""How hard and how finely the search solves: the IPOPT settings, budgets and continuation schedules of one
+solve (`SolverOptions`), and the linear solvers IPOPT can use here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from mjhop.model.dynamics import PAPER_ALPHA, PAPER_SIGMA
+from mjhop.model.params import ParameterError
+from mjhop.model.trajectory import Grid
+
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl")
+"""IPOPT's sparse linear solvers. The casadi wheel ships mumps and spral; on the knee polish spral took about
+3x mumps's time per iteration, so mumps is the default. The HSL ones (ma27-ma97) are loaded at run time from
+libhsl.so on the library path (not redistributable, so not installed here; about half of a coarse IPOPT
+iteration is MUMPS's factorisation, see BENCHMARKS.md)."""
+
+
+def check_linear_solver(name: str) -> None:
+    """Raise ValueError unless IPOPT can use the linear solver `name` (one of LINEAR_SOLVERS, as
+    `SolverOptions` checks) here: it solves a two-variable NLP with it, since a solver IPOPT cannot load fails
+    every solve with Invalid_Option and the study would fail whole."""
+    x = ca.SX.sym("x", 2)
+    opts = {"ipopt.linear_solver": name, "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
+    try:
+        probe = ca.nlpsol("probe", "ipopt", {"x": x, "f": ca.sumsqr(x - 1), "g": x[0] + x[1]}, opts)
+        probe(x0=[0, 0], lbg=0, ubg=1)
+        status = probe.stats()["return_status"]
+    except RuntimeError as exc:
+        status = str(exc).splitlines()[-1]
+    if status not in CONVERGED:
+        raise ParameterError(
+            f"linear solver {name!r} is not available to IPOPT here ({status}): the HSL solvers need HSL's "
+            "libhsl.so on LD_LIBRARY_PATH, pardiso the Pardiso library; mumps (the default) always works"
+        )
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How hard and how finely to search.
+
+    grid / fine_grid: multistart and reporting meshes. The multistart runs `stages` geometric
+    continuation steps from (sigma_start, alpha_start) to (sigma, coarse_alpha); the polish on the
+    fine grid then raises alpha geometrically to the paper's `alpha` in `polish_stages` steps. The
+    coarse grid cannot resolve the alpha = 100 friction sign (it acts as a damper of order 1e4-1e5 at
+    zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_cpu_s: CPU-time
+    limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
+    same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
+    distinct coarse optima re-solved on the fine grid; extra_polishes: at most this many more, one at a
+    time, while the best polished cost exceeds the next unpolished coarse optimum's by extra_polish_margin
+    (a coarse optimum can be an artefact of the coarse grid: frictionless SEA C_mech at apex 1.6 reached
+    0.204 at k = 1000 on the coarse grid and 1.098 on the fine one, from either of its two candidates).
+    lbfgs_fallback, max_splits: what a failed stage tries next (halving the continuation step from the
+    last solved stage, at most max_splits times per start and only while the start has used less than
+    split_cpu_s of CPU time; then an L-BFGS restart); the polish uses polish_lbfgs_fallback and
+    polish_max_splits, the multistart neither.
+    """
+
+    grid: Grid = Grid((24, 20, 24))
+    fine_grid: Grid = Grid((48, 40, 48))
+    stages: int = 12
+    sigma_start: float = 0.05
+    alpha_start: float = 0.1
+    coarse_alpha: float = 10.0
+    polish_stages: int = 5
+    polish_sigma_stages: int = 4
+    sigma: float = PAPER_SIGMA
+    alpha: float = PAPER_ALPHA
+    max_iter: int = 500
+    max_cpu_s: float = 10.0  # a full run's converged starts took at most 16 s over all 12 stages
+    cold_max_cpu_s: float = 10.0  # the first, cold call of a start (see _attempts)
+    polish_max_iter: int = 800
+    polish_max_cpu_s: float = 15.0
+    long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
+    long_polish_max_cpu_s: float = 0.0  # CPU s per IPOPT call of the long polish; 0: none (see polish())
+    release_max_iter: int = 5000  # the release of a held design (see release())
+    release_max_cpu_s: float = 300.0  # its CPU s per IPOPT call; 0: no release
+    release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
+    refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
+    tol: float = 1e-8
+    starts: int = 8
+    polish_candidates: int = 2
+    extra_polishes: int = 3  # further candidates polished where the polish lost its coarse basin (_rounds)
+    extra_polish_margin: float = 0.1
+    sharp_alpha_start: float = 10.0
+    sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
+    lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
+    max_splits: int = 0  # a failed continuation step is halved at most this often per start
+    polish_lbfgs_fallback: bool = True
+    polish_max_splits: int = 10
+    linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
+    step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
+    split_cpu_s: float = 180.0  # no more halving once a start has used this much CPU time [s]
+
+    def __post_init__(self) -> None:
+        if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
+            raise ParameterError("SolverOptions: starts, stages and polish_stages must be at least 1")
+        if self.linear_solver not in LINEAR_SOLVERS:
+            raise ParameterError(
+                f"SolverOptions.linear_solver = {self.linear_solver!r}: use one of {', '.join(LINEAR_SOLVERS)}"
+                " (all but mumps and spral need the HSL or Pardiso libraries installed)"
+            )
+        limits = {
+            "max_cpu_s": self.max_cpu_s,
+            "polish_max_cpu_s": self.polish_max_cpu_s,
+            "step_max_cpu_s": self.step_max_cpu_s,
+            "cold_max_cpu_s": self.cold_max_cpu_s,
+        }
+        if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
+            raise ParameterError(
+                f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
+                f"or more, release_max_iter = {self.release_max_iter!r} at least 1"
+            )
+        for name, value in limits.items():
+            if not value > 0:
+                raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
+        if not self.split_cpu_s >= 0:
+            raise ParameterError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
+        if self.max_splits < 0 or self.polish_max_splits < 0:
+            raise ParameterError("SolverOptions: max_splits and polish_max_splits must be at least 0")
+        if not 0.0 <= self.sharp_min_efficiency <= 1.0:
+            raise ParameterError(
+                f"SolverOptions.sharp_min_efficiency = {self.sharp_min_efficiency!r}: a gearbox "
+                "efficiency, between 0 (every odd cold start sharp) and 1 (only frictionless ones)"
+            )
+        if self.extra_polishes < 0 or not self.extra_polish_margin >= 0:
+            raise ParameterError("SolverOptions: extra_polishes and extra_polish_margin must be at least 0")
+
+    def schedule(self, *, sharp: bool = False) -> list[tuple[float, float]]:
+        """(sigma, alpha) of each multistart continuation stage.
+
+        sharp: start alpha at `sharp_alpha_start` instead of `alpha_start`. The path matters: a gently
+        smoothed friction sign steers some problems (ballscrew PEA C_mech) away from the clamping basin,
+        a sharp one is harder to converge with much friction (knee). Cold starts alternate the two where the
+        friction is small (`_sharp`)."""
+        a0 = self.sharp_alpha_start if sharp else self.alpha_start
+        return geometric_schedule(
+            (self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages
+        )
+
+    def for_polish(self, *, long: bool = False) -> SolverOptions:
+        """The same options with the polish's (or the long polish's) iteration and time budget per IPOPT call,
+        and the polish's fallbacks for a failed stage (L-BFGS, step halving). The multistart goes without
+        them: a start that fails is one of many, and each fallback can cost up to max_cpu_s again."""
+        budget = (
+            (self.long_polish_max_iter, self.long_polish_max_cpu_s)
+            if long
+            else (self.polish_max_iter, self.polish_max_cpu_s)
+        )
+        return replace(
+            self,
+            max_iter=budget[0],
+            max_cpu_s=budget[1],
+            lbfgs_fallback=self.polish_lbfgs_fallback,
+            max_splits=self.polish_max_splits,
+        )
+
+    def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:
+        """(sigma, alpha) of the fine-grid stages: the last `polish_sigma_stages` of the multistart
+        schedule again (starting a fine grid at the sharpest sigma lets IPOPT leave the basin: ballscrew
+        PEA C_mech went 0.18 -> 0.26), then alpha raised to the paper's value. Without gear friction
+        alpha plays no part and the alpha stages are skipped."""
+        tail = self.schedule()[-self.polish_sigma_stages :]
+        if not friction:
+            return tail
+        return (
+            tail + geometric_schedule((self.sigma, self.coarse_alpha), (self.sigma, self.alpha), self.polish_stages)[1:]
+        )
+
+
+def geometric_schedule(start: tuple[float, float], end: tuple[float, float], n: int) -> list[tuple[float, float]]:
+    if n == 1:
+        return [end]
+    sig = np.geomspace(start[0], end[0], n)
+    alp = np.geomspace(start[1], end[1], n)
+    return [(float(a), float(b)) for a, b in zip(sig, alp, strict=True)]

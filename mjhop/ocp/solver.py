@@ -1,0 +1,318 @@
+"""One solve of one hop problem with CasADi + IPOPT: a start, a polish, a release, and the Solution it makes.
+
+One start: a guess is packed onto the coarse grid and solved through a geometric continuation of the
+smoothing (sigma from `sigma_start` to the paper's 0.001, alpha from `alpha_start` to 100), each stage
+warm-started from the previous one's primal and dual solution. Only the last stage's IPOPT status
+counts. A polish re-solves a coarse optimum on the fine grid, which is what gets reported; a release sets
+a held design free from a converged optimum. IPOPT solvers are built once per process for each
+(actuator, grid, kind, budget).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Grid, Trajectory
+from mjhop.ocp.collocation import Transcription
+from mjhop.ocp.options import CONVERGED, SolverOptions, geometric_schedule
+from mjhop.solution import Solution, StartRecord
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """A start's record and, if IPOPT returned one, its final trajectory (on the grid it ran on)."""
+
+    problem: str
+    record: StartRecord
+    trajectory: Trajectory | None
+
+
+def by_problem(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:
+    out: dict[str, list[StartOutcome]] = {}
+    for o in outcomes:
+        out.setdefault(o.problem, []).append(o)
+    return out
+
+
+def cheapest_first(outcomes: list[StartOutcome]) -> list[StartOutcome]:
+    """Converged outcomes, cheapest first."""
+    ok = [o for o in outcomes if o.record.converged and o.trajectory is not None]
+    return sorted(ok, key=lambda o: o.record.cost)
+
+
+_TRANSCRIPTIONS: dict[tuple, Transcription] = {}
+
+_SOLVERS: dict[tuple, ca.Function] = {}
+
+
+def transcription(actuator: str, grid: Grid) -> Transcription:
+    key = (actuator, grid)
+    if key not in _TRANSCRIPTIONS:
+        _TRANSCRIPTIONS[key] = Transcription(actuator, grid)
+    return _TRANSCRIPTIONS[key]
+
+
+def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOptions) -> list[tuple[str, SolverOptions]]:
+    """The (solver kind, options) one continuation stage tries, in order, until one converges.
+
+    A primal-dual warm start from the previous stage, then a restart from its primal point (which may
+    jump to another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may
+    still be halved (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and
+    warm-starting again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee
+    PEA C_el's polish: 6 failed attempts of 15-22 s each, every success under 2 s). Otherwise, at the full
+    budget, a third restart uses a quasi-Newton (L-BFGS) Hessian. It exists for the sharp friction sign:
+    at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
+    indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s
+    CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the
+    first fine stage on it needs hundreds of iterations per stage.
+
+    The first call of a cold start gets at most `cold_max_cpu_s`. Where a cold start fails, it fails there,
+    stalled (every one of the 23 failed cold starts of the six knee problems: 22-305 iterations in the 10 s
+    of max_cpu_s, against 12-20 ms per iteration in a healthy call), but a shorter budget is not safe: at 6 s
+    the longest first call of a converging knee start (5.6 s) fitted, while ballscrew SEA C_therm's cold start
+    7 (417 healthy iterations, 5.8-8.7 s of CPU depending on the machine's speed that day) was cut in a full
+    run; so the default is max_cpu_s."""
+    if first == "cold" and not warm:
+        options = replace(options, max_cpu_s=min(options.max_cpu_s, options.cold_max_cpu_s))
+    kinds = ["warm", "near"] if warm else [first]
+    if warm and splittable:
+        short = replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s))
+        return [(kind, short) for kind in kinds]
+    if options.lbfgs_fallback:
+        kinds.append("near-lbfgs")
+    return [(kind, options) for kind in kinds]
+
+
+def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
+    """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal
+    point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier) or
+    "near-lbfgs" (the same with a limited-memory Hessian approximation)."""
+    warm = kind == "warm"
+    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s, options.linear_solver)
+    if key not in _SOLVERS:
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": options.max_iter,
+            "ipopt.tol": options.tol,
+            "ipopt.max_cpu_time": options.max_cpu_s,
+            "ipopt.linear_solver": options.linear_solver,
+            # near an optimum with the exact Hessian, the adaptive barrier raises mu and leaves the basin (knee
+            # PEA C_el: 1 s per iteration, unconverged after 30 s; monotone: 0.27 s); with L-BFGS it is the
+            # other way round (12 s unconverged vs 1.7 s)
+            "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
+        }
+        if warm:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.mu_init": 1e-5,
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
+        elif kind.startswith("near"):
+            opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+        if kind == "near-lbfgs":
+            opts["ipopt.hessian_approximation"] = "limited-memory"
+        _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
+    return _SOLVERS[key]
+
+
+def solve_start(
+    problem: Problem,
+    guess: Trajectory,
+    options: SolverOptions,
+    *,
+    grid: Grid | None = None,
+    schedule: list[tuple[float, float]] | None = None,
+    near: bool = False,
+) -> StartOutcome:
+    """Run the continuation from `guess` on `grid` (default: the coarse grid).
+
+    near: the guess is already close to an optimum (first stage with a small barrier)."""
+    grid = grid or options.grid
+    tc = transcription(problem.actuator, grid)
+    nlp = tc.nlp
+    params = problem.params
+    lbx, ubx = tc.bounds(params, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
+    w = np.clip(tc.pack(guess, params.T_mmax), lbx, ubx)
+    lam = None
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    iterations, status = 0, "not run"
+    f = float("nan")
+    pending = list(schedule or options.schedule())
+    done: tuple[float, float] | None = None  # the last (sigma, alpha) solved
+    splits = 0
+    while pending:
+        sigma, alpha = pending.pop(0)
+        par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
+        splittable = (
+            done is not None and splits < options.max_splits and time.process_time() - cpu0 < options.split_cpu_s
+        )
+        attempts = _attempts(
+            first="near" if near else "cold", warm=lam is not None, splittable=splittable, options=options
+        )
+        for kind, call_options in attempts:
+            solver = _solver(problem.actuator, grid, kind, call_options)
+            warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
+            res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
+            stats = solver.stats()
+            iterations += int(stats.get("iter_count", 0))
+            status = str(stats.get("return_status", "unknown"))
+            if status in CONVERGED:
+                break
+        x_new = np.asarray(res["x"]).ravel()
+        if status in CONVERGED and np.all(np.isfinite(x_new)):
+            w, f, lam, done = x_new, float(res["f"]), (res["lam_x"], res["lam_g"]), (sigma, alpha)
+            continue
+        if splittable:
+            # a step too long for the continuation: halve it (geometrically) from the last solved stage
+            splits += 1
+            pending[:0] = [geometric_schedule(done, (sigma, alpha), 3)[1], (sigma, alpha)]
+            continue
+        if np.all(np.isfinite(x_new)):
+            w = x_new  # the failed stage's last iterate (reported as unconverged); later stages are not run
+        else:
+            status = "non-finite iterate"
+        break
+    converged = status in CONVERGED
+    record = StartRecord(
+        guess.label,
+        status,
+        converged,
+        f if converged else float("nan"),
+        iterations,
+        round(time.perf_counter() - t0, 3),
+        grid.intervals,
+    )
+    traj = tc.unpack_numeric(w, params.T_mmax, guess.label, params.bounds) if np.all(np.isfinite(w)) else None
+    return StartOutcome(problem.name, record, traj)
+
+
+def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long: bool = False) -> StartOutcome:
+    """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing.
+
+    long: with the long polish's budget (`long_polish_max_iter`, `long_polish_max_cpu_s`), for a problem whose
+    ordinary polishes all stopped at their limits. Off by default: it rescued ballscrew SEA C_mech on a loaded
+    machine (about 2400 iterations, 120 s CPU per call) but not SEA C_mech at n_l = 139, and on the knee
+    problems it can add up to 9 x 120 s CPU per problem; with CPU-time limits on an idle machine the ordinary
+    polish converged ballscrew SEA C_mech by itself.
+    """
+    schedule = options.polish_schedule(friction=problem.params.transmission.friction)
+    label = f"{'long-polish' if long else 'polish'}[{coarse.label}]"
+    return solve_start(
+        problem,
+        replace(coarse, label=label),
+        options.for_polish(long=long),
+        grid=options.fine_grid,
+        schedule=schedule,
+        near=True,
+    )
+
+
+def release(
+    problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *, hold: bool = False
+) -> StartOutcome:
+    """Solve `problem` (k, n_r free) from a converged optimum `design` on its `grid`: one IPOPT call at the
+    paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), and, if it fails,
+    the polish's L-BFGS restart (`polish_lbfgs_fallback`) on the same budget.
+
+    `design` is the optimum of the same problem with k and n_r held, or (hold True) a sibling's optimum
+    (another cost function) or the problem's own optimum on another grid, which is first re-solved for this
+    problem on `grid` with its k and n_r held (one more such call) and released from there; the record sums
+    both calls.
+
+    Why (measured before the SEA's motor-side velocity was scaled in the NLP, see
+    `collocation.MOTOR_VELOCITY_SCALE`; since then both SEA C_mech problems converge in their own multistart
+    and the release stays as the fallback for a problem that does not): every polish of ballscrew SEA C_mech
+    stopped at its CPU limit (the alpha continuation on the fine grid lost the branch where the motor sticks
+    and slips), while the same problem with the design held at the paper's (k, n) converged; set free from
+    that optimum it converged in about 1400 iterations (0.0903, against 0.0971 held). Released from the SEA
+    C_el optimum directly it did not converge; held at the SEA C_el design first (0.0893, by the L-BFGS
+    restart: the exact-Hessian call alone stopped at its CPU limit after 356 iterations), then released, it
+    did (0.0880)."""
+    budget = replace(
+        options,
+        max_iter=options.release_max_iter,
+        max_cpu_s=options.release_max_cpu_s,
+        lbfgs_fallback=options.polish_lbfgs_fallback,
+        max_splits=0,
+    )
+    schedule = [(options.sigma, options.alpha)]
+    first = None
+    if hold:
+        held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
+        first = solve_start(
+            held, replace(design, label=f"hold[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+        )
+        if not first.record.converged or first.trajectory is None:
+            return StartOutcome(problem.name, first.record, None)
+        design = first.trajectory
+    out = solve_start(
+        problem, replace(design, label=f"release[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+    )
+    if first is None:
+        return out
+    r, f = out.record, first.record
+    return replace(out, record=replace(r, iterations=r.iterations + f.iterations, wall_s=round(r.wall_s + f.wall_s, 3)))
+
+
+def finish(
+    problem: Problem, outcome: StartOutcome, options: SolverOptions, starts: Iterable[StartRecord], solve_s: float
+) -> Solution:
+    """The Solution of a polished outcome: costs and books evaluated on its own grid."""
+    ran_on = tuple(outcome.record.grid)
+    grid = next((g for g in (options.fine_grid, options.grid) if g.intervals == ran_on), Grid(ran_on))
+    tc = transcription(problem.actuator, grid)
+    traj = outcome.trajectory
+    params = problem.params.with_design(traj.k, traj.n_r)
+    smoothed, exact, books = tc.evaluate(traj, params, alpha=options.alpha, sigma=options.sigma)
+    return with_violation(
+        Solution(
+            problem,
+            traj,
+            grid,
+            smoothed,
+            exact,
+            books,
+            outcome.record.converged,
+            outcome.record.status,
+            options.sigma,
+            options.alpha,
+            tuple(starts),
+            round(solve_s, 3),
+            versions(),
+        )
+    )
+
+
+def with_violation(solution: Solution) -> Solution:
+    """The solution with its constraint violation computed where it is not known (a new solution, or a file
+    from before the field)."""
+    if not math.isnan(solution.max_violation):
+        return solution
+    p = solution.problem
+    tc = transcription(p.actuator, solution.grid)
+    violation = tc.violation(solution.trajectory, p.params, alpha=solution.alpha, fix_k=p.fix_k, fix_nr=p.fix_nr)
+    return replace(solution, max_violation=violation)
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version(), "casadi": ca.__version__, "numpy": np.__version__}
+    try:
+        out["mjhop"] = version("mjhop")
+    except PackageNotFoundError:
+        out["mjhop"] = "unknown"
+    return out

@@ -1,0 +1,83 @@
+"""Solves as tasks, run in this process or on a pool of processes (local, or a Dask client's executor), with
+progress reported to a callback; results come back in task order."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Grid, Trajectory
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.solver import StartOutcome, polish, release, solve_start
+
+Progress = Callable[[str, int, int], None]
+"""progress(stage, done, total)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    kind: str  # "start", "polish", "long-polish" or "release"
+    problem: Problem
+    guess: Trajectory
+    options: SolverOptions
+    sharp: bool = False
+    grid: Grid | None = None  # the release's grid (its design's)
+    hold: bool = False  # the release's design is a sibling's, held first (see release())
+
+
+def run_task(task: Task) -> StartOutcome:
+    if task.kind == "release":
+        return release(task.problem, task.guess, task.grid, task.options, hold=task.hold)
+    if task.kind in ("polish", "long-polish"):
+        return polish(task.problem, task.guess, task.options, long=task.kind == "long-polish")
+    return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))
+
+
+def map_tasks(tasks: list[Task], pool: cf.Executor | None, stage: str, progress: Progress | None) -> list[StartOutcome]:
+    """Run tasks in this process (pool None) or on a process pool; results in task order."""
+    total = len(tasks)
+    if progress:
+        progress(stage, 0, total)
+    if pool is None:
+        out = []
+        for i, t in enumerate(tasks):
+            out.append(run_task(t))
+            if progress:
+                progress(stage, i + 1, total)
+        return out
+    results: list[StartOutcome | None] = [None] * total
+    futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+    for done, fut in enumerate(cf.as_completed(futures), 1):
+        results[futures[fut]] = fut.result()
+        if progress:
+            progress(stage, done, total)
+    return results  # type: ignore[return-value]
+
+
+def local_pool(jobs: int) -> cf.Executor | None:
+    """A pool of `jobs` local worker processes (None for jobs <= 1: run in this process).
+
+    Workers are spawned (not forked) so no CasADi state is shared; each builds its solvers once.
+    """
+    if jobs <= 1:
+        return None
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+
+
+@contextmanager
+def open_pool(jobs: int, pool: cf.Executor | None = None) -> Iterator[cf.Executor | None]:
+    """`pool` if one is given (left open), else a `local_pool(jobs)` shut down on leaving (pending work
+    cancelled)."""
+    if pool is not None:
+        yield pool
+        return
+    own = local_pool(jobs)
+    try:
+        yield own
+    finally:
+        if own is not None:
+            own.shutdown(cancel_futures=True)
