@@ -170,33 +170,32 @@ def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     assert len(_unique_starts([Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
 
 
-def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start(monkeypatch):
+def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start():
     """Frictionless SEA at the paper's C_el design: its 8 cold specs collapse onto 4 distinct guesses, each
     solved once (the sharp path would repeat the gentle one exactly: alpha multiplies T_f = 0)."""
 
     held = make_problem("sea", "el", "frictionless", fix_k=186.0, fix_nr=797.0)
     seen = []
 
-    def record(tasks, pool, stage, progress):
+    def record(tasks, stage):
         seen.extend((t.guess.label, t.sharp) for t in tasks)
         return []
 
-    monkeypatch.setattr(search, "map_tasks", record)
-    search._rounds([held], SolverOptions(), None, None, {})
+    search._rounds([held], SolverOptions(), record, {})
     labels = [label for label, _ in seen]
     assert len(labels) == len(set(labels)) == 4 and not any(sharp for _, sharp in seen)
 
 
-def _fake_polish(monkeypatch, fine: dict[str, float | None]):
-    """Stands in for the polish: each task's coarse label maps to its fine cost (None: the polish fails).
-    Returns the list of coarse labels polished, in order."""
+def _fake_polish(fine: dict[str, float | None]):
+    """A runner (`tasks.Runner`) standing in for the polish: each task's coarse label maps to its fine cost
+    (None: the polish fails). Returns (the runner, the list of coarse labels it polished, in order)."""
     from dataclasses import replace
 
     from mjhop.solution import StartRecord
 
     seen: list[str] = []
 
-    def fake_map(tasks, pool, stage, progress):
+    def run(tasks, stage):
         out = []
         for t in tasks:
             seen.append(t.guess.label)
@@ -213,8 +212,7 @@ def _fake_polish(monkeypatch, fine: dict[str, float | None]):
             out.append(solver.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
         return out
 
-    monkeypatch.setattr(search, "map_tasks", fake_map)
-    return seen
+    return run, seen
 
 
 def _coarse_outcomes(problem, costs: dict[str, float]):
@@ -233,7 +231,7 @@ def _coarse_outcomes(problem, costs: dict[str, float]):
     ]
 
 
-def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monkeypatch):
+def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed():
     """The same coarse optimum polishes to the same fine one: a second start that reached it takes a free
     polish slot only where the first start's polish failed."""
 
@@ -241,22 +239,16 @@ def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed(monk
     coarse = _coarse_outcomes(problem, {"a": 0.25, "b": 0.25 * (1 + 1e-7)})
     options = SolverOptions(polish_candidates=2, extra_polishes=0)
     for fine_a, expected in ((0.24, ["a"]), (None, ["a", "b"])):
-        seen = _fake_polish(monkeypatch, {"a": fine_a, "b": 0.24})
+        run, seen = _fake_polish({"a": fine_a, "b": 0.24})
         chosen = {problem.name: search._polish_candidates(coarse, 2)}
-        polished = solver.by_problem(
-            search.map_tasks(
-                [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]],
-                None,
-                "polish",
-                None,
-            )
-        )
-        search._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, None, None)
+        tasks = [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]]
+        polished = solver.by_problem(run(tasks, "polish"))
+        search._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, run)
         assert seen == expected
         assert [o.record.converged for o in polished[problem.name]] == [fine_a is not None, True][: len(expected)]
 
 
-def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, monkeypatch):
+def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution):
     """A warm-only pass (the chain) whose starts reach only coarse optima polished before polishes nothing
     and reports no optimum (a coarse start is never one); a start that reaches a new one is polished."""
     from dataclasses import replace
@@ -267,7 +259,7 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
     grid = coarse_solution.grid.intervals
     polishes: list[str] = []
 
-    def fake_map(tasks, pool, stage, progress):
+    def fake_run(tasks, stage):
         out = []
         for t in tasks:
             label = t.guess.label
@@ -279,10 +271,12 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution, m
             out.append(solver.StartOutcome(problem.name, record, replace(coarse_solution.trajectory, label=label)))
         return out
 
-    monkeypatch.setattr(search, "map_tasks", fake_map)
     warm = {problem.name: [replace(coarse_solution.trajectory, label=x) for x in ("x", "y")]}
     options = replace(SolverOptions(), fine_grid=coarse_solution.grid, extra_polishes=0)
-    run = search.solve_many
+
+    def run(problems, options, **kw):
+        return search.solve_many(problems, options, run=fake_run, **kw)
+
     nothing_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25, 0.27)})
     assert polishes == [] and not nothing_new[problem.name].converged
     assert nothing_new[problem.name].status == search.NOT_POLISHED
@@ -497,7 +491,7 @@ def test_a_fixed_design_optimum_stands_for_the_free_problem_not_the_reverse(coar
     assert best_feasible(failed_fixed, [free]) is failed_fixed
 
 
-def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeypatch):
+def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate():
     """Candidates go to the fine grid cheapest first; while the best polish converged more than the margin
     above the next distinct coarse optimum's cost, that one is polished too (a coarse optimum can be an
     artefact of the coarse grid), up to extra_polishes. Polishes near their coarse cost stop it."""
@@ -515,28 +509,20 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate(monkeyp
     fine = {"c0": 1.1, "c1": 1.1, "c2": 1.05, "c3": 0.22, "c4": 0.21}  # what polishing each would give
     polished_labels = []
 
-    def fake_map(tasks, pool, stage, progress):
+    def run(tasks, stage):
         polished_labels.extend(t.guess.label for t in tasks)
         return [outcome(f"polish[{t.guess.label}]", fine[t.guess.label]) for t in tasks]
 
-    monkeypatch.setattr(search, "map_tasks", fake_map)
     options = SolverOptions(polish_candidates=2, extra_polishes=3, extra_polish_margin=0.1)
-    polished = {
-        problem.name: fake_map(
-            [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
-        )
-    }
-    search._polish_further([problem], {problem.name: coarse}, polished, options, None, None)
+    first_two = [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]]
+    polished = {problem.name: run(first_two, "polish")}
+    search._polish_further([problem], {problem.name: coarse}, polished, options, run)
     assert polished_labels == ["c0", "c1", "c2", "c3"]  # c3's 0.22 is within 10 % of c4's 0.25: stop
     assert min(o.record.cost for o in polished[problem.name]) == 0.22
 
     polished_labels.clear()
-    polished = {
-        problem.name: fake_map(
-            [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]], None, "polish", None
-        )
-    }
-    search._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), None, None)
+    polished = {problem.name: run(first_two, "polish")}
+    search._polish_further([problem], {problem.name: coarse}, polished, replace(options, extra_polishes=1), run)
     assert polished_labels == ["c0", "c1", "c2"]  # the cap
 
 

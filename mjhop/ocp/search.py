@@ -22,7 +22,7 @@ from mjhop.ocp import guesses
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.solver import StartOutcome, by_problem, cheapest_first, finish
-from mjhop.ocp.tasks import Progress, Task, map_tasks, open_pool
+from mjhop.ocp.tasks import Progress, Runner, Task, open_pool, runner
 from mjhop.solution import Solution
 
 NOT_POLISHED = "not polished (coarse grid only)"
@@ -88,6 +88,7 @@ def solve_many(
     siblings: Iterable[Solution] = (),
     warm_only: bool = False,
     polished_before: dict[str, tuple[float, ...]] | None = None,
+    run: Runner | None = None,
 ) -> dict[str, Solution]:
     """Solve problems with cold starts, neighbour warm starts, and a fine-grid polish.
 
@@ -98,14 +99,21 @@ def solve_many(
     siblings: converged solutions solved before (e.g. loaded on resume) that may stand as feasible designs.
     polished_before: per problem name, coarse costs polished before (`polished_coarse_costs`): a start that
     reaches one of them again is not polished (a problem left with nothing to polish comes back unconverged).
+    run: what runs the solves (`tasks.Runner`), in place of the pool; the search decides only which solves
+    to ask for, so a test or another executor can stand in here.
     Returns {problem name: Solution}; a Solution with converged False is not an optimum: the cheapest
     feasible design known (`best_feasible`) or, if there is none, the best failed attempt.
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
-    with open_pool(jobs, pool) as workers:
+    with open_pool(jobs if run is None else 1, pool) as workers:
         outcomes, polished = _rounds(
-            problems, options, workers, progress, warm or {}, cold=not warm_only, polished_before=polished_before
+            problems,
+            options,
+            run or runner(workers, progress),
+            warm or {},
+            cold=not warm_only,
+            polished_before=polished_before,
         )
     solutions = {}
     for p in problems:
@@ -125,7 +133,7 @@ def solve_many(
     return {name: best_feasible(s, designs) for name, s in solutions.items()}
 
 
-def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polished_before=None):
+def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished_before=None):
     """Cold starts, neighbour warm starts, polish (cold False: the given warm guesses and the polish only).
     Returns (coarse outcomes, polished outcomes) by name."""
     by_name = {p.name: p for p in problems}
@@ -137,7 +145,7 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
     tasks += [Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
     tasks = _unique_starts(tasks)
     outcomes = {p.name: [] for p in problems}
-    for name, got in by_problem(map_tasks(tasks, pool, "cold starts", progress)).items():
+    for name, got in by_problem(run(tasks, "cold starts")).items():
         outcomes[name].extend(got)
 
     best = {n: cheapest_first(o) for n, o in outcomes.items()}
@@ -148,7 +156,7 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
                 src = best[nb.name][0].trajectory
                 guess = adapt(src, nb.params.transmission.n_l, p, f"warm[{nb.name}]")
                 tasks.append(Task("start", p, guess, options))
-    for name, got in by_problem(map_tasks(tasks, pool, "warm starts", progress)).items():
+    for name, got in by_problem(run(tasks, "warm starts")).items():
         outcomes[name].extend(got)
 
     known = polished_before or {}
@@ -158,13 +166,13 @@ def _rounds(problems, options, pool, progress, warm, *, cold: bool = True, polis
     }
     chosen = {p.name: _polish_candidates(candidates[p.name], options.polish_candidates) for p in problems}
     tasks = [Task("polish", p, o.trajectory, options) for p in problems for o in chosen[p.name]]
-    polished = by_problem(map_tasks(tasks, pool, "polish", progress))
-    _polish_repeats(problems, candidates, chosen, polished, options, pool, progress)
-    _polish_further(problems, candidates, polished, options, pool, progress)
+    polished = by_problem(run(tasks, "polish"))
+    _polish_repeats(problems, candidates, chosen, polished, options, run)
+    _polish_further(problems, candidates, polished, options, run)
     if options.long_polish_max_cpu_s > 0:
         failed = [p for p in problems if candidates[p.name] and not cheapest_first(polished.get(p.name, []))]
         tasks = [Task("long-polish", p, candidates[p.name][0].trajectory, options) for p in failed]
-        for name, got in by_problem(map_tasks(tasks, pool, "long polish", progress)).items():
+        for name, got in by_problem(run(tasks, "long polish")).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
 
@@ -214,7 +222,7 @@ def _unique_starts(tasks: list[Task]) -> list[Task]:
     return out
 
 
-def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptions, pool, progress) -> None:
+def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptions, run: Runner) -> None:
     """Where a problem has fewer distinct coarse optima than polish slots, the free slots go to other starts
     that reached a candidate whose polish failed (the same optimum reached from another start can polish
     where the first one did not), in place into `polished`. A candidate whose polish converged is not
@@ -228,7 +236,7 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
         ]
         repeats = [o for o in candidates[p.name] if o not in done and _among(o.record.cost, failed)]
         tasks += [Task("polish", p, o.trajectory, options) for o in repeats[: options.polish_candidates - len(done)]]
-    for name, got in by_problem(map_tasks(tasks, pool, "polish repeats", progress) if tasks else []).items():
+    for name, got in by_problem(run(tasks, "polish repeats") if tasks else []).items():
         polished.setdefault(name, []).extend(got)
 
 
@@ -255,7 +263,7 @@ def polished_coarse_costs(solution: Solution, coarse: Grid) -> tuple[float, ...]
     return tuple(out)
 
 
-def _polish_further(problems, outcomes, polished, options: SolverOptions, pool, progress) -> None:
+def _polish_further(problems, outcomes, polished, options: SolverOptions, run: Runner) -> None:
     """Polish further distinct coarse optima, one per problem and round, where the best polish converged
     above the next candidate's coarse cost by more than `extra_polish_margin` (in place into `polished`).
     A problem whose polishes all failed is left to the long polish: there the coarse costs say nothing."""
@@ -270,7 +278,7 @@ def _polish_further(problems, outcomes, polished, options: SolverOptions, pool, 
                 done[p.name] += 1
         if not tasks:
             return
-        for name, got in by_problem(map_tasks(tasks, pool, "further polish", progress)).items():
+        for name, got in by_problem(run(tasks, "further polish")).items():
             polished.setdefault(name, []).extend(got)
 
 

@@ -58,6 +58,19 @@ def map_tasks(tasks: list[Task], pool: cf.Executor | None, stage: str, progress:
     return results  # type: ignore[return-value]
 
 
+Runner = Callable[[list[Task], str], list[StartOutcome]]
+"""run(tasks, stage): the outcomes of `tasks`, in their order; where and how they run is the runner's own."""
+
+
+def runner(pool: cf.Executor | None, progress: Progress | None = None) -> Runner:
+    """The Runner that runs tasks on `pool` (None: in this process) and reports each stage to `progress`."""
+
+    def run(tasks: list[Task], stage: str) -> list[StartOutcome]:
+        return map_tasks(tasks, pool, stage, progress)
+
+    return run
+
+
 def local_pool(jobs: int) -> cf.Executor | None:
     """A pool of `jobs` local worker processes (None for jobs <= 1: run in this process).
 
