@@ -1,0 +1,212 @@
+"""The commands that check: `mjhop check` (re-integration), `validate` (MuJoCo replay), `robustness` (a study)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mjhop.cli.app import (
+    SOLUTIONS_HELP,
+    ProgressBar,
+    app,
+    check_executor,
+    fail,
+    load_all,
+    not_optimum_note,
+)
+
+
+@app.command()
+def check(
+    solutions: Annotated[list[Path], typer.Argument(help=SOLUTIONS_HELP)],
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
+) -> None:
+    """Re-integrate optima with an adaptive stiff integrator; exit 1 unless each one converged and meets the
+    re-integration requirement (`mjhop.verify.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
+    from mjhop.fileio import dumps
+    from mjhop.verify import verdicts
+    from mjhop.verify.integrate import reintegrate
+
+    failed = 0
+    for path, sol in zip(solutions, load_all(solutions), strict=True):
+        try:
+            res = reintegrate(sol)
+        except RuntimeError as exc:
+            res, verdict = None, verdicts.Verdict("re-integration", sol.converged, (str(exc),), verdicts.REINTEGRATION)
+        else:
+            verdict = verdicts.reintegration(res.apex_error, res.cost_rel_error, converged=sol.converged)
+        failed += not verdict.passes
+        if as_json:
+            typer.echo(
+                dumps({"name": sol.name, "file": str(path), **(asdict(res) if res else {}), **verdict.to_dict()})
+            )
+        elif res is None:
+            typer.echo(f"{sol.name}{not_optimum_note(sol)}: {verdict.line()}")
+        else:
+            cost = res.costs_smoothed[sol.problem.cost_fn]
+            typer.echo(
+                f"{sol.name}{not_optimum_note(sol)}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), cost "
+                f"{cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e}); {verdict.line()}"
+            )
+    if failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def validate(
+    solutions: Annotated[list[Path], typer.Argument(help=SOLUTIONS_HELP)],
+    hops: Annotated[int, typer.Option(help="hops to replay open loop")] = 1,
+    actuation: Annotated[str, typer.Option(help="callback (the optimiser's smoothed friction) or native")] = "callback",
+    timestep: Annotated[float, typer.Option(help="largest time step [time units]")] = 1e-4,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
+) -> None:
+    """Replay optima open loop in MuJoCo and compare apex, period, costs and energy books; exit 1 unless each
+    one converged, completed every hop, and its first hop meets the MuJoCo requirement (`mjhop.verify.verdicts.REPLAY`:
+    apex within 0.5 %, every cost within 2 %, energy books closed to 1e-3)."""
+    from mjhop.fileio import dumps
+    from mjhop.sim.mjcf import SimOptions
+    from mjhop.sim.replay import ReplayOptions, replay
+    from mjhop.verify import verdicts
+
+    options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
+    failed = 0
+    for path, sol in zip(solutions, load_all(solutions), strict=True):
+        summary = replay(sol, options).summary()
+        verdict = verdicts.replay(summary, converged=sol.converged)
+        failed += not verdict.passes
+        if as_json:
+            typer.echo(
+                dumps(
+                    {
+                        **summary,
+                        "file": str(path),
+                        "converged": sol.converged,
+                        "status": sol.status,
+                        **verdict.to_dict(),
+                    }
+                )
+            )
+        else:
+            typer.echo(_validation_text(sol.name + not_optimum_note(sol), summary))
+            typer.echo(f"  {verdict.line()}")
+    if failed:
+        raise typer.Exit(1)
+
+
+def _validation_text(name: str, s: dict) -> str:
+    lines = [f"{name} ({s['actuation']} actuation, dt {s['timestep']:.3g}):"]
+    for hop in s["hops"]:
+        errs = " ".join(f"{k} {v:+.2%}" for k, v in hop["cost_rel_errors"].items() if v is not None)
+        lines.append(
+            f"  hop {hop['index']}: apex {hop['apex_height']:.5f} ({hop['apex_error']:+.2e}) "
+            f"period {hop['period']:.4f} td foot v {hop['touchdown_foot_velocity']:+.4f} "
+            f"costs vs optimiser: {errs}; energy residual {hop['books']['residual_rel']:+.1e}"
+        )
+    if "books_vs_optimiser" in s:
+        terms = " ".join(f"{k} {v['sim']:.4f} ({v['opt']:.4f})" for k, v in s["books_vs_optimiser"].items())
+        lines.append(f"  energy books of hop 0, MuJoCo (optimiser): {terms}")
+        lines.append(
+            f"  touchdown loss {s['touchdown_loss']:.4f} ({s['touchdown_loss_opt']:.4f}), "
+            f"soft contact returns {s['stance_contact_work']:.4f} in stance"
+        )
+    if s.get("growth_per_hop") is not None:
+        lines.append(f"  open-loop growth per hop: {s['growth_per_hop']:.3g}")
+    if s["failure"]:
+        lines.append(f"  FAILED: {s['failure']}")
+    if s["warnings"]:
+        lines.append(f"  MuJoCo warnings: {', '.join(s['warnings'])}")
+    return "\n".join(lines)
+
+
+@app.command()
+def robustness(
+    solution: Annotated[Path, typer.Argument(help="a solution .json")],
+    mode: Annotated[str, typer.Option(help="open-loop, tracking (the baselines) or lqr")] = "tracking",
+    param: Annotated[list[str] | None, typer.Option(help="one-at-a-time grid NAME=FROM:TO:COUNT (relative)")] = None,
+    samples: Annotated[
+        int, typer.Option(help="Monte Carlo samples (5 % normal errors on k, zeta, m1, m2, j_rot, T_f)")
+    ] = 0,
+    hops: Annotated[int, typer.Option(help="hops per run")] = 20,
+    seed: Annotated[int, typer.Option(help="Monte Carlo seed")] = 0,
+    timestep: Annotated[float, typer.Option(help="time step [time units]")] = 1e-3,
+    executor: Annotated[str, typer.Option(help="local or dask")] = "local",
+    address: Annotated[str | None, typer.Option(help="Dask scheduler, e.g. tcp://host:8786")] = None,
+    out: Annotated[Path | None, typer.Option(help="folder for resumable chunks and the table")] = None,
+    require_survival: Annotated[
+        float | None, typer.Option(help="exit 1 unless at least this fraction of runs survives every hop")
+    ] = None,
+    require_on_target: Annotated[
+        float | None, typer.Option(help="exit 1 unless at least this fraction of runs stays on target")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Robustness of an optimum to parameter errors, open loop or under tracking control; with a
+    --require-* option, a verdict: exit 1 when the study misses it."""
+    import numpy as np
+
+    from mjhop.fileio import atomic_write_text, check_output_folder, dumps
+    from mjhop.studies import robustness as rb
+
+    check_executor(executor, address)
+    requirements = {
+        k: v for k, v in (("survival", require_survival), ("on_target", require_on_target)) if v is not None
+    }
+    for name, value in requirements.items():
+        if not 0 <= value <= 1:
+            fail(f"--require-{name.replace('_', '-')} {value}: give a fraction in [0, 1]")
+    if samples < 0:
+        fail(f"--samples {samples}: give 0 or more")
+    if out is not None:
+        check_output_folder(out)
+    (sol,) = load_all([solution])
+    options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
+    grids = rb.parse_grids(param or [])
+    rb.check_study_size(sum(len(v) for v in grids.values()) + samples, hops, sol.problem.actuator)
+    parts = [rb.one_at_a_time(grids)] if grids else []
+    if samples:
+        parts.append(rb.monte_carlo(samples, seed, rb.DEFAULT_SPREAD))
+    errors = np.vstack(parts) if parts else rb.errors_matrix([{}])
+    rb.check_errors(errors, sol.params, options)
+    with ProgressBar() as bar:
+        runs = rb.run_study(solution, errors, options, out, executor=executor, address=address, progress=bar)
+    summary = {"name": sol.name, "converged": sol.converged, "mode": mode, "hops": hops, **rb.summary(runs, sol, hops)}
+    misses = [f"{k} {summary[k]:.1%} below {v:.1%}" for k, v in requirements.items() if not summary[k] >= v]
+    if requirements:
+        summary.update(passes=not misses and sol.converged, requirements=requirements, misses=misses)
+    rows = rb.table(runs, sol, hops)
+    if out is not None:
+        atomic_write_text(out / "summary.json", dumps({**summary, "runs_table": rows}, indent=1))
+    if as_json:
+        typer.echo(dumps(summary))
+    else:
+        typer.echo(
+            f"{sol.name}{not_optimum_note(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex "
+            f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "
+            f"{_pct(summary['cost_increase_median'], '+.2%')}, "
+            f"{summary['steps_per_s']:.3g} steps/s"
+        )
+        if len(rows) <= 60:
+            for r in rows:
+                typer.echo(
+                    f"  {r['errors']:>28}: {r['hops']}/{r['of']} hops, apex err max "
+                    f"{_pct(r['apex_error_max'])}, cost {_pct(r['cost_increase'], '+.2%')}, at torque "
+                    f"limit {r['saturated']:.0%}"
+                )
+        if requirements:
+            typer.echo(
+                "PASS"
+                if summary["passes"]
+                else "FAIL: " + "; ".join(misses + ([] if sol.converged else ["not converged, not an optimum"]))
+            )
+    if requirements and not summary["passes"]:
+        raise typer.Exit(1)
+
+
+def _pct(value: float, spec: str = ".2%") -> str:
+    """A fraction as a percentage, or "–" where it is not a number (a run that made no hop)."""
+    import math
+
+    return format(value, spec) if isinstance(value, float) and math.isfinite(value) else "–"
