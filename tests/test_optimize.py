@@ -362,7 +362,7 @@ def _run_schedule(monkeypatch, schedule, max_ratio, **options):
 
     log: list[float] = []
     fake = _StepLimitedSolver(log, max_ratio)
-    monkeypatch.setattr(solver, "_solver", lambda *a, **k: fake)
+    monkeypatch.setattr(solver, "ipopt_solver", lambda *a, **k: fake)
     problem = make_problem("pea", "el", "knee")
     guess = search.cold_guesses(problem, 1)[0]
     out = solver.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)

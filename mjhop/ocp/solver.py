@@ -91,10 +91,11 @@ def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOption
     return [(kind, options) for kind in kinds]
 
 
-def _solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
-    """kind: "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal
-    point close to an optimum, e.g. interpolated from a coarser grid: small initial barrier) or
-    "near-lbfgs" (the same with a limited-memory Hessian approximation)."""
+def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
+    """The IPOPT solver `solve_start` calls for one kind of call, built once per process and budget. kind:
+    "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal point close to
+    an optimum, e.g. interpolated from a coarser grid: small initial barrier) or "near-lbfgs" (the same with
+    a limited-memory Hessian approximation)."""
     warm = kind == "warm"
     key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s, options.linear_solver)
     if key not in _SOLVERS:
@@ -163,7 +164,7 @@ def solve_start(
             first="near" if near else "cold", warm=lam is not None, splittable=splittable, options=options
         )
         for kind, call_options in attempts:
-            solver = _solver(problem.actuator, grid, kind, call_options)
+            solver = ipopt_solver(problem.actuator, grid, kind, call_options)
             warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
             res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
             stats = solver.stats()
