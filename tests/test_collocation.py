@@ -8,8 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mjhop.model.trajectory import PhaseArrays
+from mjhop.model.params import HopperParams
+from mjhop.model.trajectory import Grid, PhaseArrays
 from mjhop.ocp.collocation import Transcription
+from mjhop.ocp.guesses import GuessSpec, build
 from mjhop.solution import FEASIBILITY_TOL, load
 from tests.conftest import OPTIMA
 
@@ -52,3 +54,36 @@ def test_radau_quadrature_is_exact_for_polynomials_of_degree_2s_minus_2(optimum_
     for degree in range(5):
         assert np.isclose(weights @ tau**degree, 1.0 / (degree + 1), rtol=1e-12)
     assert not np.isclose(weights @ tau**5, 1.0 / 6, rtol=1e-6)
+
+
+def test_pack_unpack_round_trip():
+    tc = Transcription("sea", Grid((6, 5, 6)))
+    p = HopperParams()
+    g = build("sea", p, GuessSpec("clamp", 50.0, 300.0))
+    w = tc.pack(g, p.T_mmax)
+    traj = tc.unpack_numeric(w, p.T_mmax)
+    np.testing.assert_allclose(tc.pack(traj, p.T_mmax), w, atol=1e-12)
+
+
+def test_motor_velocity_scaling_changes_variables_not_the_problem():
+    """The SEA's NLP variable for ud is 100 ud; the costs, constraints and bounds in physical units are
+    those of the unscaled transcription (scale 1), so the same trajectory is equally feasible and costly."""
+    grid = Grid((6, 5, 6))
+    tc = Transcription("sea", grid)
+    plain = Transcription("sea", grid)
+    plain.scale = np.ones(plain.nw)
+    p = HopperParams(transmission="knee")
+    g = build("sea", p, GuessSpec("clamp", 50.0, 150.0))
+    x, w = tc.pack(g, p.T_mmax), plain.pack(g, p.T_mmax)
+    ud = tc.model.layout.flight.index("ud")
+    first_flight = slice(tc.slices[2].start, tc.slices[2].stop)
+    np.testing.assert_allclose(x[first_flight][ud :: tc.nx[0]], 100.0 * w[first_flight][ud :: tc.nx[0]])
+    par = tc.parameters(p, "mech", sigma=1e-3, alpha=100.0)
+    tc.nlp, plain.nlp  # noqa: B018 (builds the constraint and cost functions)
+    for fn in ("constraint_function", "cost_function"):
+        np.testing.assert_allclose(np.asarray(getattr(tc, fn)(x, par)), np.asarray(getattr(plain, fn)(w, par)))
+    (lb, ub), (lb0, ub0) = tc.bounds(p), plain.bounds(p)
+    np.testing.assert_allclose(lb * tc.scale, lb0)
+    np.testing.assert_allclose(ub * tc.scale, ub0)
+    assert tc.violation(g, p, alpha=100.0) == pytest.approx(plain.violation(g, p, alpha=100.0))
+    assert np.all(Transcription("pea", grid).scale == 1.0)

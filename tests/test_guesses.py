@@ -9,6 +9,7 @@ import pytest
 from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import HopperParams
 from mjhop.ocp import guesses
+from mjhop.ocp.guesses import default_specs
 
 
 @pytest.mark.parametrize("actuator", ["pea", "sea"])
@@ -42,3 +43,10 @@ def test_the_clamp_lands_its_foot_at_rest():
 def test_an_unknown_strategy_is_refused():
     with pytest.raises(ValueError, match="unknown strategy"):
         guesses.build("pea", HopperParams(), guesses.GuessSpec("jump", 10.0, 1.0))
+
+
+def test_guesses_cover_the_paper_strategies():
+    assert {s.strategy for s in default_specs("pea", 1.0, 8)} == {"clamp", "passive", "oscillate"}
+    assert {s.strategy for s in default_specs("sea", 1.0, 8)} == {"clamp", "passive"}
+    specs = default_specs("pea", 200.0, 12)
+    assert len(set(specs)) == 12 and all(s.n_r >= 1.0 for s in specs)

@@ -1,0 +1,175 @@
+"""One solve: a problem solved on a coarse grid inside the default test run (its optimum, its books, its
+bounds), the continuation's halving and restarts, and the sticking motor."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mjhop.model.problem import make_problem
+from mjhop.model.trajectory import Grid
+from mjhop.ocp import search, solver
+from mjhop.ocp.collocation import Transcription
+from mjhop.ocp.options import SolverOptions
+
+
+def test_coarse_solve_converges_near_the_paper(coarse_solution):
+    sol = coarse_solution
+    assert sol.converged, sol.status
+    assert sol.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    # paper: frictionless PEA C_el = 0.25; a coarse grid is allowed 15 %
+    assert sol.cost == pytest.approx(0.25, rel=0.15)
+    assert sol.cost_exact <= sol.cost + 1e-12  # softplus >= max
+    assert 0.0 < sol.cost - sol.cost_exact < 0.001 * np.log(2) * sol.period + 1e-9
+
+
+def test_optimum_is_periodic_and_at_apex(coarse_solution):
+    sol = coarse_solution
+    x = sol.trajectory.phases
+    np.testing.assert_allclose(x[2].x[-1], x[0].x[0], atol=1e-7)
+    assert x[0].x[0][0] == pytest.approx(1.3, abs=1e-8)
+    assert x[0].x[0][2] == pytest.approx(0.0, abs=1e-8)
+    assert x[0].x[-1][0] - x[0].x[-1][1] == pytest.approx(0.0, abs=1e-8)  # touchdown: foot on ground
+
+
+def test_energy_books_close_on_the_periodic_orbit(coarse_solution):
+    """Net motor work = damping + friction + impact losses over one period (stored energy returns)."""
+    b = coarse_solution.breakdown
+    assert abs(b.residual_rel) < 1e-3
+    assert b.positive_work > 0 and b.negative_work <= 0 and b.thermal > 0
+
+
+def test_bounds_hold_at_the_optimum(coarse_solution):
+    sol = coarse_solution
+    p = sol.params
+    for ph in (0, 2):
+        l = sol.trajectory.phases[ph].x[:, 1]
+        assert l.min() >= p.bounds.l[0] - 1e-8 and l.max() <= p.bounds.l[1] + 1e-8
+    assert np.max(np.abs(sol.trajectory.control_T)) <= p.T_mmax * (1 + 1e-9)
+    assert p.bounds.k[0] <= sol.k <= p.bounds.k[1]
+
+
+def test_fixed_design_is_held():
+    problem = make_problem("pea", "el", "frictionless", fix_k=7.8, fix_nr=103.0)
+    tc = Transcription("pea", Grid((6, 5, 6)))
+    lb, ub = tc.bounds(problem.params, fix_k=problem.fix_k, fix_nr=problem.fix_nr)
+    assert np.exp(lb[:2]) == pytest.approx([7.8, 103.0]) and np.exp(ub[:2]) == pytest.approx([7.8, 103.0])
+
+
+class _StepLimitedSolver:
+    """Stands in for IPOPT: a stage converges only if alpha grew by at most `max_ratio` since the last
+    converged stage (a continuation that cannot take long steps). Records the alphas it was asked for."""
+
+    def __init__(self, log: list[float], max_ratio: float):
+        self.log, self.max_ratio, self.last = log, max_ratio, None
+        self._stats = {}
+
+    def __call__(self, *, x0, p, **_):
+        import numpy as np
+
+        from mjhop.model.dynamics import PARAM_NAMES
+
+        alpha = float(np.asarray(p).ravel()[PARAM_NAMES.index("alpha")])
+        self.log.append(alpha)
+        ok = self.last is None or alpha <= self.last * self.max_ratio
+        self._stats = {"return_status": "Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded", "iter_count": 1}
+        if ok:
+            self.last = alpha
+        x = np.asarray(x0, dtype=float)
+        return {"x": x, "f": 1.0, "lam_x": np.zeros_like(x), "lam_g": np.zeros(1)}
+
+    def stats(self):
+        return self._stats
+
+
+def _run_schedule(monkeypatch, schedule, max_ratio, **options):
+    """solve_start over `schedule` with the step-limited stand-in; (record, alphas tried)."""
+
+    from tests.conftest import COARSE
+
+    log: list[float] = []
+    fake = _StepLimitedSolver(log, max_ratio)
+    monkeypatch.setattr(solver, "ipopt_solver", lambda *a, **k: fake)
+    problem = make_problem("pea", "el", "knee")
+    guess = search.cold_guesses(problem, 1)[0]
+    out = solver.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)
+    return out.record, log
+
+
+def test_a_continuation_step_that_fails_is_halved_until_it_converges(monkeypatch):
+    """alpha 10 -> 100 in one step is too long for a solver that takes at most x4: halved (geometrically)
+    into 10 -> 31.6 -> 100, both within reach, and the start ends converged at alpha 100."""
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3)
+    assert record.converged
+    # cold 10; the step to 100 fails warm and restarted, and is halved; its midpoint and then 100 converge
+    assert [round(a, 1) for a in tried] == [10.0, 100.0, 100.0, 31.6, 100.0]
+
+
+def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
+    """A step no halving within max_splits can bridge ends unconverged, after the restarts (primal point,
+    then L-BFGS) of the last, unsplittable step. A failing first stage has nothing to halve from."""
+    record, tried = _run_schedule(
+        monkeypatch, [(1e-3, 1.0), (1e-3, 100.0)], max_ratio=1.01, max_splits=2, lbfgs_fallback=True
+    )
+    assert not record.converged
+    # first stage; 100 fails (warm, restart), split; 10 fails, split; 3.16, unsplittable: warm, near, L-BFGS
+    assert [round(a, 2) for a in tried] == [1.0, 100.0, 100.0, 10.0, 10.0, 3.16, 3.16, 3.16]
+    record, tried = _run_schedule(monkeypatch, [(1e-3, 1.0)], max_ratio=1.01, max_splits=2)
+    assert record.converged and tried == [1.0]
+
+
+def test_the_polish_has_the_fallbacks_and_the_multistart_not():
+    from mjhop.ocp.solver import _attempts
+
+    opts = SolverOptions()
+    kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
+    assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
+    # a cold start's first call on the shorter budget (a failing one stalls there), the stages after it not
+    short_first = SolverOptions(cold_max_cpu_s=4.0)
+    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=short_first)
+    assert first.max_cpu_s == 4.0 < short_first.max_cpu_s
+    assert all(
+        o.max_cpu_s == short_first.max_cpu_s
+        for _, o in _attempts(first="cold", warm=True, splittable=False, options=short_first)
+    )
+    polish = opts.for_polish()
+    assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
+    short = _attempts(first="near", warm=True, splittable=True, options=polish)
+    assert [k for k, _ in short] == ["warm", "near"]
+    assert all(o.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s for _, o in short)
+    assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
+    with pytest.raises(ValueError, match="max_splits"):
+        SolverOptions(polish_max_splits=-1)
+    for bad in ({"step_max_cpu_s": 0.0}, {"max_cpu_s": -1.0}, {"split_cpu_s": float("nan")}, {"cold_max_cpu_s": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            SolverOptions(**bad)
+    with pytest.raises(ValueError, match="linear_solver"):
+        SolverOptions(linear_solver="ma99")
+
+
+def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
+    record, tried = _run_schedule(
+        monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3, split_cpu_s=0.0
+    )
+    assert not record.converged and [round(a, 1) for a in tried] == [10.0, 100.0, 100.0]
+
+
+def test_sticking_motor_converges_with_the_scaled_motor_velocity():
+    """Knee SEA C_mech, the problem whose motor sticks and slips under the gearbox's Coulomb friction
+    (tanh(alpha n ud / 2), alpha 100), with k and n_r held at the knee SEA C_el optimum's design and started
+    from that optimum (a feasible hop) at the paper's smoothing on its 48/40/48 grid: it converges to a C_mech
+    optimum below that hop's C_mech (11 s). Without the motor velocity scaling the same solve stopped at a CPU
+    limit of 120 s after 4406 iterations."""
+
+    from mjhop.model.problem import make_problem
+    from mjhop.ocp.solver import solve_start
+    from mjhop.solution import load
+    from tests.conftest import OPTIMA
+
+    el = load(OPTIMA / "knee-sea-el.json")
+    held = make_problem("sea", "mech", "knee", fix_k=el.k, fix_nr=el.n_r)
+    opts = SolverOptions()
+    budget = replace(opts, max_iter=opts.release_max_iter, max_cpu_s=opts.release_max_cpu_s)
+    out = solve_start(held, el.trajectory, budget, grid=el.grid, schedule=[(opts.sigma, opts.alpha)], near=True)
+    assert out.record.converged, out.record.status
+    assert out.record.cost < el.costs_smoothed["mech"]
