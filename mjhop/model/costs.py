@@ -40,14 +40,16 @@ def integrand(
 
 
 @dataclass(frozen=True)
-class Breakdown:
-    """Energy books of one hop [m0 g l0].
+class EnergyBooks:
+    """Energy books of one hop, or of one window of a simulated run [m0 g l0]: what the motor put in and where
+    it went, in one type for the optimiser's model and for MuJoCo's, so the two are compared term by term.
 
-    positive_work, negative_work: int max(P, 0), int min(P, 0) of the motor's mechanical power
-    thermal: int T_m^2/K; damping: spring damper loss; friction: gear friction loss;
-    impact: touchdown loss 0.5 m_eff v_foot^2; residual: net motor work - (damping + friction + impact),
-    which vanishes on a periodic orbit (the stored energy returns to its start);
-    residual_rel: residual / positive_work.
+    positive_work, negative_work: int max(P, 0), int min(P, 0) of the motor's mechanical power;
+    thermal: int T_m^2/K; damping: spring damper loss; friction: gear friction loss; impact: touchdown loss
+    (0.5 m_eff v_foot^2 in the model, the contact's dissipation in MuJoCo); limit_work: work of joint
+    limits (none in the model); delta_energy: the stored energy's change over the window (0 on a periodic
+    orbit); residual: net motor work + limit_work - (damping + friction + impact) - delta_energy, which
+    closes to 0 when the books are complete; residual_rel: residual / positive_work.
     """
 
     positive_work: float
@@ -56,12 +58,17 @@ class Breakdown:
     damping: float
     friction: float
     impact: float
+    limit_work: float
+    delta_energy: float
     residual: float
     residual_rel: float
 
     @classmethod
-    def from_integrals(cls, *, positive_work, negative_work, thermal, damping, friction, impact) -> Breakdown:
-        residual = positive_work + negative_work - damping - friction - impact
+    def from_integrals(
+        cls, *, positive_work, negative_work, thermal, damping, friction, impact, limit_work=0.0, delta_energy=0.0
+    ) -> EnergyBooks:
+        """The books of these integrals, with the residual they leave."""
+        residual = positive_work + negative_work + limit_work - damping - friction - impact - delta_energy
         return cls(
             float(positive_work),
             float(negative_work),
@@ -69,6 +76,8 @@ class Breakdown:
             float(damping),
             float(friction),
             float(impact),
+            float(limit_work),
+            float(delta_energy),
             float(residual),
             float(residual / positive_work) if positive_work > 0 else float("nan"),
         )

@@ -33,7 +33,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from mjhop.model.costs import Breakdown, integrand
+from mjhop.model.costs import EnergyBooks, integrand
 from mjhop.model.dynamics import PARAM_NAMES, HybridModel, P, param_vector, smooth_max0
 from mjhop.model.params import Bounds, HopperParams
 from mjhop.model.trajectory import Grid, PhaseArrays, Trajectory
@@ -296,7 +296,7 @@ class Transcription:
         return out
 
     def evaluate(self, traj: Trajectory, params: HopperParams, *, alpha: float, sigma: float):
-        """(smoothed costs, exact costs, Breakdown) of a trajectory on this grid; costs as {name: value}."""
+        """(smoothed costs, exact costs, EnergyBooks) of a trajectory on this grid; costs as {name: value}."""
         pv = param_vector(params.with_design(traj.k, traj.n_r), alpha)
         sums = dict.fromkeys(("pos", "neg", "thermal", "damping", "friction"), 0.0)
         smoothed = dict.fromkeys(("mech", "therm", "el"), 0.0)
@@ -315,7 +315,7 @@ class Transcription:
                 smoothed[name] += w @ integrand(name, mech, therm, smoothed=True, sigma=sigma)
                 exact[name] += w @ integrand(name, mech, therm, smoothed=False)
         impact = float(self.model.touchdown(traj.phases[0].x[-1], pv)[1])
-        books = Breakdown.from_integrals(
+        books = EnergyBooks.from_integrals(
             positive_work=sums["pos"],
             negative_work=sums["neg"],
             thermal=sums["thermal"],

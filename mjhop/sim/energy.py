@@ -17,34 +17,13 @@ residual vanishes for exact bookkeeping; with Euler-type integrators it is O(dt)
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import numpy as np
 
-from mjhop.model.costs import Breakdown, integrand
+from mjhop.model.costs import EnergyBooks, integrand
 from mjhop.model.params import COST_FUNCTIONS
 from mjhop.sim.trace import Trace
 
 BOOK_TERMS = ("positive_work", "negative_work", "thermal", "damping", "friction", "impact")
-
-
-@dataclass(frozen=True)
-class EnergyBooks:
-    """The books of one window of a run [m0 g l0]; residual_rel = residual / positive_work."""
-
-    positive_work: float
-    negative_work: float
-    thermal: float
-    damping: float
-    friction: float
-    impact: float
-    limit_work: float
-    delta_energy: float
-    residual: float
-    residual_rel: float
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def flows(trace: Trace, K: float) -> dict[str, np.ndarray]:
@@ -77,10 +56,15 @@ def books(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> En
     limit = float(np.sum(w["limit"]))
     energy = trace.energy.sum(axis=1)
     delta = float(energy[stop] - energy[start])
-    residual = positive + negative + limit - damping - friction - impact - delta
-    rel = residual / positive if positive > 0 else float("nan")
-    return EnergyBooks(
-        positive, negative, float(np.sum(w["thermal"])), damping, friction, impact, limit, delta, residual, rel
+    return EnergyBooks.from_integrals(
+        positive_work=positive,
+        negative_work=negative,
+        thermal=float(np.sum(w["thermal"])),
+        damping=damping,
+        friction=friction,
+        impact=impact,
+        limit_work=limit,
+        delta_energy=delta,
     )
 
 
@@ -95,7 +79,7 @@ def costs(trace: Trace, K: float, start: int = 0, stop: int | None = None) -> di
     }
 
 
-def books_against_optimiser(sim: EnergyBooks, opt: Breakdown) -> dict[str, dict[str, float]]:
+def books_against_optimiser(sim: EnergyBooks, opt: EnergyBooks) -> dict[str, dict[str, float]]:
     """Each book term next to the optimiser's; `error` is (sim - opt) relative to the optimiser's input."""
     scale = opt.positive_work if opt.positive_work > 0 else 1.0
     return {

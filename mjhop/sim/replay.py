@@ -29,11 +29,11 @@ import mujoco
 import numpy as np
 
 from mjhop.fileio import jsonable
-from mjhop.model.costs import Breakdown
+from mjhop.model.costs import EnergyBooks
 from mjhop.model.dynamics import PAPER_ALPHA
 from mjhop.model.params import ParameterError
 from mjhop.sim import actuation
-from mjhop.sim.energy import EnergyBooks, books, books_against_optimiser, costs
+from mjhop.sim.energy import books, books_against_optimiser, costs
 from mjhop.sim.mjcf import SimOptions, set_state
 from mjhop.sim.trace import Trace, record
 from mjhop.solution import Solution
@@ -99,7 +99,7 @@ class ReplayResult:
     warnings: tuple[str, ...]
     steps: int
     wall_s: float
-    opt_books: Breakdown
+    opt_books: EnergyBooks
     trace: Trace = field(repr=False, compare=False)
 
     @property

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mjhop.errors import UserInputError
-from mjhop.model.costs import Breakdown
+from mjhop.model.costs import EnergyBooks
 from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.model.problem import Problem
@@ -258,9 +258,14 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
     )
 
 
-def _breakdown(meta: dict[str, Any]) -> Breakdown:
-    b = _typed(meta, "breakdown", dict, "the energy books")
-    names = [f.name for f in fields(Breakdown)]
+MODEL_FREE_TERMS = {"limit_work": 0.0, "delta_energy": 0.0}
+"""Book terms a solution's breakdown may leave out: the optimiser's model has no joint limits and its hop is
+periodic, so both are 0 there."""
+
+
+def _breakdown(meta: dict[str, Any]) -> EnergyBooks:
+    b = MODEL_FREE_TERMS | _typed(meta, "breakdown", dict, "the energy books")
+    names = [f.name for f in fields(EnergyBooks)]
     if set(b) != set(names):
         raise _FieldError(f"breakdown has keys {sorted(b)}, expected {names}")
     values = {}
@@ -269,7 +274,7 @@ def _breakdown(meta: dict[str, Any]) -> Breakdown:
         if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
             raise _FieldError(f"breakdown.{key} = {v!r}, expected a number")
         values[key] = float("nan") if v is None else float(v)
-    return Breakdown(**values)
+    return EnergyBooks(**values)
 
 
 def _starts(meta: dict[str, Any]) -> tuple[StartRecord, ...]:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from mjhop.fileio import atomic_write, jsonable
-from mjhop.model.costs import Breakdown
+from mjhop.model.costs import EnergyBooks
 from mjhop.model.params import HopperParams
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Trajectory
@@ -58,7 +58,7 @@ class Solution:
     grid: Grid
     costs_smoothed: dict[str, float]
     costs_exact: dict[str, float]
-    breakdown: Breakdown
+    breakdown: EnergyBooks
     converged: bool
     status: str
     sigma: float
