@@ -261,6 +261,23 @@ def _perturb(b, model: mujoco.MjModel, col: dict[str, np.ndarray]) -> None:
     b.set_const()
 
 
+@dataclass(frozen=True)
+class _StepBooks:
+    """Per step of a chunk (runs x steps), what the books add up: the integrands of C_mech, C_therm and C_el
+    and whether the torque sat at its limit; computed once per chunk, summed per run over each stretch
+    between its events."""
+
+    mech: np.ndarray
+    therm: np.ndarray
+    el: np.ndarray
+    at_limit: np.ndarray
+
+    @classmethod
+    def of(cls, force: np.ndarray, omega: np.ndarray, tmax: float, K: np.ndarray) -> _StepBooks:
+        mech, therm = force * omega, force**2 / K[:, None]
+        return cls(np.maximum(mech, 0), therm, np.maximum(mech + therm, 0), np.abs(force) >= tmax * (1 - 1e-9))
+
+
 @dataclass
 class _RunState:
     """Per-run bookkeeping of the event-driven reference clock and the per-hop books."""
@@ -332,19 +349,18 @@ class _RunState:
         omega = gear * v[:, :, dof]
         foot = q[:, :, 0] - q[:, :, 1]
         rising = (v[:, :, 0] > 0) & (v[:, :, 0] - v[:, :, 1] > 0)  # body and foot moving up: not a contact flicker
+        landing, leaving = foot <= 0, (foot > 0) & rising
         descending = (v[:, :, 0] <= 0) & (foot > 0)
+        books = _StepBooks.of(force, omega, tmax, K)
         cursor = np.zeros(n, int)  # per run: the steps before it are booked
         index = np.arange(steps)[None, :]
         while True:
             ph = self.phase[ids][:, None]
             since = t - self.t_event[ids][:, None]
-            event = (
-                ((ph == 0) & (foot <= 0))
-                | ((ph == 1) & (foot > 0) & rising & (since > 5 * dt[:, None]))
-                | ((ph == 2) & descending)
-            ) & (index >= cursor[:, None])
+            event = np.where(ph == 0, landing, np.where(ph == 1, leaving & (since > 5 * dt[:, None]), descending))
+            event &= index >= cursor[:, None]
             nxt = np.where(event.any(axis=1), event.argmax(axis=1), steps)
-            self._book(ids, (index >= cursor[:, None]) & (index < nxt[:, None]), force, omega, tmax, K, dt)
+            self._book(ids, (index >= cursor[:, None]) & (index < nxt[:, None]), books, dt)
             last = np.clip(nxt - 1, 0, steps - 1)
             moved = nxt > cursor
             self.previous[ids[moved]] = np.concatenate(
@@ -359,14 +375,13 @@ class _RunState:
             )
             cursor = np.where(nxt < steps, nxt + 1, steps)
 
-    def _book(self, ids, mask, force, omega, tmax, K, dt) -> None:
+    def _book(self, ids, mask, books: _StepBooks, dt) -> None:
         """Cost, torque-limit and time books of the steps in `mask` (len(ids) x steps), in the runs' phases."""
-        mech, therm = force * omega, force**2 / K[:, None]
         dtm = mask * dt[:, None]
         self.hop_cost[ids] += np.stack(
-            [(np.maximum(mech, 0) * dtm).sum(1), (therm * dtm).sum(1), (np.maximum(mech + therm, 0) * dtm).sum(1)], 1
+            [(books.mech * dtm).sum(1), (books.therm * dtm).sum(1), (books.el * dtm).sum(1)], 1
         )
-        at_limit = ((np.abs(force) >= tmax * (1 - 1e-9)) * dtm).sum(1)
+        at_limit = (books.at_limit * dtm).sum(1)
         in_stance = self.phase[ids] == 1
         self.sat_time[ids] += at_limit
         self.stance_sat[ids] += at_limit * in_stance
@@ -376,7 +391,8 @@ class _RunState:
     def _step(self, ids, q, v, torque, t, dof, gear, tmax, K, dt, ref, on_apex) -> None:
         """One step of the runs `ids` (q, v, torque, t: their values at that step): books, then events."""
         H = self.apex.shape[1]
-        self._book(ids, np.ones((len(ids), 1), bool), torque[:, None], gear * v[:, dof, None], tmax, K, dt)
+        books = _StepBooks.of(torque[:, None], gear * v[:, dof, None], tmax, K)
+        self._book(ids, np.ones((len(ids), 1), bool), books, dt)
         foot = q[:, 0] - q[:, 1]
         ph = self.phase[ids]
         touchdown = (ph == 0) & (foot <= 0)
