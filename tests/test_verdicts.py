@@ -51,3 +51,39 @@ def test_replay_verdict(summary, missed):
         assert any(missed in m for m in v.misses), v.misses
     d = v.to_dict()
     assert d["passes"] == v.passes and d["bounds"] == dict(verdicts.REPLAY)
+
+
+GOOD_NOMINAL = {"hops": 100, "apex_error_max": 0.001, "cost_ratio": 1.01}
+GOOD_MC = {
+    "survival": 1.0,
+    "on_target_fall_steady": 0.97,
+    "apex_error_p95_steady": 0.01,
+    "cost_per_energy_increase_median": 0.10,
+}
+
+
+@pytest.mark.parametrize(
+    ("nominal", "mc", "multiplier", "cost_fn", "missed"),
+    [
+        ({}, {}, 0.3, "el", []),
+        ({}, {"cost_per_energy_increase_median": 0.2}, 0.3, "el", ["median cost increase"]),
+        ({}, {"cost_per_energy_increase_median": 0.2}, 0.3, "mech", []),  # C_mech's bound is 30 %
+        ({}, {"survival": 0.999}, 0.3, "el", ["survival"]),
+        ({"hops": 99, "cost_ratio": 1.03}, {}, 0.3, "therm", ["nominal hops", "nominal cost ratio"]),
+        (
+            {},
+            {"on_target_fall_steady": 0.94, "apex_error_p95_steady": 0.03},
+            0.6,
+            "el",
+            ["on target", "steady p95", "multiplier"],
+        ),
+        ({}, {}, None, "el", ["multiplier"]),  # not measured: no pass
+    ],
+)
+def test_robustness_verdict_names_every_bound_it_misses(nominal, mc, multiplier, cost_fn, missed):
+    """Each bound of ROBUSTNESS missed is named, one at the edge included (99.9 % survival is not 100 %), and
+    a multiplier that was not measured never passes."""
+    v = verdicts.robustness(GOOD_NOMINAL | nominal, GOOD_MC | mc, multiplier, cost_fn=cost_fn, converged=True)
+    assert v.passes == (not missed)
+    assert [m.split(" ")[0] for m in v.misses] == [w.split(" ")[0] for w in missed]
+    assert all(any(m.startswith(w) for m in v.misses) for w in missed)

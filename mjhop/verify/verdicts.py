@@ -26,6 +26,24 @@ REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e
 """MuJoCo, one open-loop hop: |apex error|, the largest |cost error| of the three costs, and |energy residual|
 relative to the positive motor work."""
 
+ROBUSTNESS: Mapping[str, float] = {
+    "nominal_hops": 100,
+    "nominal_apex": 5e-3,
+    "nominal_cost_ratio": 1.02,
+    "survival": 1.0,
+    "on_target": 0.95,
+    "steady_p95": 0.02,
+    "cost_increase": 0.15,
+    "cost_increase_mech": 0.30,
+    "multiplier": 0.5,
+}
+"""Robustness under a controller (`mjhop.studies.robustness`): nominal, at least nominal_hops hops with every
+apex of hops 3 on within nominal_apex of its height and the mean per-hop cost at most nominal_cost_ratio x
+the optimiser's; Monte Carlo of the parameter errors, at least `survival` of the runs hopping throughout and
+`on_target` of them within 5 % of the fall height over hops 3 on, the steady apex error's 95th percentile at
+most steady_p95, the median increase of the cost per unit of fall energy at most cost_increase
+(cost_increase_mech for C_mech); the closed loop's largest return-map multiplier at most `multiplier`."""
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -112,3 +130,51 @@ def replay(summary: Mapping[str, Any] | None, *, converged: bool) -> Verdict:
 def cost_errors(summary: Mapping[str, Any]) -> dict[str, float]:
     """Relative error of each simulated cost against the optimiser's (a zero optimiser cost is left out)."""
     return {k: (summary["costs_sim"][k] - o) / o for k, o in summary["costs_opt"].items() if o}
+
+
+def robustness(
+    nominal: Mapping[str, float],
+    monte_carlo: Mapping[str, float],
+    multiplier: float | None,
+    *,
+    cost_fn: str,
+    converged: bool,
+) -> Verdict:
+    """The robustness verdict of one optimum under one controller (ROBUSTNESS) from its nominal run (hops,
+    apex_error_max, cost_ratio), its Monte Carlo summary (`robustness.summary`) and its closed-loop
+    multiplier (None: not measured, a miss)."""
+    cost_key = "cost_increase_mech" if cost_fn == "mech" else "cost_increase"
+    b = ROBUSTNESS
+    measured = {
+        "nominal_hops": float(nominal["hops"]),
+        "nominal_apex": _number(nominal.get("apex_error_max")),
+        "nominal_cost_ratio": _number(nominal.get("cost_ratio")),
+        "survival": _number(monte_carlo.get("survival")),
+        "on_target": _number(monte_carlo.get("on_target_fall_steady")),
+        "steady_p95": _number(monte_carlo.get("apex_error_p95_steady")),
+        cost_key: _number(monte_carlo.get("cost_per_energy_increase_median")),
+        "multiplier": _number(multiplier),
+    }
+    checks = [
+        ("nominal_hops", "nominal hops", measured["nominal_hops"] >= b["nominal_hops"], ".0f"),
+        ("nominal_apex", "nominal apex error", measured["nominal_apex"] <= b["nominal_apex"], ".2%"),
+        ("nominal_cost_ratio", "nominal cost ratio", measured["nominal_cost_ratio"] <= b["nominal_cost_ratio"], ".3f"),
+        ("survival", "survival", measured["survival"] >= b["survival"], ".1%"),
+        ("on_target", "on target", measured["on_target"] >= b["on_target"], ".0%"),
+        ("steady_p95", "steady p95", measured["steady_p95"] <= b["steady_p95"], ".1%"),
+        (cost_key, "median cost increase", measured[cost_key] <= b[cost_key], "+.1%"),
+        ("multiplier", "multiplier", measured["multiplier"] <= b["multiplier"], ".3f"),
+    ]
+    misses = tuple(
+        f"{words} {measured[key]:{spec}} (need {'>=' if key in ('nominal_hops', 'survival', 'on_target') else '<='} "
+        f"{b[key]:{spec}})"
+        for key, words, ok, spec in checks
+        if not ok
+    )
+    bounds = {key: b[key] for key, *_ in checks}
+    return Verdict("robustness", converged, misses, bounds, measured)
+
+
+def _number(value: Any) -> float:
+    """A measured value as a float; None (not measured) as nan, which meets no bound."""
+    return math.nan if value is None else float(value)
