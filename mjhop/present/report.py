@@ -102,7 +102,7 @@ def _robustness_section(directory: Path) -> str:
     path = directory / "robustness" / "robustness.md"
     if not path.exists():
         return "\n## Robustness\n\nNot run for this folder: `python tools/robustness_study.py --out DIR/robustness`.\n"
-    text = "\n" + path.read_text().replace("# Robustness", "## Robustness", 1)
+    text = "\n" + path.read_text().replace("\n## ", "\n### ").replace("# Robustness", "## Robustness", 1)
     pages = sorted((directory / "robustness" / "sensitivity").glob("*.md"))
     if pages:
         links = ", ".join(f"[{p.stem}](robustness/sensitivity/{p.name})" for p in pages)
