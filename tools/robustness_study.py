@@ -1,6 +1,7 @@
 """The robustness study over the 18 optima: nominal hops, Monte Carlo, return-map multipliers, per controller.
 
-python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200] [--hops 20]
+python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200]
+    [--lqr-samples N] [--hops 20]
 
 Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.sim.control`: SEA
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
@@ -28,24 +29,28 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
+from mjhop.sim import batch, lqr
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
 from mjhop.studies import stability
+from mjhop.verify import verdicts
 
+TUNING = rb.WeightTuning()
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
 NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
 
 
-def nominal(sol, mode: str, hops: int = 100) -> dict:
+def nominal(sol, options: rb.StudyOptions, hops: int = 100) -> dict:
     c = COST_FUNCTIONS.index(sol.problem.cost_fn)
-    runs = rb.simulate(sol, rb.errors_matrix([{}]), rb.StudyOptions(mode=mode, hops=hops))
+    runs = rb.simulate(sol, rb.errors_matrix([{}]), replace(options, hops=hops))
     apex = runs.apex[0, rb.STEADY_FROM :]
     return {
         "hops": int(runs.hops[0]),
@@ -54,7 +59,7 @@ def nominal(sol, mode: str, hops: int = 100) -> dict:
     }
 
 
-def multipliers(sol, redo: set[str], previous: dict) -> dict:
+def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions]) -> dict:
     if "open-loop" in redo:
         out = {"open-loop variational": stability.variational_map(sol).largest}
         out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
@@ -65,15 +70,16 @@ def multipliers(sol, redo: set[str], previous: dict) -> dict:
             out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
             continue
         try:
-            out[f"{mode} MuJoCo"] = stability.closed_loop_map(sol, rb.StudyOptions(mode=mode)).largest
+            out[f"{mode} MuJoCo"] = stability.closed_loop_map(sol, options[mode]).largest
         except RuntimeError:
             out[f"{mode} MuJoCo"] = None
     return out
 
 
-def study(sol, samples: int, hops: int, previous: dict | None = None) -> dict:
-    """One optimum's row; with `previous` (a row of the same optimum), only the controllers whose code
-    changed are computed again."""
+def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None) -> dict:
+    """One optimum's row, with samples[mode] Monte Carlo draws per controller; with `previous` (a row of the
+    same optimum), only the controllers whose code changed are computed again, and a Monte Carlo of another
+    size is run again."""
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
     if previous is None or previous.get("content_sha256") != sol.content_sha256():
         previous = {"nominal": {}, "monte_carlo": {}, "multipliers": {}}
@@ -82,6 +88,18 @@ def study(sol, samples: int, hops: int, previous: dict | None = None) -> dict:
     else:
         out = {"motor_constant": previous["motor_constant"]}
         redo = {m for m in CONTROLLERS if previous.get("controllers", {}).get(m) != fingerprints[m]}
+    if "missed_low_steady" not in previous["monte_carlo"].get("lqr", {}):
+        redo.add("lqr")  # a summary without the misses' directions, which the reach verdict needs
+    tuned = previous.get("lqr_weights")
+    if "lqr" in redo or not _tuned_as(previous, TUNING):
+        tuned = rb.tune_weights(sol, TUNING)
+        if tuned["scale"] != previous.get("lqr_weights", {}).get("scale"):
+            redo.add("lqr")
+    options = {
+        "open-loop": rb.StudyOptions(mode="open-loop", hops=hops),
+        "tracking": rb.StudyOptions(mode="tracking", hops=hops),
+        "lqr": rb.StudyOptions(mode="lqr", hops=hops, weights=replace(lqr.Weights(), scale=tuned["scale"])),
+    }
     out.update(
         {
             "converged": sol.converged,
@@ -90,26 +108,53 @@ def study(sol, samples: int, hops: int, previous: dict | None = None) -> dict:
             "cost": sol.cost,
             "k": sol.k,
             "n": sol.n,
+            "lqr_weights": tuned,
         }
     )
     out["nominal"] = {
-        mode: nominal(sol, mode) if mode in redo else previous["nominal"][mode] for mode in ("tracking", "lqr")
+        mode: nominal(sol, options[mode]) if mode in redo else previous["nominal"][mode] for mode in ("tracking", "lqr")
     }
-    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
     out["monte_carlo"] = {
-        mode: rb.summary(rb.simulate(sol, errors, rb.StudyOptions(mode=mode, hops=hops)), sol, hops)
-        if mode in redo
+        mode: rb.summary(
+            rb.simulate(sol, rb.monte_carlo(samples[mode], 0, rb.DEFAULT_SPREAD), options[mode]), sol, hops
+        )
+        if mode in redo or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]
         else previous["monte_carlo"][mode]
         for mode in CONTROLLERS
     }
-    out["multipliers"] = multipliers(sol, redo, previous["multipliers"])
+    out["multipliers"] = multipliers(sol, redo, previous["multipliers"], options)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
-        rows = rb.table(rb.simulate(sol, grid, rb.StudyOptions(mode="lqr", hops=hops)), sol, hops)
+        rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
         out["single_failures_lqr"] = [r["errors"] for r in rows if r["hops"] < hops]
+        out["reach"] = reach(sol, options["lqr"])
     else:
         out["single_failures_lqr"] = previous["single_failures_lqr"]
+        out["reach"] = previous["reach"] if "reach" in previous else reach(sol, options["lqr"])
     return out
+
+
+def _tuned_as(row: dict, tuning: rb.WeightTuning) -> bool:
+    """Whether a row's LQR weight was picked with these tuning settings."""
+    tuned = row.get("lqr_weights") or {}
+    return {k: tuned.get(k) for k in tuning.record()} == tuning.record()
+
+
+def reach(sol, options: rb.StudyOptions) -> dict:
+    """How far the LQR's per-hop correction can move the apex at its bound (`lqr.MAX_CORRECTION`), raising and
+    lowering [l0], in the design model and as MuJoCo measures it (`batch.lqr_law`), and the share of the
+    stance in which the feed-forward sits at the torque limit (`lqr.SATURATED`): where the torque limit
+    closes a direction, a draw that needs the hop moved that way stays off target under any controller
+    that keeps to T_mmax."""
+    design = lqr.design(sol, options.weights)
+    law = batch.lqr_law(sol, options)
+    stance_T = design.phases[1].T
+    return {
+        "raise": {"design": design.raise_.rise * lqr.MAX_CORRECTION, "mujoco": law.rise[0] * lqr.MAX_CORRECTION},
+        "lower": {"design": design.lower.rise * lqr.MAX_CORRECTION, "mujoco": law.rise[1] * lqr.MAX_CORRECTION},
+        "stance_at_limit": float(np.mean(np.abs(stance_T) >= lqr.SATURATED * sol.params.T_mmax)),
+        "band": rb.ON_TARGET * (sol.params.apex_height - float(sol.trajectory.phases[0].x[-1, 0])),
+    }
 
 
 def _pct(v, spec=".0%") -> str:
@@ -120,16 +165,20 @@ def _m(v) -> str:
     return "–" if v is None else f"{v:.3f}"
 
 
-def markdown(results: dict, samples: int, hops: int) -> str:
+def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
+    lqr_option = f" --lqr-samples {samples['lqr']}" if samples["lqr"] != samples["open-loop"] else ""
+    draws = f"{samples['open-loop']} draws" + (f" ({samples['lqr']} under the LQR)" if lqr_option else "")
     lines = [
         "# Robustness of the 18 optima (MuJoCo, dt 1e-3, native gear friction)",
         "",
-        f"Made by `python tools/robustness_study.py --samples {samples} --hops {hops} --out docs/robustness` "
+        f"Made by `python tools/robustness_study.py --samples {samples['open-loop']}{lqr_option} --hops {hops} "
+        "--out docs/robustness` "
         "from `models/optima` (each row keyed by the optimum's content hash). Controllers: open loop (T_m(t) "
         "on the clock), the baseline (SEA: PD with re-indexing; PEA: feed-forward on the clock with the "
-        "stance energy pump) and the periodic hybrid LQR of `mjhop.sim.lqr` (the same design for both).",
+        "stance energy pump) and the periodic hybrid LQR of `mjhop.sim.lqr` (the same design for both, its "
+        "weight scale picked per optimum on draws apart from the reported ones: see below).",
         "",
-        f"Monte Carlo: {samples} draws of 5 % normal errors on k, zeta, m1, m2, j_rot, T_f (seed 0), "
+        f"Monte Carlo: {draws} of 5 % normal errors on k, zeta, m1, m2, j_rot, T_f (seed 0), "
         f"{hops} hops. Survival: every hop made, of any height. On target: every apex of hops 3-{hops} "
         "within 5 % of the fall height (apex minus the optimum's touchdown body height). Steady p95: the "
         f"95th percentile of the apex error over hops 3-{hops}, of the apex height. Cost: the median per-hop "
@@ -158,6 +207,8 @@ def markdown(results: dict, samples: int, hops: int) -> str:
             + " | ".join(cells)
             + f" | {', '.join(r['single_failures_lqr']) or 'none'} |"
         )
+    lines += _checks_section(results)
+    lines += _reach_section(results)
     lines += [
         "",
         "## Return-map multipliers (largest modulus)",
@@ -216,6 +267,92 @@ def markdown(results: dict, samples: int, hops: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def reach_verdict(row: dict) -> str:
+    """Per way the LQR's misses needed the hop moved (too low: raise it; too high: lower it), whether that way
+    is out of reach: the correction at its bound, as MuJoCo measures it, moves the apex that way by less
+    than the band itself, so the torque limit, not the controller's design, keeps those draws off target."""
+    mc, r = row["monte_carlo"]["lqr"], row["reach"]
+    if mc["on_target_fall_steady"] >= rb.ON_TARGET_GOAL:
+        return "on target"
+    parts = []
+    for share, way, word in (
+        (mc.get("missed_low_steady", 0.0), "raise", "too low"),
+        (mc.get("missed_high_steady", 0.0), "lower", "too high"),
+    ):
+        if share > 0:
+            closed = r[way]["mujoco"] < r["band"]
+            verb = "raising" if way == "raise" else "lowering"
+            parts.append(
+                f"{word} {share:.1%}: "
+                + (f"out of reach ({verb} closed by the torque limit)" if closed else "not shown out of reach")
+            )
+    return "; ".join(parts) or "–"
+
+
+def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
+    """The robustness requirement (`verdicts.ROBUSTNESS`) applied to a row's LQR numbers."""
+    return verdicts.robustness(
+        row["nominal"]["lqr"],
+        row["monte_carlo"]["lqr"],
+        row["multipliers"].get("lqr MuJoCo"),
+        cost_fn=cost_fn,
+        converged=row["converged"],
+    )
+
+
+def _checks_section(results: dict) -> list[str]:
+    rows = {name: lqr_verdict(r, name.rsplit("-", 1)[1]) for name, r in results.items()}
+    b = verdicts.ROBUSTNESS
+    passed = [name for name, v in rows.items() if v.passes]
+    lines = [
+        "",
+        "## The checks, under the LQR",
+        "",
+        f"`mjhop.verify.verdicts.ROBUSTNESS`: nominal {b['nominal_hops']:.0f} hops with every apex of hops 3 on "
+        f"within {b['nominal_apex']:.1%} and the per-hop cost at most {b['nominal_cost_ratio']:g}x the "
+        f"optimiser's; Monte Carlo survival {b['survival']:.0%}, on target at least {b['on_target']:.0%}, steady "
+        f"p95 at most {b['steady_p95']:.0%}, median cost-per-energy increase at most {b['cost_increase']:.0%} "
+        f"(C_therm, C_el) / {b['cost_increase_mech']:.0%} (C_mech); closed-loop multiplier at most "
+        f"{b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**" + (f": {', '.join(passed)}." if passed else "."),
+        "",
+        "| optimum | verdict |",
+        "|---|---|",
+    ]
+    lines += [f"| {name} | {'PASS' if v.passes else '; '.join(v.reasons())} |" for name, v in rows.items()]
+    return lines
+
+
+def _reach_section(results: dict) -> list[str]:
+    lines = [
+        "",
+        "## The LQR's weight, and where the target is out of reach",
+        "",
+        f"The LQR's weight scale is picked per optimum (`robustness.WeightTuning`: {TUNING.samples} draws with "
+        f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
+        f"default {TUNING.scales[0]:g} is kept unless it misses {rb.ON_TARGET_GOAL:.0%} on target and another "
+        f"scale whose nominal hop costs at most {TUNING.cost_limit:g}x the optimiser's beats it by "
+        f"{TUNING.margin:.0%}). Misses: runs of the Monte Carlo above that survive off target, by the sign of "
+        "their worst steady apex error. Reach: how far the per-hop correction at its "
+        "bound moves the apex, raising and lowering, in MuJoCo; band: 5 % of the fall height. A direction "
+        "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
+        "share of stance shown).",
+        "",
+        "| optimum | weight scale (tuning: on target / nominal cost ratio per scale) | misses low / high | "
+        "reach raise / lower [l0] | "
+        "band [l0] | stance at T_mmax | verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, row in results.items():
+        w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
+        tuning = ", ".join(f"{s}: {_pct(v)} / {w['nominal_cost_ratio'][s]:.3f}" for s, v in w["on_target"].items())
+        lines.append(
+            f"| {name} | {w['scale']:g} ({tuning}) | {_pct(mc.get('missed_low_steady'))} / "
+            f"{_pct(mc.get('missed_high_steady'))} | {r['raise']['mujoco']:.4f} / {r['lower']['mujoco']:.4f} | "
+            f"{r['band']:.4f} | {r['stance_at_limit']:.0%} | {reach_verdict(row)} |"
+        )
+    return lines
+
+
 def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
     """The PEA-vs-SEA table in sentences, counted from it: overall, by cost function, by transmission."""
     if not winners:
@@ -242,8 +379,10 @@ def main() -> None:
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
     ap.add_argument("--out", type=Path, default=Path("results/robustness"))
     ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--lqr-samples", type=int, help="draws under the LQR (default: --samples)")
     ap.add_argument("--hops", type=int, default=20)
     args = ap.parse_args()
+    samples = {mode: args.samples for mode in CONTROLLERS} | {"lqr": args.lqr_samples or args.samples}
     sols = load_dir(args.optima)
     path = args.out / "robustness.json"
     results = json.loads(path.read_text()) if path.exists() else {}
@@ -252,16 +391,22 @@ def main() -> None:
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
     for name in [n for n in order if n in sols]:
         row = results.get(name, {})
-        if row.get("content_sha256") == sols[name].content_sha256() and row.get("controllers") == fingerprints:
+        if (
+            row.get("content_sha256") == sols[name].content_sha256()
+            and row.get("controllers") == fingerprints
+            and _tuned_as(row, TUNING)
+            and "reach" in row
+            and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
+        ):
             continue
         t0 = time.perf_counter()
-        results[name] = study(sols[name], args.samples, args.hops, row or None)
+        results[name] = study(sols[name], samples, args.hops, row or None)
         results[name]["wall_s"] = time.perf_counter() - t0
         print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
         atomic_write_text(path, dumps(results, indent=1))
     results = {n: results[n] for n in order if n in results and n in sols}
     atomic_write_text(path, dumps(results, indent=1))
-    atomic_write_text(args.out / "robustness.md", markdown(results, args.samples, args.hops))
+    atomic_write_text(args.out / "robustness.md", markdown(results, samples, args.hops))
     print(args.out / "robustness.md")
 
 
