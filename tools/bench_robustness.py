@@ -6,7 +6,7 @@ python tools/bench_robustness.py [SOLUTION.json] [--samples 1000] [--hops 20] [-
 The study: `mjhop.studies.robustness` with SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f),
 HOPS hops each, dt 1e-3, on every core. The baseline: `mujoco.rollout.rollout` of the same compiled model
 (open loop, a fixed control array, as many threads), SAMPLES simulations of one period x HOPS steps, and
-the same steps through `mujoco.batch` in calls of `batch.CHUNK_STEPS` steps recording what the study
+the same steps through `mujoco.batch` in calls of `mjhop.sim.batch.CHUNK_STEPS` steps recording what the study
 records: the ceiling of a study that acts between chunks, before any Python work of its own. With
 --repeats R the three run in turn R times (a shared machine's speed drifts) and each ratio is the median of
 the R ratios measured side by side.
@@ -24,6 +24,7 @@ import numpy as np
 from mujoco import rollout
 
 from mjhop.sim import control
+from mjhop.sim.batch import CHUNK_STEPS
 from mjhop.sim.mjcf import SimOptions
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
@@ -49,7 +50,7 @@ def chunked_batch(sol, samples: int, hops: int, threads: int) -> float:
 
     model = control.batch_model(sol.problem.actuator, sol.params, control.OPEN_LOOP, SimOptions(timestep=1e-3))
     per_period = int(sol.period / model.opt.timestep)
-    nstep = hops * per_period // batch.CHUNK_STEPS * batch.CHUNK_STEPS
+    nstep = hops * per_period // CHUNK_STEPS * CHUNK_STEPS
     b = batch.Batch(model, nsim=samples, nthread=threads)
     x0 = sol.trajectory.phases[0].x[0]
     nq = model.nq
@@ -59,11 +60,9 @@ def chunked_batch(sol, samples: int, hops: int, threads: int) -> float:
     ids = np.arange(samples)
     record = ("qpos", "qvel", "actuator_force", mujoco.mjtState.mjSTATE_TIME)
     t0 = time.perf_counter()
-    for start in range(0, nstep, batch.CHUNK_STEPS):
-        ctrl = np.tile(torque[None, start : start + batch.CHUNK_STEPS, None], (samples, 1, 1))
-        b.rollout(
-            batch.CHUNK_STEPS, control=ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=record, ids=ids
-        )
+    for start in range(0, nstep, CHUNK_STEPS):
+        ctrl = np.tile(torque[None, start : start + CHUNK_STEPS, None], (samples, 1, 1))
+        b.rollout(CHUNK_STEPS, control=ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=record, ids=ids)
     return samples * nstep / (time.perf_counter() - t0)
 
 
