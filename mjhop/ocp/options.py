@@ -58,7 +58,11 @@ class SolverOptions:
     lbfgs_fallback, max_splits: what a failed stage tries next (halving the continuation step from the
     last solved stage, at most max_splits times per start and only while the start has used less than
     split_cpu_s of CPU time; then an L-BFGS restart); the polish uses polish_lbfgs_fallback and
-    polish_max_splits, the multistart neither.
+    polish_max_splits, the multistart neither. mumps_permuting_scaling: MUMPS's permuting scaling, which
+    IPOPT computes once per call from the first KKT matrix and which goes stale as the barrier terms change
+    within the call (factorisations then delay thousands of pivots). Off, the whole study ran faster and
+    found three optima cheaper but two dearer (BENCHMARKS.md, `mjhop reproduce`), so it stays on: the
+    default search keeps finding the optima it ships.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -94,6 +98,7 @@ class SolverOptions:
     polish_lbfgs_fallback: bool = True
     polish_max_splits: int = 10
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
+    mumps_permuting_scaling: bool = True  # IPOPT's default; see the class doc
     step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
     split_cpu_s: float = 180.0  # no more halving once a start has used this much CPU time [s]
 

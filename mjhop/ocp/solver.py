@@ -97,7 +97,16 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -
     an optimum, e.g. interpolated from a coarser grid: small initial barrier) or "near-lbfgs" (the same with
     a limited-memory Hessian approximation)."""
     warm = kind == "warm"
-    key = (actuator, grid, kind, options.max_iter, options.tol, options.max_cpu_s, options.linear_solver)
+    key = (
+        actuator,
+        grid,
+        kind,
+        options.max_iter,
+        options.tol,
+        options.max_cpu_s,
+        options.linear_solver,
+        options.mumps_permuting_scaling,
+    )
     if key not in _SOLVERS:
         opts = {
             "ipopt.print_level": 0,
@@ -112,6 +121,8 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -
             # other way round (12 s unconverged vs 1.7 s)
             "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
         }
+        if options.linear_solver == "mumps" and not options.mumps_permuting_scaling:
+            opts["ipopt.mumps_permuting_scaling"] = 0
         if warm:
             opts.update(
                 {
