@@ -1,4 +1,4 @@
-"""MuJoCo confirmation of a PEA-vs-SEA comparison (engine costs against the optimiser's)."""
+"""MuJoCo confirmation of a PEA-vs-SEA comparison (MuJoCo's costs against the optimiser's)."""
 
 from __future__ import annotations
 

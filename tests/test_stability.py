@@ -16,9 +16,9 @@ def test_variational_and_mujoco_multipliers_agree(name):
     """Two independent measurements of one map: the largest multiplier within 5 % (one optimum that
     self-stabilises open loop, |mu| < 1, and one that does not)."""
     sol = load(OPTIMA / f"{name}.json")
-    exact, engine = stability.variational_map(sol), stability.mujoco_map(sol)
-    assert exact.coordinates == engine.coordinates == ("y", "l", "ld", "theta")
-    assert engine.largest == pytest.approx(exact.largest, rel=0.05)
+    exact, simulated = stability.variational_map(sol), stability.mujoco_map(sol)
+    assert exact.coordinates == simulated.coordinates == ("y", "l", "ld", "theta")
+    assert simulated.largest == pytest.approx(exact.largest, rel=0.05)
 
 
 @pytest.mark.slow

@@ -94,7 +94,7 @@ def test_coarse_sweep_resumes_and_reports_the_crossover(therm_sweep, tmp_path):
         "--cost",
         "therm",
         "--no-cases",
-        "--no-engine",
+        "--no-mujoco",
         "--out",
         str(out),
     ]

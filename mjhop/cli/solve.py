@@ -138,7 +138,7 @@ def sweep_cmd(
     cases: Annotated[bool, typer.Option(help="add the paper's cases on this line as points")] = True,
     compare: Annotated[Path, typer.Option(help="mjhop reproduce folder to compare the cases with")] = Path("results"),
     descending: Annotated[bool, typer.Option(help="continue from the largest value down")] = False,
-    engine: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
+    mujoco: Annotated[bool, typer.Option(help="confirm each crossover's sides in MuJoCo")] = True,
     retry_unconverged: Annotated[bool, typer.Option(help="solve saved unconverged points again")] = False,
     refine: Annotated[
         bool, typer.Option(help="re-integrate every optimum, re-solve those that miss the accuracy on 72/60/72")
@@ -182,7 +182,7 @@ def sweep_cmd(
         pts = sweep.load_points(out, opts)
     found = sweep.crossovers(out, opts, pts, **where, max_bisections=bisections if solve else 0)
     agreement = sweep.case_agreement(pts, quantity, compare)
-    checked = _confirm_crossovers(pts, found, quantity) if engine else []
+    checked = _confirm_crossovers(pts, found, quantity) if mujoco else []
     text = summary.sweep_markdown(quantity, opts.cost_fns, pts, found, agreement, checked)
     atomic_write_text(out / "sweep.md", text)
     record = {
@@ -196,7 +196,7 @@ def sweep_cmd(
         ],
         "crossovers": [asdict(x) for x in found],
         "cases": agreement,
-        "engine": [c.to_dict() for c in checked],
+        "mujoco_checks": [c.to_dict() for c in checked],
     }
     atomic_write_text(out / "sweep.json", json.dumps(jsonable(record), indent=1))
     positions = {**({"frictionless": None} if quantity == "n_l" else {}), **sweep.case_values(quantity)}

@@ -307,7 +307,7 @@ def to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict], engine=()) -> str:
+def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[dict], mujoco_checks=()) -> str:
     """The sweep's optimal costs (an unconverged one as its feasible design's bound or its attempt), its
     crossovers, its agreement with `mjhop reproduce` at the paper's cases, and MuJoCo's confirmation
     (`confirm.Comparison`s)."""
@@ -353,7 +353,7 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
                 f"| {r['case']} ({quantity} {r['value']:g}) | {r['problem']} | {r['sweep']:.4g} | "
                 f"{r['reproduce']:.4g} | {r['relative']:+.2%} | {both} |"
             )
-    if engine:
+    if mujoco_checks:
         lines += [
             "",
             "## MuJoCo on either side of each crossover",
@@ -364,7 +364,7 @@ def sweep_markdown(quantity: str, cost_fns, points, crossovers, agreement: list[
             "| where | PEA | SEA | cheaper (optimiser) | MuJoCo agrees |",
             "|---|---|---|---|---|",
         ]
-        for c in engine:
+        for c in mujoco_checks:
             cells = [
                 f"{e.optimiser:.4g} / {e.open_loop:.4g} / {e.tracking:.4g} ({e.tracking_hops})" for e in (c.pea, c.sea)
             ]
