@@ -92,3 +92,16 @@ def test_mujoco_carries_the_correction_out_as_the_design_model_predicts():
     law = batch.lqr_law(sol, rb.StudyOptions(mode="lqr"))
     for measured, predicted in zip(law.rise, (design.raise_.rise, design.lower.rise), strict=True):
         assert predicted > 0.05 and abs(measured / predicted - 1) < 0.2
+
+
+def test_a_study_designs_the_law_once_per_optimum_weight_and_step():
+    """The batch law depends on the optimum, the weights and the time step only: asked again with the same
+    three (another chunk, another hop count) it is the same law; another weight gets its own."""
+    from dataclasses import replace
+
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    opts = rb.StudyOptions(mode="lqr", hops=3, threads=1)
+    law = batch.lqr_law(sol, opts)
+    assert batch.lqr_law(sol, replace(opts, hops=20, chunk_runs=7)) is law
+    stiffer = batch.lqr_law(sol, replace(opts, weights=lqr.Weights(scale=1.0)))
+    assert stiffer is not law and not np.allclose(stiffer.K[1], law.K[1])

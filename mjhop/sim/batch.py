@@ -115,7 +115,22 @@ def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
     """The LQR's batch law for this simulation: the design (`lqr.design`), the soft contact's detection
     latency at the study's time step (`detection_latency`), and each direction's rise per unit correction as
     this simulation measures it (one-sided differences of one nominal hop at c = +PROBE, 0, -PROBE), so that
-    the correction's gain is set on the plant it acts on rather than on the design model."""
+    the correction's gain is set on the plant it acts on rather than on the design model. The law depends on
+    the optimum, the weights and the time step only, so a process keeps the last few it made (a study
+    simulates one optimum in many chunks and calls)."""
+    key = (solution.content_sha256(), options.weights, options.timestep)
+    if key not in _LAWS:
+        if len(_LAWS) >= LAWS_KEPT:
+            _LAWS.pop(next(iter(_LAWS)))
+        _LAWS[key] = _new_lqr_law(solution, options)
+    return _LAWS[key]
+
+
+LAWS_KEPT = 8
+_LAWS: dict[tuple, lqr.BatchLaw] = {}
+
+
+def _new_lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
     law = lqr.BatchLaw(
         lqr.design(solution, options.weights), solution, latency=detection_latency(solution, options.timestep)
     )
