@@ -7,6 +7,7 @@ from pathlib import Path
 
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
+from mjhop.studies.tuning import WeightTuning
 from tests.conftest import OPTIMA
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -24,7 +25,7 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     code = {mode: rb.controller_fingerprint(mode) for mode in rb.MODES}
     old = [name for name, row in rows.items() if row.get("controllers") != code]
     assert not old, f"computed with another controller's code: {old}"
-    tuning = rb.WeightTuning().record()
+    tuning = WeightTuning().record()
     retuned = [n for n, row in rows.items() if {k: row.get("lqr_weights", {}).get(k) for k in tuning} != tuning]
     assert not retuned, f"the LQR's weight was picked with other tuning settings: {retuned}"
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100

@@ -8,6 +8,7 @@ import pytest
 from mjhop.sim import control
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
+from mjhop.studies.tuning import WeightTuning, tune_weights
 from tests.conftest import OPTIMA
 
 SMALL = rb.StudyOptions(mode="tracking", hops=3, chunk_runs=2, threads=1)
@@ -156,8 +157,8 @@ def test_the_weight_tuning_keeps_the_default_unless_another_scale_does_clearly_b
     cost limit and whose share on target beats the default's by at least the margin; the row records the
     settings it was tuned with."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
-    tuning = rb.WeightTuning(scales=(0.1, 10.0), samples=4, hops=3)
-    tuned = rb.tune_weights(sol, tuning, rb.StudyOptions(threads=1))
+    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3)
+    tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
     shares = tuned["on_target"]
     assert tuned["scale"] in tuning.scales and tuned.items() >= tuning.record().items()
     ratios = tuned["nominal_cost_ratio"]

@@ -40,9 +40,10 @@ from mjhop.sim import batch, lqr
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
 from mjhop.studies import stability
+from mjhop.studies.tuning import WeightTuning, tune_weights
 from mjhop.verify import verdicts
 
-TUNING = rb.WeightTuning()
+TUNING = WeightTuning()
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
 NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
@@ -92,7 +93,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         redo.add("lqr")  # a summary without the misses' directions, which the reach verdict needs
     tuned = previous.get("lqr_weights")
     if "lqr" in redo or not _tuned_as(previous, TUNING):
-        tuned = rb.tune_weights(sol, TUNING)
+        tuned = tune_weights(sol, TUNING)
         if tuned["scale"] != previous.get("lqr_weights", {}).get("scale"):
             redo.add("lqr")
     options = {
@@ -134,7 +135,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
     return out
 
 
-def _tuned_as(row: dict, tuning: rb.WeightTuning) -> bool:
+def _tuned_as(row: dict, tuning: WeightTuning) -> bool:
     """Whether a row's LQR weight was picked with these tuning settings."""
     tuned = row.get("lqr_weights") or {}
     return {k: tuned.get(k) for k in tuning.record()} == tuning.record()
@@ -327,7 +328,7 @@ def _reach_section(results: dict) -> list[str]:
         "",
         "## The LQR's weight, and where the target is out of reach",
         "",
-        f"The LQR's weight scale is picked per optimum (`robustness.WeightTuning`: {TUNING.samples} draws with "
+        f"The LQR's weight scale is picked per optimum (`tuning.WeightTuning`: {TUNING.samples} draws with "
         f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
         f"default {TUNING.scales[0]:g} is kept unless it misses {rb.ON_TARGET_GOAL:.0%} on target and another "
         f"scale whose nominal hop costs at most {TUNING.cost_limit:g}x the optimiser's beats it by "

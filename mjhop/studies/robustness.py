@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -341,73 +341,6 @@ def motor_constant_effect(solution: Solution, error: float) -> dict[str, float]:
 
 
 ON_TARGET_GOAL = ROBUSTNESS["on_target"]  # the share of Monte Carlo runs on target that the check asks for
-NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
-
-
-@dataclass(frozen=True)
-class WeightTuning:
-    """How a study picks the LQR's weight scale (`lqr.Weights.scale`) per optimum: a Monte Carlo of `samples`
-    draws of DEFAULT_SPREAD with its own `seed` (not the reported study's, so the reported numbers are not
-    fitted to the draws they report), `hops` hops, per scale in `scales` (the first is the default). The
-    default is kept when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 % of the fall
-    height); otherwise the scale with the most runs on target among those whose nominal hop costs at most
-    `cost_limit` times the optimiser's, if it beats the default by at least `margin`. The weight trades cost
-    for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the apex closer where the
-    proportional LQR leaves it off target (the per-hop correction is off for PEA, `lqr.DEFAULT_APEX_GAIN`),
-    and fights the feed-forward harder wherever the simulation differs from the design model, which the
-    cost limit keeps from eating the optimum's saving."""
-
-    scales: tuple[float, ...] = (0.1, 1.0, 10.0)
-    seed: int = 1
-    samples: int = 40
-    hops: int = 20
-    margin: float = 0.05
-    cost_limit: float = NOMINAL_COST_RATIO
-
-    def record(self) -> dict:
-        """The settings, as a study's row records them (so a row tuned otherwise is tuned again)."""
-        names = ("seed", "samples", "hops", "margin", "cost_limit")
-        return {f: getattr(self, f) for f in names} | {"scales": list(self.scales)}
-
-
-def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
-    """The mean per-hop cost of the nominal hopper over `options.hops` hops under the controller, against the
-    optimiser's (nan when it falls)."""
-    runs = simulate(solution, errors_matrix([{}]), options)
-    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
-    if runs.hops[0] < options.hops:
-        return math.nan
-    return float(np.mean(runs.costs[0, :, c]) / solution.costs_exact[solution.problem.cost_fn])
-
-
-def tune_weights(
-    solution: Solution, tuning: WeightTuning = WeightTuning(), options: StudyOptions | None = None
-) -> dict:
-    """{"scale": the chosen scale, "on_target": {scale: share on target}, "nominal_cost_ratio": {scale:
-    ratio}, **tuning.record()} (`WeightTuning`). `options`: the study's other settings (time step, threads);
-    its mode is the LQR's."""
-    from mjhop.sim.lqr import Weights
-
-    base = replace(options or StudyOptions(), mode="lqr", hops=tuning.hops)
-    errors = monte_carlo(tuning.samples, tuning.seed, DEFAULT_SPREAD)
-    shares: dict[float, float] = {}
-    ratios: dict[float, float] = {}
-    for scale in tuning.scales:
-        opts = replace(base, weights=replace(Weights(), scale=scale))
-        shares[scale] = summary(simulate(solution, errors, opts), solution, tuning.hops)["on_target_fall_steady"]
-        ratios[scale] = nominal_cost_ratio(solution, opts)
-        if scale == tuning.scales[0] and shares[scale] >= ON_TARGET_GOAL:
-            break
-    default = tuning.scales[0]
-    allowed = [s for s in shares if s == default or ratios[s] <= tuning.cost_limit]
-    best = max(allowed, key=lambda s: (shares[s], -abs(math.log(s / default))))
-    chosen = best if shares[best] >= shares[default] + tuning.margin else default
-    return {
-        "scale": chosen,
-        "on_target": {f"{s:g}": v for s, v in shares.items()},
-        "nominal_cost_ratio": {f"{s:g}": v for s, v in ratios.items()},
-        **tuning.record(),
-    }
 
 
 MAX_GRID = 100_000  # values in one --param grid
