@@ -44,20 +44,10 @@ from mjhop.studies.tuning import WeightTuning, tune_weights
 from mjhop.verify import verdicts
 
 TUNING = WeightTuning()
+NOMINAL_HOPS = 100
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
 NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
-
-
-def nominal(sol, options: rb.StudyOptions, hops: int = 100) -> dict:
-    c = COST_FUNCTIONS.index(sol.problem.cost_fn)
-    runs = rb.simulate(sol, rb.errors_matrix([{}]), replace(options, hops=hops))
-    apex = runs.apex[0, rb.STEADY_FROM :]
-    return {
-        "hops": int(runs.hops[0]),
-        "apex_error_max": float(np.nanmax(np.abs(apex - 1.3)) / 1.3) if np.isfinite(apex).any() else None,
-        "cost_ratio": float(np.nanmean(runs.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
-    }
 
 
 def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions]) -> dict:
@@ -113,7 +103,8 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         }
     )
     out["nominal"] = {
-        mode: nominal(sol, options[mode]) if mode in redo else previous["nominal"][mode] for mode in ("tracking", "lqr")
+        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS)) if mode in redo else previous["nominal"][mode]
+        for mode in ("tracking", "lqr")
     }
     out["monte_carlo"] = {
         mode: rb.summary(

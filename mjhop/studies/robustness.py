@@ -257,6 +257,21 @@ ON_TARGET = 0.05  # a run is on target when every apex is within 5 % of the opti
 STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after the per-hop correction has acted
 
 
+def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int | None]:
+    """The nominal hopper under the controller for `options.hops` hops: hops made, the largest apex error of
+    hops STEADY_FROM + 1 on relative to the apex height (None when none was reached), and the mean per-hop
+    cost of the optimum's cost function against the optimiser's."""
+    runs = simulate(solution, errors_matrix([{}]), options)
+    height = solution.params.apex_height
+    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
+    apex = runs.apex[0, STEADY_FROM:]
+    return {
+        "hops": int(runs.hops[0]),
+        "apex_error_max": float(np.nanmax(np.abs(apex - height)) / height) if np.isfinite(apex).any() else None,
+        "cost_ratio": float(np.nanmean(runs.costs[0, :, c]) / solution.costs_exact[solution.problem.cost_fn]),
+    }
+
+
 def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
     """A study's numbers, each over the runs.
 

@@ -6,12 +6,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-import numpy as np
-
-from mjhop.model.params import COST_FUNCTIONS
-from mjhop.sim.batch import StudyOptions, errors_matrix, simulate
+from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
-from mjhop.studies.robustness import DEFAULT_SPREAD, ON_TARGET_GOAL, monte_carlo, summary
+from mjhop.studies.robustness import DEFAULT_SPREAD, ON_TARGET_GOAL, monte_carlo, nominal, summary
 from mjhop.verify.verdicts import ROBUSTNESS
 
 NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
@@ -46,11 +43,8 @@ class WeightTuning:
 def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
     """The mean per-hop cost of the nominal hopper over `options.hops` hops under the controller, against the
     optimiser's (nan when it falls)."""
-    runs = simulate(solution, errors_matrix([{}]), options)
-    c = COST_FUNCTIONS.index(solution.problem.cost_fn)
-    if runs.hops[0] < options.hops:
-        return math.nan
-    return float(np.mean(runs.costs[0, :, c]) / solution.costs_exact[solution.problem.cost_fn])
+    run = nominal(solution, options)
+    return run["cost_ratio"] if run["hops"] >= options.hops else math.nan
 
 
 def tune_weights(

@@ -155,21 +155,21 @@ def robustness(
         cost_key: _number(monte_carlo.get("cost_per_energy_increase_median")),
         "multiplier": _number(multiplier),
     }
+    at_least = {"nominal_hops", "survival", "on_target"}  # the others are upper bounds
     checks = [
-        ("nominal_hops", "nominal hops", measured["nominal_hops"] >= b["nominal_hops"], ".0f"),
-        ("nominal_apex", "nominal apex error", measured["nominal_apex"] <= b["nominal_apex"], ".2%"),
-        ("nominal_cost_ratio", "nominal cost ratio", measured["nominal_cost_ratio"] <= b["nominal_cost_ratio"], ".3f"),
-        ("survival", "survival", measured["survival"] >= b["survival"], ".1%"),
-        ("on_target", "on target", measured["on_target"] >= b["on_target"], ".0%"),
-        ("steady_p95", "steady p95", measured["steady_p95"] <= b["steady_p95"], ".1%"),
-        (cost_key, "median cost increase", measured[cost_key] <= b[cost_key], "+.1%"),
-        ("multiplier", "multiplier", measured["multiplier"] <= b["multiplier"], ".3f"),
+        ("nominal_hops", "nominal hops", ".0f"),
+        ("nominal_apex", "nominal apex error", ".2%"),
+        ("nominal_cost_ratio", "nominal cost ratio", ".3f"),
+        ("survival", "survival", ".1%"),
+        ("on_target", "on target", ".0%"),
+        ("steady_p95", "steady p95", ".1%"),
+        (cost_key, "median cost increase", "+.1%"),
+        ("multiplier", "multiplier", ".3f"),
     ]
     misses = tuple(
-        f"{words} {measured[key]:{spec}} (need {'>=' if key in ('nominal_hops', 'survival', 'on_target') else '<='} "
-        f"{b[key]:{spec}})"
-        for key, words, ok, spec in checks
-        if not ok
+        f"{words} {measured[key]:{spec}} (need {'>=' if key in at_least else '<='} {b[key]:{spec}})"
+        for key, words, spec in checks
+        if not (measured[key] >= b[key] if key in at_least else measured[key] <= b[key])
     )
     bounds = {key: b[key] for key, *_ in checks}
     return Verdict("robustness", converged, misses, bounds, measured)
