@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import pytest
+
+from mjhop.model.params import ParameterError
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning, tune_weights
@@ -24,3 +27,11 @@ def test_the_weight_tuning_keeps_the_default_unless_another_scale_does_clearly_b
         assert chosen in allowed and shares[chosen] >= shares["0.1"] + tuning.margin
     else:
         assert shares["0.1"] >= rb.ON_TARGET_GOAL or max(shares[s] for s in allowed) < shares["0.1"] + tuning.margin
+
+
+@pytest.mark.parametrize(
+    "bad", [{"scales": ()}, {"scales": (0.1, -1.0)}, {"samples": 0}, {"hops": 2}, {"margin": -0.1}]
+)
+def test_tuning_settings_that_cannot_tune_are_refused(bad):
+    with pytest.raises(ParameterError, match="WeightTuning"):
+        WeightTuning(**bad)

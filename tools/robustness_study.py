@@ -374,6 +374,10 @@ def main() -> None:
     ap.add_argument("--lqr-samples", type=int, help="draws under the LQR (default: --samples)")
     ap.add_argument("--hops", type=int, default=20)
     args = ap.parse_args()
+    for name in ("samples", "lqr_samples", "hops"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            ap.error(f"--{name.replace('_', '-')} {value}: need at least 1")
     samples = {mode: args.samples for mode in CONTROLLERS} | {"lqr": args.lqr_samples or args.samples}
     sols = load_dir(args.optima)
     path = args.out / "robustness.json"

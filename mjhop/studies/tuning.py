@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from mjhop.model.params import ParameterError
 from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
 from mjhop.studies.robustness import DEFAULT_SPREAD, ON_TARGET_GOAL, monte_carlo, nominal, summary
@@ -33,6 +34,17 @@ class WeightTuning:
     hops: int = 20
     margin: float = 0.05
     cost_limit: float = NOMINAL_COST_RATIO
+
+    def __post_init__(self) -> None:
+        if not self.scales or not all(math.isfinite(x) and x > 0 for x in self.scales):
+            raise ParameterError(f"WeightTuning.scales = {self.scales!r}: give one or more positive weight scales")
+        if self.samples < 1 or self.hops < 3:
+            raise ParameterError(
+                f"WeightTuning: samples = {self.samples} (need at least 1), hops = {self.hops} (need at least 3: "
+                "on target counts hops 3 on)"
+            )
+        if not (self.margin >= 0 and self.cost_limit > 0):
+            raise ParameterError(f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit a positive ratio")
 
     def record(self) -> dict:
         """The settings, as a study's row records them (so a row tuned otherwise is tuned again)."""
