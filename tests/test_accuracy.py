@@ -4,8 +4,8 @@ import json
 import math
 from dataclasses import replace
 
-from mjhop.model.trajectory import Grid
-from mjhop.solution import load, solution_path
+from mjhop.model.trajectory import Grid, Step
+from mjhop.solution import Status, load, solution_path
 from mjhop.verify.accuracy import check_all, miss, refine_inaccurate
 from mjhop.verify.integrate import reintegrate
 from tests.conftest import COARSE
@@ -70,7 +70,7 @@ def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeyp
         if hold:
             return real(problem, design, grid, options, hold=True)
         record = StartRecord(
-            f"release[{design.label}]", "Maximum_CpuTime_Exceeded", False, math.nan, 9, 1.0, grid.intervals
+            design.origin.then(Step.RELEASE), Status.MAX_CPU_TIME, False, math.nan, 9, 1.0, grid.intervals
         )
         return solver.StartOutcome(problem.name, record, None)
 

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mjhop.solution import load
+from mjhop.solution import Status, load
 from tests.conftest import OPTIMA
 
 MJHOP = Path(sys.executable).with_name("mjhop")
@@ -91,7 +91,7 @@ def test_a_perturbed_optimum_fails_with_exit_1(command, tmp_path):
 def test_an_unconverged_solution_never_passes(tmp_path):
     """The numbers of a shipped optimum, marked unconverged: every output says so, and it does not pass."""
     sol = load(OPTIMA / f"{CHEAP}.json")
-    path = replace(sol, converged=False, status="Maximum_CpuTime_Exceeded").save(tmp_path)
+    path = replace(sol, converged=False, status=Status.MAX_CPU_TIME).save(tmp_path)
     for command in ("check", "validate"):
         res = run(command, str(path))
         assert res.returncode == 1 and "NOT CONVERGED" in res.stdout and "not an optimum" in res.stdout

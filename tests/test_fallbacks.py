@@ -5,6 +5,7 @@ from dataclasses import replace
 import pytest
 
 from mjhop.model.problem import make_problem
+from mjhop.solution import Status
 
 
 def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_solution):
@@ -17,11 +18,11 @@ def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_s
 
     free, held = coarse_solution, held_solution
     assert held.converged and held.cost > free.cost * (1 + 1e-3)
-    failed = replace(free, converged=False, status="Maximum_CpuTime_Exceeded")
+    failed = replace(free, converged=False, status=Status.MAX_CPU_TIME)
     assert release_sources(failed, [free, held], siblings=False) == [(held, False)]
     assert release_sources(free, [held], siblings=False) == [] and release_sources(held, [held], siblings=True) == []
     got = release_many({free.name: failed}, [held], COARSE)[free.name]
-    assert got.converged and got.status == "Solve_Succeeded" and got.problem == free.problem
+    assert got.converged and got.status == Status.SOLVE_SUCCEEDED and got.problem == free.problem
     assert got.cost == pytest.approx(free.cost, rel=1e-4) and got.k == pytest.approx(free.k, rel=1e-2)
     assert got.starts[:-1] == failed.starts and got.starts[-1].label == f"release[{held.trajectory.label}]"
     stopped = release_many({free.name: failed}, [held], replace(COARSE, release_max_iter=1))[free.name]
@@ -40,7 +41,7 @@ def test_a_sibling_optimum_is_held_for_this_cost_then_released(coarse_solution):
 
     el = coarse_solution
     therm = make_problem("pea", "therm", "frictionless")
-    failed = replace(el, problem=therm, converged=False, status="Maximum_CpuTime_Exceeded")
+    failed = replace(el, problem=therm, converged=False, status=Status.MAX_CPU_TIME)
     assert release_sources(failed, [el], siblings=False) == []
     assert release_sources(failed, [el], siblings=True) == [(el, True)]
     got = release_many({therm.name: failed}, [el], replace(COARSE, release_siblings=True))[therm.name]

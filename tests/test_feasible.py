@@ -4,7 +4,9 @@ design known, and a held design stands for the free problem but not the reverse.
 from dataclasses import replace
 
 from mjhop.model.problem import make_problem
+from mjhop.model.trajectory import Origin
 from mjhop.ocp.solver import transcription
+from mjhop.solution import Status
 
 
 def test_an_optimum_satisfies_its_constraints_and_a_lifted_apex_does_not(coarse_solution):
@@ -35,12 +37,12 @@ def test_an_unconverged_problem_reports_the_cheapest_feasible_design(coarse_solu
         el,
         problem=make_problem("pea", "mech", "frictionless"),
         converged=False,
-        status="Maximum_CpuTime_Exceeded",
+        status=Status.MAX_CPU_TIME,
         max_violation=0.1,
-        trajectory=replace(el.trajectory, label="polish[cold-0]"),
+        trajectory=replace(el.trajectory, origin=Origin.parse("polish[cold-0]")),
     )
     got = best_feasible(failed, [el])
-    assert got.name == "frictionless-pea-mech" and not got.converged and got.status == "Maximum_CpuTime_Exceeded"
+    assert got.name == "frictionless-pea-mech" and not got.converged and got.status == Status.MAX_CPU_TIME
     assert got.cost == el.costs_smoothed["mech"] and got.trajectory.label == "feasible[frictionless-pea-el]"
     assert got.feasible and got.starts == failed.starts
     elsewhere = replace(el, problem=make_problem("pea", "el", "ballscrew"))

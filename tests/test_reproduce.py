@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from mjhop.solution import load, solution_path
+from mjhop.model.trajectory import Origin
+from mjhop.solution import Status, load, solution_path
 from mjhop.studies import reproduce, summary
 
 from .conftest import COARSE
@@ -142,12 +143,12 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
     from mjhop.model.problem import make_problem
 
     mech = make_problem("pea", "mech", "frictionless")
-    attempt = replace(coarse_solution.trajectory, label="polish[cold-0]")
+    attempt = replace(coarse_solution.trajectory, origin=Origin.parse("polish[cold-0]"))
     failed = replace(
         coarse_solution,
         problem=mech,
         converged=False,
-        status="Maximum_CpuTime_Exceeded",
+        status=Status.MAX_CPU_TIME,
         max_violation=0.1,
         trajectory=attempt,
     )
@@ -159,7 +160,7 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
     kept = reproduce._with_feasible_designs(tmp_path, existing, existing.values())
     back = load(solution_path(tmp_path, mech))
     for sol in (kept[mech.name], back):
-        assert not sol.converged and sol.feasible and sol.status == "Maximum_CpuTime_Exceeded"
+        assert not sol.converged and sol.feasible and sol.status == Status.MAX_CPU_TIME
         assert sol.trajectory.label == "feasible[frictionless-pea-el]"
         assert sol.cost == pytest.approx(coarse_solution.costs_smoothed["mech"])
 
@@ -193,7 +194,7 @@ def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(
     from its converged fixed-design optimum with k and n_r free, and the converged result is saved."""
     from dataclasses import replace
 
-    failed = replace(coarse_solution, converged=False, status="Maximum_CpuTime_Exceeded")
+    failed = replace(coarse_solution, converged=False, status=Status.MAX_CPU_TIME)
     got = reproduce._release(tmp_path, {failed.name: failed}, [held_solution], COARSE, None, None)[failed.name]
     assert got.converged and got.cost < held_solution.cost
     back = load(solution_path(tmp_path, failed.problem))

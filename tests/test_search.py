@@ -8,18 +8,19 @@ import pytest
 
 from mjhop.model.params import HopperParams
 from mjhop.model.problem import make_problem
-from mjhop.model.trajectory import Grid
+from mjhop.model.trajectory import Grid, Origin, Step
 from mjhop.ocp import search, solver
 from mjhop.ocp import tasks as ocp_tasks
 from mjhop.ocp.guesses import GuessSpec, build, default_specs
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import adapt
+from mjhop.solution import Status
 
 
 def test_adapt_keeps_the_overall_ratio():
     g = build("pea", HopperParams(), GuessSpec("passive", 20.0, 400.0))
     target = make_problem("pea", "el", "knee")
-    a = adapt(g, 1.0, target, "x")
+    a = adapt(g, 1.0, target, Origin(Step.WARM, "x"))
     assert a.n_r * 2.0 == pytest.approx(400.0)
     np.testing.assert_allclose(a.control_T, g.control_T)
 
@@ -52,7 +53,9 @@ def test_polish_candidates_are_distinct_optima():
     from mjhop.solution import StartRecord
 
     def outcome(cost, label):
-        return StartOutcome("p", StartRecord(label, "Solve_Succeeded", True, cost, 1, 0.1, (2, 2, 2)), None)
+        return StartOutcome(
+            "p", StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, True, cost, 1, 0.1, (2, 2, 2)), None
+        )
 
     ranked = [outcome(0.25, "a"), outcome(0.25 * (1 + 1e-9), "b"), outcome(0.30, "c")]
     assert [o.record.label for o in _polish_candidates(ranked, 2)] == ["a", "c"]
@@ -106,15 +109,15 @@ def _fake_polish(fine: dict[str, float | None]):
             seen.append(t.guess.label)
             cost = fine[t.guess.label]
             record = StartRecord(
-                f"polish[{t.guess.label}]",
-                "Solve_Succeeded" if cost else "Maximum_CpuTime_Exceeded",
+                t.guess.origin.then(Step.POLISH),
+                Status.SOLVE_SUCCEEDED if cost else Status.MAX_CPU_TIME,
                 cost is not None,
                 cost or float("nan"),
                 10,
                 0.1,
                 (48, 40, 48),
             )
-            out.append(solver.StartOutcome(t.problem.name, record, replace(t.guess, label=record.label)))
+            out.append(solver.StartOutcome(t.problem.name, record, replace(t.guess, origin=record.origin)))
         return out
 
     return run, seen
@@ -129,8 +132,8 @@ def _coarse_outcomes(problem, costs: dict[str, float]):
     return [
         solver.StartOutcome(
             problem.name,
-            StartRecord(label, "Solve_Succeeded", True, c, 10, 0.1, (24, 20, 24)),
-            replace(guess, label=label),
+            StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, True, c, 10, 0.1, (24, 20, 24)),
+            replace(guess, origin=Origin.parse(label)),
         )
         for label, c in costs.items()
     ]
@@ -172,11 +175,15 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution):
                 polishes.append(label)
                 label = f"polish[{label}]"
             cost = {"x": 0.25, "y": 0.27}[t.guess.label] * (0.9 if t.kind == "polish" else 1.0)
-            record = StartRecord(label, "Solve_Succeeded", True, cost, 10, 0.1, grid)
-            out.append(solver.StartOutcome(problem.name, record, replace(coarse_solution.trajectory, label=label)))
+            record = StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, True, cost, 10, 0.1, grid)
+            out.append(
+                solver.StartOutcome(
+                    problem.name, record, replace(coarse_solution.trajectory, origin=Origin.parse(label))
+                )
+            )
         return out
 
-    warm = {problem.name: [replace(coarse_solution.trajectory, label=x) for x in ("x", "y")]}
+    warm = {problem.name: [replace(coarse_solution.trajectory, origin=Origin(Step.GUESS, x)) for x in ("x", "y")]}
     options = replace(SolverOptions(), fine_grid=coarse_solution.grid, extra_polishes=0)
 
     def run(problems, options, **kw):
@@ -184,19 +191,19 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution):
 
     nothing_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25, 0.27)})
     assert polishes == [] and not nothing_new[problem.name].converged
-    assert nothing_new[problem.name].status == search.NOT_POLISHED
+    assert nothing_new[problem.name].status == Status.NOT_POLISHED
     one_new = run([problem], options, warm=warm, warm_only=True, polished_before={problem.name: (0.25 * (1 + 1e-7),)})
     assert polishes == ["y"] and one_new[problem.name].converged
 
 
 def test_the_coarse_costs_a_record_shows_polished():
-    """Polish records name their coarse start by label; a failed polish, a coarse start without a polish, a
-    label shared by coarse starts of different costs and a solve on another grid give nothing."""
+    """Polish records name their coarse start by origin; a failed polish, a coarse start without a polish, an
+    origin shared by coarse starts of different costs and a solve on another grid give nothing."""
     from mjhop.ocp.search import polished_coarse_costs
     from mjhop.solution import StartRecord
 
     def rec(label, cost, converged=True, grid=(2, 2, 2)):
-        return StartRecord(label, "Solve_Succeeded", converged, cost, 1, 0.1, grid)
+        return StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, converged, cost, 1, 0.1, grid)
 
     fine = (4, 4, 4)
     records = (
@@ -229,7 +236,7 @@ def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
     starved = replace(COARSE, starts=1, polish_candidates=1, polish_max_cpu_s=0.005, long_polish_max_cpu_s=60.0)
     rescued = solve(problem, starved)
     assert rescued.converged
-    assert [r.label.split("[")[0] for r in rescued.starts][1:] == ["polish", "long-polish"]
+    assert [r.origin.step for r in rescued.starts][1:] == [Step.POLISH, Step.LONG_POLISH]
     assert not solve(problem, replace(starved, long_polish_max_cpu_s=0.0)).converged
 
 
@@ -244,8 +251,8 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate():
     guess = build(problem.actuator, problem.params, default_specs("sea", 1.0, 1)[0])
 
     def outcome(label, cost, converged=True):
-        record = StartRecord(label, "Solve_Succeeded", converged, cost, 10, 0.1, (24, 20, 24))
-        return solver.StartOutcome(problem.name, record, replace(guess, label=label))
+        record = StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, converged, cost, 10, 0.1, (24, 20, 24))
+        return solver.StartOutcome(problem.name, record, replace(guess, origin=Origin.parse(label)))
 
     coarse = [outcome(f"c{i}", c) for i, c in enumerate((0.20, 0.201, 0.23, 0.24, 0.25))]
     fine = {"c0": 1.1, "c1": 1.1, "c2": 1.05, "c3": 0.22, "c4": 0.21}  # what polishing each would give

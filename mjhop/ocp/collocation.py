@@ -36,7 +36,7 @@ import numpy as np
 from mjhop.model.costs import EnergyBooks, integrand
 from mjhop.model.dynamics import PARAM_NAMES, HybridModel, P, param_vector, smooth_max0
 from mjhop.model.params import Bounds, HopperParams
-from mjhop.model.trajectory import Grid, PhaseArrays, Trajectory
+from mjhop.model.trajectory import Grid, Origin, PhaseArrays, Trajectory
 
 COST_WEIGHTS = {"mech": (1.0, 0.0, 0.0), "therm": (0.0, 1.0, 0.0), "el": (0.0, 0.0, 1.0)}
 DURATION_BOUNDS = (0.02, 4.0)
@@ -240,7 +240,9 @@ class Transcription:
         parts = [starts[ph] + durations[ph] * self.control_tau(ph)[:-1] for ph in range(3)]
         return np.concatenate([*parts, [starts[3]]])
 
-    def unpack_numeric(self, x: np.ndarray, T_mmax: float, label: str = "", bounds: Bounds | None = None) -> Trajectory:
+    def unpack_numeric(
+        self, x: np.ndarray, T_mmax: float, origin: Origin | None = None, bounds: Bounds | None = None
+    ) -> Trajectory:
         """Trajectory from the NLP variables x (see `pack`); k and n_r are clipped into `bounds`, which
         IPOPT may overstep by its bound tolerance (1e-8)."""
         s = self.slices
@@ -254,7 +256,13 @@ class Transcription:
             for ph in range(3)
         )
         return Trajectory(
-            float(k), float(n_r), durations, phases, self.control_times(durations), np.asarray(w[s[5]]) * T_mmax, label
+            float(k),
+            float(n_r),
+            durations,
+            phases,
+            self.control_times(durations),
+            np.asarray(w[s[5]]) * T_mmax,
+            origin or Origin(),
         )
 
     def violation(

@@ -9,6 +9,7 @@ import time
 from collections.abc import Iterable
 from dataclasses import replace
 
+from mjhop.model.trajectory import Step
 from mjhop.ocp.feasible import admissible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import polished_coarse_costs, solve_many, warm_guesses
@@ -98,7 +99,7 @@ def refine_many(
         Task(
             "release",
             s.problem,
-            replace(s.trajectory, label=f"refine[{s.trajectory.label}]"),
+            replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)),
             options,
             grid=options.refine_grid,
         )

@@ -7,6 +7,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import replace
 
+from mjhop.model.trajectory import Origin, Step
 from mjhop.ocp.solver import with_violation
 from mjhop.solution import Solution
 
@@ -16,7 +17,7 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
     if that is feasible, or the converged optimum of a sibling problem (same actuator, parameters and
     smoothing; another cost function, or the same problem with k and n_r held), which satisfies this
     problem's constraints because only the objective differs or the design was restricted (`admissible`).
-    The result stays `converged` False with the problem's own status and starts; its trajectory's label
+    The result stays `converged` False with the problem's own status and starts; its trajectory's origin
     names where it came from. A converged solution is returned as is.
 
     Why: knee SEA C_mech's attempt (1.33, constraint violation 4e-2) is not even a hop, while the converged
@@ -30,12 +31,11 @@ def best_feasible(solution: Solution, others: Iterable[Solution]) -> Solution:
             continue
         other = with_violation(other)
         if other.feasible:
-            label = f"feasible[{other.name}]"
             candidates.append(
                 replace(
                     other,
                     problem=solution.problem,
-                    trajectory=replace(other.trajectory, label=label),
+                    trajectory=replace(other.trajectory, origin=Origin(Step.FEASIBLE, other.name)),
                     converged=False,
                     status=solution.status,
                     starts=solution.starts,

@@ -20,7 +20,7 @@ import numpy as np
 
 from mjhop.model.dynamics import HybridModel, param_vector
 from mjhop.model.params import HopperParams
-from mjhop.model.trajectory import PhaseArrays, Trajectory
+from mjhop.model.trajectory import Origin, PhaseArrays, Step, Trajectory
 
 STRATEGIES = ("passive", "clamp", "oscillate")
 _SAMPLES = 241
@@ -58,7 +58,7 @@ def build(actuator: str, params: HopperParams, spec: GuessSpec) -> Trajectory:
     phases = (PhaseArrays(tau, down), PhaseArrays(tau, stance), PhaseArrays(tau, up))
     durations = (t1, t2, t1)
     control_t, control_T = _inverse_dynamics(model, p, phases, durations)
-    return Trajectory(p.k, p.n_r, durations, phases, control_t, control_T, spec.label)
+    return Trajectory(p.k, p.n_r, durations, phases, control_t, control_T, Origin(Step.GUESS, spec.label))
 
 
 def _flight_down(p: HopperParams, spec: GuessSpec, actuator: str):

@@ -11,8 +11,7 @@ import numpy as np
 from mjhop.model.dynamics import PAPER_ALPHA, PAPER_SIGMA
 from mjhop.model.params import ParameterError
 from mjhop.model.trajectory import Grid
-
-CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+from mjhop.solution import Status
 
 LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl")
 """IPOPT's sparse linear solvers. The casadi wheel ships mumps and spral; on the knee polish spral took about
@@ -33,7 +32,7 @@ def check_linear_solver(name: str) -> None:
         status = probe.stats()["return_status"]
     except RuntimeError as exc:
         status = str(exc).splitlines()[-1]
-    if status not in CONVERGED:
+    if not Status.of(status).converged:
         raise ParameterError(
             f"linear solver {name!r} is not available to IPOPT here ({status}): the HSL solvers need HSL's "
             "libhsl.so on LD_LIBRARY_PATH, pardiso the Pardiso library; mumps (the default) always works"

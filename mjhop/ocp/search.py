@@ -17,18 +17,16 @@ from dataclasses import replace
 import numpy as np
 
 from mjhop.model.problem import Problem
-from mjhop.model.trajectory import Grid, Trajectory
+from mjhop.model.trajectory import Grid, Origin, Step, Trajectory
 from mjhop.ocp import guesses
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.solver import StartOutcome, by_problem, cheapest_first, finish
 from mjhop.ocp.tasks import Progress, Runner, Task, open_pool, runner
-from mjhop.solution import Solution
-
-NOT_POLISHED = "not polished (coarse grid only)"
+from mjhop.solution import Solution, Status
 
 
-def adapt(traj: Trajectory, source_nl: float, problem: Problem, label: str) -> Trajectory:
+def adapt(traj: Trajectory, source_nl: float, problem: Problem, origin: Origin) -> Trajectory:
     """A trajectory of another problem as a guess for `problem`: same overall ratio n where the
     n_r bounds allow, and the torque rescaled so the motor's output force is unchanged."""
     bd = problem.params.bounds
@@ -36,7 +34,7 @@ def adapt(traj: Trajectory, source_nl: float, problem: Problem, label: str) -> T
     n_r = float(np.clip(n / problem.params.transmission.n_l, *bd.n_r))
     n_new = n_r * problem.params.transmission.n_l
     k = float(np.clip(traj.k, *bd.k))
-    return replace(traj, k=k, n_r=n_r, control_T=traj.control_T * n / n_new, label=label)
+    return replace(traj, k=k, n_r=n_r, control_T=traj.control_T * n / n_new, origin=origin)
 
 
 def warm_guesses(problem: Problem, sources: dict[str, Solution], *, related_only: bool) -> list[Trajectory]:
@@ -44,7 +42,7 @@ def warm_guesses(problem: Problem, sources: dict[str, Solution], *, related_only
 
     related_only: keep only those sharing the cost function or the transmission (the neighbours)."""
     return [
-        adapt(s.trajectory, s.problem.params.transmission.n_l, problem, f"warm[{name}]")
+        adapt(s.trajectory, s.problem.params.transmission.n_l, problem, Origin(Step.WARM, name))
         for name, s in sources.items()
         if s.converged
         and s.problem.actuator == problem.actuator
@@ -127,7 +125,7 @@ def solve_many(
                 continue
             chosen = attempts[0]
             if chosen not in polished.get(p.name, []):  # a coarse start, nothing polished: never an optimum
-                chosen = replace(chosen, record=replace(chosen.record, converged=False, status=NOT_POLISHED))
+                chosen = replace(chosen, record=replace(chosen.record, converged=False, status=Status.NOT_POLISHED))
         solutions[p.name] = finish(p, chosen, options, starts, time.perf_counter() - t0)
     designs = [*siblings, *solutions.values()]
     return {name: best_feasible(s, designs) for name, s in solutions.items()}
@@ -154,7 +152,7 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
         for nb in _neighbours(p, problems):
             if best.get(nb.name):
                 src = best[nb.name][0].trajectory
-                guess = adapt(src, nb.params.transmission.n_l, p, f"warm[{nb.name}]")
+                guess = adapt(src, nb.params.transmission.n_l, p, Origin(Step.WARM, nb.name))
                 tasks.append(Task("start", p, guess, options))
     for name, got in by_problem(run(tasks, "warm starts")).items():
         outcomes[name].extend(got)
@@ -204,18 +202,18 @@ def _friction_free(problem: Problem, guess: Trajectory) -> bool:
 
 
 def _cold_task(problem: Problem, guess: Trajectory, options: SolverOptions, *, sharp: bool) -> Task:
-    label = guess.label + (" alpha0=sharp" if sharp else "")
-    return Task("start", problem, replace(guess, label=label), options, sharp=sharp)
+    origin = guess.origin.with_sharp() if sharp else guess.origin
+    return Task("start", problem, replace(guess, origin=origin), options, sharp=sharp)
 
 
 def _unique_starts(tasks: list[Task]) -> list[Task]:
-    """The tasks without repeats of a start already among them (same problem and guess label): a solve is
+    """The tasks without repeats of a start already among them (same problem and guess origin): a solve is
     deterministic, so a repeat finds nothing new. With k and n_r held, the cold starts' designs collapse onto
     the held one and some specs coincide (2 of the 8 cold starts of each SEA fixed-design problem)."""
-    seen: set[tuple[str, str]] = set()
+    seen: set[tuple[str, Origin]] = set()
     out = []
     for t in tasks:
-        key = (t.problem.name, t.guess.label)
+        key = (t.problem.name, t.guess.origin)
         if key not in seen:
             seen.add(key)
             out.append(t)
@@ -247,17 +245,17 @@ def _among(cost: float, costs: Iterable[float], rtol: float = 1e-5) -> bool:
 
 def polished_coarse_costs(solution: Solution, coarse: Grid) -> tuple[float, ...]:
     """The costs of the starts on the `coarse` grid in `solution`'s record whose polish converged: a start
-    that reaches one of them again polishes to the same optimum. A polish record names its coarse start by
-    label; a label that several coarse starts of different costs share is left out (which of them was
+    that reaches one of them again polishes to the same optimum. A polish record's origin names its coarse
+    start's; an origin that several coarse starts of different costs share is left out (which of them was
     polished is unknown)."""
-    costs_by_label: dict[str, list[float]] = {}
+    costs_by_origin: dict[Origin, list[float]] = {}
     for r in solution.starts:
         if r.converged and tuple(r.grid) == coarse.intervals:
-            costs_by_label.setdefault(r.label, []).append(r.cost)
+            costs_by_origin.setdefault(r.origin, []).append(r.cost)
     out = []
     for r in solution.starts:
-        source = r.label.split("[", 1)[1][:-1] if r.label.startswith(("polish[", "long-polish[")) else None
-        costs = costs_by_label.get(source, []) if r.converged and source else []
+        source = r.origin.parent if r.origin.step in (Step.POLISH, Step.LONG_POLISH) else None
+        costs = costs_by_origin.get(source, []) if r.converged and source else []
         if costs and all(_among(c, costs[:1]) for c in costs):
             out.append(costs[0])
     return tuple(out)

@@ -20,10 +20,10 @@ import casadi as ca
 import numpy as np
 
 from mjhop.model.problem import Problem
-from mjhop.model.trajectory import Grid, Trajectory
+from mjhop.model.trajectory import Grid, Step, Trajectory
 from mjhop.ocp.collocation import Transcription
-from mjhop.ocp.options import CONVERGED, SolverOptions, geometric_schedule
-from mjhop.solution import Solution, StartRecord
+from mjhop.ocp.options import SolverOptions, geometric_schedule
+from mjhop.solution import Solution, StartRecord, Status
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ def solve_start(
     w = np.clip(tc.pack(guess, params.T_mmax), lbx, ubx)
     lam = None
     t0, cpu0 = time.perf_counter(), time.process_time()
-    iterations, status = 0, "not run"
+    iterations, status = 0, Status.NOT_RUN
     f = float("nan")
     pending = list(schedule or options.schedule())
     done: tuple[float, float] | None = None  # the last (sigma, alpha) solved
@@ -180,11 +180,11 @@ def solve_start(
             res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
             stats = solver.stats()
             iterations += int(stats.get("iter_count", 0))
-            status = str(stats.get("return_status", "unknown"))
-            if status in CONVERGED:
+            status = Status.of(stats.get("return_status", Status.UNKNOWN))
+            if status.converged:
                 break
         x_new = np.asarray(res["x"]).ravel()
-        if status in CONVERGED and np.all(np.isfinite(x_new)):
+        if status.converged and np.all(np.isfinite(x_new)):
             w, f, lam, done = x_new, float(res["f"]), (res["lam_x"], res["lam_g"]), (sigma, alpha)
             continue
         if splittable:
@@ -195,11 +195,11 @@ def solve_start(
         if np.all(np.isfinite(x_new)):
             w = x_new  # the failed stage's last iterate (reported as unconverged); later stages are not run
         else:
-            status = "non-finite iterate"
+            status = Status.NON_FINITE
         break
-    converged = status in CONVERGED
+    converged = status.converged
     record = StartRecord(
-        guess.label,
+        guess.origin,
         status,
         converged,
         f if converged else float("nan"),
@@ -207,7 +207,7 @@ def solve_start(
         round(time.perf_counter() - t0, 3),
         grid.intervals,
     )
-    traj = tc.unpack_numeric(w, params.T_mmax, guess.label, params.bounds) if np.all(np.isfinite(w)) else None
+    traj = tc.unpack_numeric(w, params.T_mmax, guess.origin, params.bounds) if np.all(np.isfinite(w)) else None
     return StartOutcome(problem.name, record, traj)
 
 
@@ -221,10 +221,10 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
     polish converged ballscrew SEA C_mech by itself.
     """
     schedule = options.polish_schedule(friction=problem.params.transmission.friction)
-    label = f"{'long-polish' if long else 'polish'}[{coarse.label}]"
+    step = Step.LONG_POLISH if long else Step.POLISH
     return solve_start(
         problem,
-        replace(coarse, label=label),
+        replace(coarse, origin=coarse.origin.then(step)),
         options.for_polish(long=long),
         grid=options.fine_grid,
         schedule=schedule,
@@ -265,13 +265,18 @@ def release(
     if hold:
         held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
         first = solve_start(
-            held, replace(design, label=f"hold[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+            held, replace(design, origin=design.origin.then(Step.HOLD)), budget, grid=grid, schedule=schedule, near=True
         )
         if not first.record.converged or first.trajectory is None:
             return StartOutcome(problem.name, first.record, None)
         design = first.trajectory
     out = solve_start(
-        problem, replace(design, label=f"release[{design.label}]"), budget, grid=grid, schedule=schedule, near=True
+        problem,
+        replace(design, origin=design.origin.then(Step.RELEASE)),
+        budget,
+        grid=grid,
+        schedule=schedule,
+        near=True,
     )
     if first is None:
         return out

@@ -22,6 +22,7 @@ The .json is written last, so a solution is complete exactly when its .json load
 """
 
 from mjhop.solution.reader import REQUIRED_KEYS, SolutionFileError, load, load_dir
+from mjhop.solution.status import Status
 from mjhop.solution.value import FEASIBILITY_TOL, SCHEMA, SCHEMAS, Solution, StartRecord, cheaper, solution_path
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "Solution",
     "SolutionFileError",
     "StartRecord",
+    "Status",
     "cheaper",
     "load",
     "load_dir",

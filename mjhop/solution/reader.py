@@ -15,7 +15,8 @@ from mjhop.model.costs import EnergyBooks
 from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, HopperParams, ParameterError
 from mjhop.model.problem import Problem
-from mjhop.model.trajectory import Grid, PhaseArrays, Trajectory
+from mjhop.model.trajectory import Grid, Origin, PhaseArrays, Trajectory
+from mjhop.solution.status import Status
 from mjhop.solution.value import SCHEMA, SCHEMAS, Solution, StartRecord
 
 REQUIRED_KEYS = (
@@ -239,7 +240,9 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
     costs_smoothed, costs_exact = _cost_table(meta, "costs_smoothed"), _cost_table(meta, "costs_exact")
     if _number(meta, "cost") != costs_smoothed[problem.cost_fn]:
         raise _FieldError(f"cost = {meta['cost']!r}, expected costs_smoothed[{problem.cost_fn!r}]")
-    traj = Trajectory(k, n_r, durations, phases, control_t, control_T.astype(float), label=str(meta.get("label", "")))
+    traj = Trajectory(
+        k, n_r, durations, phases, control_t, control_T.astype(float), Origin.parse(str(meta.get("label", "")))
+    )
     return Solution(
         problem,
         traj,
@@ -248,7 +251,7 @@ def _from_files(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Solution
         costs_exact,
         _breakdown(meta),
         _typed(meta, "converged", bool, "true or false"),
-        _typed(meta, "status", str, "IPOPT's status"),
+        _status(_typed(meta, "status", str, "IPOPT's status"), "status"),
         _number(meta, "sigma", positive=True),
         _number(meta, "alpha", positive=True),
         _starts(meta),
@@ -277,6 +280,13 @@ def _breakdown(meta: dict[str, Any]) -> EnergyBooks:
     return EnergyBooks(**values)
 
 
+def _status(text: object, where: str) -> Status:
+    """The Status a file's text names (one that a solve writes); another text is a corrupt or foreign file."""
+    if text not in Status._value2member_map_:
+        raise _FieldError(f"{where} = {text!r} is not a solve status (one of {', '.join(map(repr, Status))})")
+    return Status(text)
+
+
 def _starts(meta: dict[str, Any]) -> tuple[StartRecord, ...]:
     records = _typed(meta, "starts", list, "a list of start records")
     out = []
@@ -284,8 +294,8 @@ def _starts(meta: dict[str, Any]) -> tuple[StartRecord, ...]:
         try:
             out.append(
                 StartRecord(
-                    str(s["label"]),
-                    str(s["status"]),
+                    Origin.parse(str(s["label"])),
+                    _status(s["status"], f"starts[{i}].status"),
                     bool(s["converged"]),
                     float("nan") if s["cost"] is None else float(s["cost"]),
                     int(s["iterations"]),

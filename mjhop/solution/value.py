@@ -16,7 +16,8 @@ from mjhop.fileio import atomic_write, jsonable
 from mjhop.model.costs import EnergyBooks
 from mjhop.model.params import HopperParams
 from mjhop.model.problem import Problem
-from mjhop.model.trajectory import Grid, Trajectory
+from mjhop.model.trajectory import Grid, Origin, Trajectory
+from mjhop.solution.status import Status
 
 SCHEMA = "mjhop.solution/2"
 SCHEMAS = (SCHEMA, "mjhop.solution/1")
@@ -27,15 +28,19 @@ FEASIBILITY_TOL = 1e-6
 
 @dataclass(frozen=True)
 class StartRecord:
-    """One start of a multi-start: its initial guess, IPOPT's final status, cost and effort."""
+    """One start of a multi-start: where its initial guess came from, IPOPT's final status, cost and effort."""
 
-    label: str
-    status: str
+    origin: Origin
+    status: Status
     converged: bool
     cost: float
     iterations: int
     wall_s: float
     grid: tuple[int, int, int]
+
+    @property
+    def label(self) -> str:
+        return str(self.origin)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -60,7 +65,7 @@ class Solution:
     costs_exact: dict[str, float]
     breakdown: EnergyBooks
     converged: bool
-    status: str
+    status: Status
     sigma: float
     alpha: float
     starts: tuple[StartRecord, ...] = ()

@@ -37,6 +37,7 @@ from mjhop.model.params import (
     transmission,
 )
 from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Origin, Step
 from mjhop.ocp.fallbacks import chain_many
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
@@ -258,7 +259,7 @@ def solve_point(
     if todo:
         warm = {
             p.name: [
-                adapt(n.trajectory, n.problem.params.transmission.n_l, p, f"continuation[{nk}]")
+                adapt(n.trajectory, n.problem.params.transmission.n_l, p, Origin(Step.CONTINUATION, nk))
                 for nk, n in neighbours.items()
                 if nk.split("-")[0] == p.actuator
             ]
@@ -266,7 +267,7 @@ def solve_point(
         }
         for key in redo:
             previous = saved[key].trajectory
-            warm[problems[key].name].append(replace(previous, label=f"retry[{previous.label}]"))
+            warm[problems[key].name].append(replace(previous, origin=previous.origin.then(Step.RETRY)))
         solver = options.solver if fresh else replace(options.solver, starts=options.warm_starts_only)
         solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool, siblings=solutions.values())
         for key, p in todo.items():
