@@ -37,6 +37,8 @@ _PUBLIC = {
     "load": "mjhop.solution",
     "load_dir": "mjhop.solution",
     "SolverOptions": "mjhop.ocp.options",
+    "Budget": "mjhop.ocp.options",
+    "Status": "mjhop.solution",
     "solve": "mjhop.ocp.search",
     "reintegrate": "mjhop.verify.integrate",
     "build_model": "mjhop.sim.mjcf",

@@ -25,10 +25,14 @@ def test_a_held_design_set_free_reaches_the_free_optimum(coarse_solution, held_s
     assert got.converged and got.status == Status.SOLVE_SUCCEEDED and got.problem == free.problem
     assert got.cost == pytest.approx(free.cost, rel=1e-4) and got.k == pytest.approx(free.k, rel=1e-2)
     assert got.starts[:-1] == failed.starts and got.starts[-1].label == f"release[{held.trajectory.label}]"
-    stopped = release_many({free.name: failed}, [held], replace(COARSE, release_max_iter=1))[free.name]
+    stopped = release_many({free.name: failed}, [held], replace(COARSE, release=replace(COARSE.release, max_iter=1)))[
+        free.name
+    ]
     assert not stopped.converged and stopped.trajectory is failed.trajectory
     assert stopped.starts[-1].status == "Maximum_Iterations_Exceeded"
-    assert release_many({free.name: failed}, [held], replace(COARSE, release_max_cpu_s=0)) == {}
+    assert (
+        release_many({free.name: failed}, [held], replace(COARSE, release=replace(COARSE.release, max_cpu_s=0))) == {}
+    )
 
 
 def test_a_sibling_optimum_is_held_for_this_cost_then_released(coarse_solution):

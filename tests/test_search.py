@@ -233,11 +233,17 @@ def test_a_long_polish_rescues_a_problem_whose_polishes_hit_their_limit():
     from tests.conftest import COARSE
 
     problem = make_problem("pea", "el", "frictionless")
-    starved = replace(COARSE, starts=1, polish_candidates=1, polish_max_cpu_s=0.005, long_polish_max_cpu_s=60.0)
+    starved = replace(
+        COARSE,
+        starts=1,
+        polish_candidates=1,
+        polish=replace(COARSE.polish, max_cpu_s=0.005),
+        long_polish=replace(COARSE.long_polish, max_cpu_s=60.0),
+    )
     rescued = solve(problem, starved)
     assert rescued.converged
     assert [r.origin.step for r in rescued.starts][1:] == [Step.POLISH, Step.LONG_POLISH]
-    assert not solve(problem, replace(starved, long_polish_max_cpu_s=0.0)).converged
+    assert not solve(problem, replace(starved, long_polish=replace(starved.long_polish, max_cpu_s=0.0))).converged
 
 
 def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate():

@@ -82,8 +82,9 @@ class _StepLimitedSolver:
         return self._stats
 
 
-def _run_schedule(monkeypatch, schedule, max_ratio, **options):
-    """solve_start over `schedule` with the step-limited stand-in; (record, alphas tried)."""
+def _run_schedule(monkeypatch, schedule, max_ratio, split_cpu_s=180.0, **budget):
+    """solve_start over `schedule` on a start budget with `budget`'s fallbacks, with the step-limited stand-in;
+    (record, alphas tried)."""
 
     from tests.conftest import COARSE
 
@@ -92,7 +93,8 @@ def _run_schedule(monkeypatch, schedule, max_ratio, **options):
     monkeypatch.setattr(solver, "ipopt_solver", lambda *a, **k: fake)
     problem = make_problem("pea", "el", "knee")
     guess = search.cold_guesses(problem, 1)[0]
-    out = solver.solve_start(problem, guess, replace(COARSE, **options), schedule=schedule)
+    options = replace(COARSE, split_cpu_s=split_cpu_s)
+    out = solver.solve_start(problem, guess, options, replace(options.start, **budget), schedule=schedule)
     return out.record, log
 
 
@@ -119,30 +121,36 @@ def test_halving_is_bounded_then_the_restarts_are_tried(monkeypatch):
 
 
 def test_the_polish_has_the_fallbacks_and_the_multistart_not():
+    from mjhop.ocp.options import Budget
     from mjhop.ocp.solver import _attempts
 
     opts = SolverOptions()
-    kinds = lambda **kw: [k for k, _ in _attempts(**kw)]  # noqa: E731
-    assert kinds(first="cold", warm=False, splittable=False, options=opts) == ["cold"]
+    kinds = lambda **kw: [k for k, _ in _attempts(options=opts, **kw)]  # noqa: E731
+    assert kinds(first="cold", warm=False, splittable=False, budget=opts.start) == ["cold"]
     # a cold start's first call on the shorter budget (a failing one stalls there), the stages after it not
     short_first = SolverOptions(cold_max_cpu_s=4.0)
-    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, options=short_first)
-    assert first.max_cpu_s == 4.0 < short_first.max_cpu_s
+    [(_, first)] = _attempts(first="cold", warm=False, splittable=False, budget=short_first.start, options=short_first)
+    assert first.max_cpu_s == 4.0 < short_first.start.max_cpu_s
     assert all(
-        o.max_cpu_s == short_first.max_cpu_s
-        for _, o in _attempts(first="cold", warm=True, splittable=False, options=short_first)
+        b.max_cpu_s == short_first.start.max_cpu_s
+        for _, b in _attempts(first="cold", warm=True, splittable=False, budget=short_first.start, options=short_first)
     )
-    polish = opts.for_polish()
-    assert kinds(first="near", warm=True, splittable=False, options=polish) == ["warm", "near", "near-lbfgs"]
-    short = _attempts(first="near", warm=True, splittable=True, options=polish)
+    polish = opts.polish
+    assert kinds(first="near", warm=True, splittable=False, budget=polish) == ["warm", "near", "near-lbfgs"]
+    short = _attempts(first="near", warm=True, splittable=True, budget=polish, options=opts)
     assert [k for k, _ in short] == ["warm", "near"]
-    assert all(o.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s for _, o in short)
-    assert polish.max_splits == opts.polish_max_splits > 0 == opts.max_splits
+    assert all(b.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s for _, b in short)
+    assert polish.max_splits > 0 == opts.start.max_splits
+    assert polish.lbfgs_fallback and opts.long_polish.lbfgs_fallback and not opts.start.lbfgs_fallback
     with pytest.raises(ValueError, match="max_splits"):
-        SolverOptions(polish_max_splits=-1)
-    for bad in ({"step_max_cpu_s": 0.0}, {"max_cpu_s": -1.0}, {"split_cpu_s": float("nan")}, {"cold_max_cpu_s": 0}):
+        Budget(800, 15.0, max_splits=-1)
+    for bad in ({"step_max_cpu_s": 0.0}, {"split_cpu_s": float("nan")}, {"cold_max_cpu_s": 0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             SolverOptions(**bad)
+    with pytest.raises(ValueError, match=r"start\.max_cpu_s"):
+        SolverOptions(start=Budget(500, 0.0))
+    with pytest.raises(ValueError, match=r"max_cpu_s=-1\.0"):
+        Budget(500, -1.0)
     with pytest.raises(ValueError, match="linear_solver"):
         SolverOptions(linear_solver="ma99")
 
@@ -169,7 +177,7 @@ def test_sticking_motor_converges_with_the_scaled_motor_velocity():
     el = load(OPTIMA / "knee-sea-el.json")
     held = make_problem("sea", "mech", "knee", fix_k=el.k, fix_nr=el.n_r)
     opts = SolverOptions()
-    budget = replace(opts, max_iter=opts.release_max_iter, max_cpu_s=opts.release_max_cpu_s)
-    out = solve_start(held, el.trajectory, budget, grid=el.grid, schedule=[(opts.sigma, opts.alpha)], near=True)
+    budget = replace(opts.release, lbfgs_fallback=False)
+    out = solve_start(held, el.trajectory, opts, budget, grid=el.grid, schedule=[(opts.sigma, opts.alpha)], near=True)
     assert out.record.converged, out.record.status
     assert out.record.cost < el.costs_smoothed["mech"]

@@ -47,7 +47,7 @@ THERM = sweep.SweepOptions(
     "n_l",
     (200.0, 250.0),
     cost_fns=("therm",),
-    solver=replace(COARSE, max_cpu_s=1e4, polish_max_cpu_s=1e4),
+    solver=replace(COARSE, start=replace(COARSE.start, max_cpu_s=1e4), polish=replace(COARSE.polish, max_cpu_s=1e4)),
     recheck_every=1,
 )
 """Two points of C_therm along n_l on the coarse test grid, the first the ballscrew case (n_l = 200). Only
@@ -138,7 +138,9 @@ def test_dask_sweep_equals_the_local_sweep(therm_sweep, tmp_path):
 
 def test_unconverged_points_are_solved_again_only_when_asked(tmp_path):
     """A CPU limit too short for IPOPT leaves the points unconverged; a plain rerun keeps them, a retry solves."""
-    starved = replace(COARSE, max_cpu_s=0.005, polish_max_cpu_s=0.005)
+    starved = replace(
+        COARSE, start=replace(COARSE.start, max_cpu_s=0.005), polish=replace(COARSE.polish, max_cpu_s=0.005)
+    )
     opts = sweep.SweepOptions("n_l", (150.0, 250.0), cost_fns=("therm",), solver=starved, recheck_every=1)
     first = sweep.run(tmp_path, opts)
     assert not any(s.converged for p in first for s in p.solutions.values())

@@ -157,8 +157,11 @@ def sweep_cmd(
     from mjhop.studies import summary, sweep
 
     try:
+        if bisections < 0 or long_polish_cpu < 0:
+            raise ValueError(f"--bisections {bisections}, --long-polish-cpu {long_polish_cpu}: use 0 or more")
         values = sweep.log_points(start, stop, points)
-        solver = replace(solver_options(starts, linear_solver), long_polish_max_cpu_s=long_polish_cpu)
+        solver = solver_options(starts, linear_solver)
+        solver = replace(solver, long_polish=replace(solver.long_polish, max_cpu_s=long_polish_cpu))
         opts = sweep.SweepOptions(
             quantity,
             sweep.with_cases(values, quantity) if cases else values,
@@ -168,8 +171,6 @@ def sweep_cmd(
             retry_unconverged=retry_unconverged,
             refine=refine,
         )
-        if bisections < 0 or long_polish_cpu < 0:
-            raise ValueError(f"--bisections {bisections}, --long-polish-cpu {long_polish_cpu}: use 0 or more")
     except ValueError as exc:
         fail(str(exc))
     check_executor(executor, address)

@@ -46,7 +46,7 @@ def release_many(
     `options.release_siblings` says; in parallel, on `pool` or `jobs` local processes); the cheapest converged
     release replaces the solution, and every attempt joins its record. Returns {name: solution} for the
     solutions that were tried."""
-    if options.release_max_cpu_s <= 0:
+    if not options.release.runs:
         return {}
     designs = list(designs)
     tasks = [
@@ -93,7 +93,7 @@ def refine_many(
     sweep's knee SEA C_therm at n_l = 2 (apex -1.004e-3) did not converge directly (CPU limit at 150 and
     300 s); held first, then set free, it converged (2540 iterations, 396 s): 0.5772, apex -5.6e-4."""
     solutions = [s for s in solutions if s.converged]
-    if options.refine_grid is None or options.release_max_cpu_s <= 0 or not solutions:
+    if options.refine_grid is None or not options.release.runs or not solutions:
         return {}
     tasks = [
         Task(

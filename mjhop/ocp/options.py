@@ -40,6 +40,38 @@ def check_linear_solver(name: str) -> None:
 
 
 @dataclass(frozen=True)
+class Budget:
+    """What each IPOPT call of one kind of solve may spend, and what a failed continuation stage of it tries next.
+
+    max_iter: IPOPT iterations per call; max_cpu_s: CPU seconds per call (CPU, not wall-clock, time: on a
+    loaded machine a wall-clock limit cut the same start short that converges on an idle one; 0: this kind of
+    solve is not run, where `SolverOptions` allows that); lbfgs_fallback: a failed stage is restarted once
+    more with a limited-memory Hessian (`solver._attempts`); max_splits: a failed continuation step is halved
+    from the last solved stage at most this often per solve."""
+
+    max_iter: int
+    max_cpu_s: float
+    lbfgs_fallback: bool = False
+    max_splits: int = 0
+
+    def __post_init__(self) -> None:
+        if self.max_iter < 1 or not self.max_cpu_s >= 0 or self.max_splits < 0:
+            raise ParameterError(
+                f"Budget(max_iter={self.max_iter!r}, max_cpu_s={self.max_cpu_s!r}, max_splits={self.max_splits!r}):"
+                " need at least 1 iteration, a CPU-time limit of 0 s or more and 0 or more splits"
+            )
+
+    @property
+    def runs(self) -> bool:
+        """Whether this kind of solve is run at all (a CPU-time limit above 0 s)."""
+        return self.max_cpu_s > 0
+
+    def capped(self, cpu_s: float) -> Budget:
+        """The same budget with at most `cpu_s` CPU seconds per call."""
+        return replace(self, max_cpu_s=min(self.max_cpu_s, cpu_s))
+
+
+@dataclass(frozen=True)
 class SolverOptions:
     """How hard and how finely to search.
 
@@ -47,17 +79,21 @@ class SolverOptions:
     continuation steps from (sigma_start, alpha_start) to (sigma, coarse_alpha); the polish on the
     fine grid then raises alpha geometrically to the paper's `alpha` in `polish_stages` steps. The
     coarse grid cannot resolve the alpha = 100 friction sign (it acts as a damper of order 1e4-1e5 at
-    zero motor speed), the fine grid can. max_iter: IPOPT iterations per stage; max_cpu_s: CPU-time
-    limit of one IPOPT call [s] (CPU, not wall-clock, time: on a loaded machine a wall-clock limit cut the
-    same start short that converges on an idle one); starts: cold starts per problem; polish_candidates:
-    distinct coarse optima re-solved on the fine grid; extra_polishes: at most this many more, one at a
-    time, while the best polished cost exceeds the next unpolished coarse optimum's by extra_polish_margin
-    (a coarse optimum can be an artefact of the coarse grid: frictionless SEA C_mech at apex 1.6 reached
-    0.204 at k = 1000 on the coarse grid and 1.098 on the fine one, from either of its two candidates).
-    lbfgs_fallback, max_splits: what a failed stage tries next (halving the continuation step from the
-    last solved stage, at most max_splits times per start and only while the start has used less than
-    split_cpu_s of CPU time; then an L-BFGS restart); the polish uses polish_lbfgs_fallback and
-    polish_max_splits, the multistart neither. mumps_permuting_scaling: MUMPS's permuting scaling, which
+    zero motor speed), the fine grid can.
+
+    What each kind of solve may spend (`Budget`): `start` (a multistart start: no fallbacks, since a start
+    that fails is one of many and each fallback can cost its CPU limit again), `polish` (the fine-grid re-solve
+    of a coarse optimum: L-BFGS restart and step halving), `long_polish` (a second, longer polish for a problem
+    whose polishes all failed; CPU limit 0: none) and `release` (setting a held design free, `solver.release`;
+    CPU limit 0: no release). Within a solve: the first, cold call of a start gets at most `cold_max_cpu_s`,
+    a warm-started step that may still be halved at most `step_max_cpu_s` (`solver._attempts`), and no step is
+    halved once the solve has used `split_cpu_s`.
+
+    starts: cold starts per problem; polish_candidates: distinct coarse optima re-solved on the fine grid;
+    extra_polishes: at most this many more, one at a time, while the best polished cost exceeds the next
+    unpolished coarse optimum's by extra_polish_margin (a coarse optimum can be an artefact of the coarse
+    grid: frictionless SEA C_mech at apex 1.6 reached 0.204 at k = 1000 on the coarse grid and 1.098 on the
+    fine one, from either of its two candidates). mumps_permuting_scaling: MUMPS's permuting scaling, which
     IPOPT computes once per call from the first KKT matrix and which goes stale as the barrier terms change
     within the call (factorisations then delay thousands of pivots). Off, the whole study ran faster and
     found three optima cheaper but two dearer (BENCHMARKS.md, `mjhop reproduce`), so it stays on: the
@@ -74,15 +110,13 @@ class SolverOptions:
     polish_sigma_stages: int = 4
     sigma: float = PAPER_SIGMA
     alpha: float = PAPER_ALPHA
-    max_iter: int = 500
-    max_cpu_s: float = 10.0  # a full run's converged starts took at most 16 s over all 12 stages
+    start: Budget = Budget(500, 10.0)  # a full run's converged starts took at most 16 s over all 12 stages
+    polish: Budget = Budget(800, 15.0, lbfgs_fallback=True, max_splits=10)
+    long_polish: Budget = Budget(3000, 0.0, lbfgs_fallback=True, max_splits=10)  # see solver.polish
+    release: Budget = Budget(5000, 300.0, lbfgs_fallback=True)  # see solver.release
     cold_max_cpu_s: float = 10.0  # the first, cold call of a start (see _attempts)
-    polish_max_iter: int = 800
-    polish_max_cpu_s: float = 15.0
-    long_polish_max_iter: int = 3000  # a second, longer polish for a problem whose polishes all failed
-    long_polish_max_cpu_s: float = 0.0  # CPU s per IPOPT call of the long polish; 0: none (see polish())
-    release_max_iter: int = 5000  # the release of a held design (see release())
-    release_max_cpu_s: float = 300.0  # its CPU s per IPOPT call; 0: no release
+    step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
+    split_cpu_s: float = 180.0  # no more halving once a solve has used this much CPU time [s]
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
     tol: float = 1e-8
@@ -92,14 +126,8 @@ class SolverOptions:
     extra_polish_margin: float = 0.1
     sharp_alpha_start: float = 10.0
     sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
-    lbfgs_fallback: bool = False  # a failed stage is retried with a limited-memory Hessian (see _attempts)
-    max_splits: int = 0  # a failed continuation step is halved at most this often per start
-    polish_lbfgs_fallback: bool = True
-    polish_max_splits: int = 10
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
     mumps_permuting_scaling: bool = True  # IPOPT's default; see the class doc
-    step_max_cpu_s: float = 12.0  # CPU s of a warm-started step that may still be halved (see _attempts)
-    split_cpu_s: float = 180.0  # no more halving once a start has used this much CPU time [s]
 
     def __post_init__(self) -> None:
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
@@ -110,23 +138,16 @@ class SolverOptions:
                 " (all but mumps and spral need the HSL or Pardiso libraries installed)"
             )
         limits = {
-            "max_cpu_s": self.max_cpu_s,
-            "polish_max_cpu_s": self.polish_max_cpu_s,
+            "start.max_cpu_s": self.start.max_cpu_s,
+            "polish.max_cpu_s": self.polish.max_cpu_s,
             "step_max_cpu_s": self.step_max_cpu_s,
             "cold_max_cpu_s": self.cold_max_cpu_s,
         }
-        if not self.release_max_cpu_s >= 0 or self.release_max_iter < 1:
-            raise ParameterError(
-                f"SolverOptions: release_max_cpu_s = {self.release_max_cpu_s!r} needs 0 (no release) "
-                f"or more, release_max_iter = {self.release_max_iter!r} at least 1"
-            )
         for name, value in limits.items():
             if not value > 0:
                 raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
         if not self.split_cpu_s >= 0:
             raise ParameterError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
-        if self.max_splits < 0 or self.polish_max_splits < 0:
-            raise ParameterError("SolverOptions: max_splits and polish_max_splits must be at least 0")
         if not 0.0 <= self.sharp_min_efficiency <= 1.0:
             raise ParameterError(
                 f"SolverOptions.sharp_min_efficiency = {self.sharp_min_efficiency!r}: a gearbox "
@@ -145,23 +166,6 @@ class SolverOptions:
         a0 = self.sharp_alpha_start if sharp else self.alpha_start
         return geometric_schedule(
             (self.sigma_start, min(a0, self.coarse_alpha)), (self.sigma, self.coarse_alpha), self.stages
-        )
-
-    def for_polish(self, *, long: bool = False) -> SolverOptions:
-        """The same options with the polish's (or the long polish's) iteration and time budget per IPOPT call,
-        and the polish's fallbacks for a failed stage (L-BFGS, step halving). The multistart goes without
-        them: a start that fails is one of many, and each fallback can cost up to max_cpu_s again."""
-        budget = (
-            (self.long_polish_max_iter, self.long_polish_max_cpu_s)
-            if long
-            else (self.polish_max_iter, self.polish_max_cpu_s)
-        )
-        return replace(
-            self,
-            max_iter=budget[0],
-            max_cpu_s=budget[1],
-            lbfgs_fallback=self.polish_lbfgs_fallback,
-            max_splits=self.polish_max_splits,
         )
 
     def polish_schedule(self, *, friction: bool = True) -> list[tuple[float, float]]:

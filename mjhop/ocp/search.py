@@ -167,7 +167,7 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
     polished = by_problem(run(tasks, "polish"))
     _polish_repeats(problems, candidates, chosen, polished, options, run)
     _polish_further(problems, candidates, polished, options, run)
-    if options.long_polish_max_cpu_s > 0:
+    if options.long_polish.runs:
         failed = [p for p in problems if candidates[p.name] and not cheapest_first(polished.get(p.name, []))]
         tasks = [Task("long-polish", p, candidates[p.name][0].trajectory, options) for p in failed]
         for name, got in by_problem(run(tasks, "long polish")).items():

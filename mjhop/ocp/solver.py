@@ -22,7 +22,7 @@ import numpy as np
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Step, Trajectory
 from mjhop.ocp.collocation import Transcription
-from mjhop.ocp.options import SolverOptions, geometric_schedule
+from mjhop.ocp.options import Budget, SolverOptions, geometric_schedule
 from mjhop.solution import Solution, StartRecord, Status
 
 
@@ -60,38 +60,41 @@ def transcription(actuator: str, grid: Grid) -> Transcription:
     return _TRANSCRIPTIONS[key]
 
 
-def _attempts(*, first: str, warm: bool, splittable: bool, options: SolverOptions) -> list[tuple[str, SolverOptions]]:
-    """The (solver kind, options) one continuation stage tries, in order, until one converges.
+def _attempts(
+    *, first: str, warm: bool, splittable: bool, budget: Budget, options: SolverOptions
+) -> list[tuple[str, Budget]]:
+    """The (solver kind, budget) one continuation stage of a solve on `budget` tries, in order, until one
+    converges.
 
-    A primal-dual warm start from the previous stage, then a restart from its primal point (which may
-    jump to another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may
-    still be halved (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and
-    warm-starting again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee
-    PEA C_el's polish: 6 failed attempts of 15-22 s each, every success under 2 s). Otherwise, at the full
-    budget, a third restart uses a quasi-Newton (L-BFGS) Hessian. It exists for the sharp friction sign:
-    at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
-    indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s
-    CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the
-    first fine stage on it needs hundreds of iterations per stage.
+    A primal-dual warm start from the previous stage, then a restart from its primal point (which may jump to
+    another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may still be halved
+    (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and warm-starting again costs
+    a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's polish: 6 failed attempts
+    of 15-22 s each, every success under 2 s). Otherwise, at the full budget, a third restart uses a quasi-Newton
+    (L-BFGS) Hessian where the budget has that fallback (`Budget.lbfgs_fallback`). It exists for the sharp friction
+    sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
+    indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s CPU) while
+    L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the first fine stage on it
+    needs hundreds of iterations per stage.
 
-    The first call of a cold start gets at most `cold_max_cpu_s`. Where a cold start fails, it fails there,
-    stalled (every one of the 23 failed cold starts of the six knee problems: 22-305 iterations in the 10 s
-    of max_cpu_s, against 12-20 ms per iteration in a healthy call), but a shorter budget is not safe: at 6 s
-    the longest first call of a converging knee start (5.6 s) fitted, while ballscrew SEA C_therm's cold start
-    7 (417 healthy iterations, 5.8-8.7 s of CPU depending on the machine's speed that day) was cut in a full
-    run; so the default is max_cpu_s."""
+    The first call of a cold start gets at most `cold_max_cpu_s`. Where a cold start fails, it fails there, stalled
+    (every one of the 23 failed cold starts of the six knee problems: 22-305 iterations in the 10 s of the start's
+    max_cpu_s, against 12-20 ms per iteration in a healthy call), but a shorter budget is not safe: at 6 s the
+    longest first call of a converging knee start (5.6 s) fitted, while ballscrew SEA C_therm's cold start 7 (417
+    healthy iterations, 5.8-8.7 s of CPU depending on the machine's speed that day) was cut in a full run; so the
+    default is the start's max_cpu_s."""
     if first == "cold" and not warm:
-        options = replace(options, max_cpu_s=min(options.max_cpu_s, options.cold_max_cpu_s))
+        budget = budget.capped(options.cold_max_cpu_s)
     kinds = ["warm", "near"] if warm else [first]
     if warm and splittable:
-        short = replace(options, max_cpu_s=min(options.step_max_cpu_s, options.max_cpu_s))
+        short = budget.capped(options.step_max_cpu_s)
         return [(kind, short) for kind in kinds]
-    if options.lbfgs_fallback:
+    if budget.lbfgs_fallback:
         kinds.append("near-lbfgs")
-    return [(kind, options) for kind in kinds]
+    return [(kind, budget) for kind in kinds]
 
 
-def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -> ca.Function:
+def ipopt_solver(actuator: str, grid: Grid, kind: str, budget: Budget, options: SolverOptions) -> ca.Function:
     """The IPOPT solver `solve_start` calls for one kind of call, built once per process and budget. kind:
     "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal point close to
     an optimum, e.g. interpolated from a coarser grid: small initial barrier) or "near-lbfgs" (the same with
@@ -101,9 +104,9 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -
         actuator,
         grid,
         kind,
-        options.max_iter,
+        budget.max_iter,
         options.tol,
-        options.max_cpu_s,
+        budget.max_cpu_s,
         options.linear_solver,
         options.mumps_permuting_scaling,
     )
@@ -112,9 +115,9 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, options: SolverOptions) -
             "ipopt.print_level": 0,
             "print_time": False,
             "ipopt.sb": "yes",
-            "ipopt.max_iter": options.max_iter,
+            "ipopt.max_iter": budget.max_iter,
             "ipopt.tol": options.tol,
-            "ipopt.max_cpu_time": options.max_cpu_s,
+            "ipopt.max_cpu_time": budget.max_cpu_s,
             "ipopt.linear_solver": options.linear_solver,
             # near an optimum with the exact Hessian, the adaptive barrier raises mu and leaves the basin (knee
             # PEA C_el: 1 s per iteration, unconverged after 30 s; monotone: 0.27 s); with L-BFGS it is the
@@ -144,15 +147,18 @@ def solve_start(
     problem: Problem,
     guess: Trajectory,
     options: SolverOptions,
+    budget: Budget | None = None,
     *,
     grid: Grid | None = None,
     schedule: list[tuple[float, float]] | None = None,
     near: bool = False,
 ) -> StartOutcome:
-    """Run the continuation from `guess` on `grid` (default: the coarse grid).
+    """Run the continuation from `guess` on `grid` (default: the coarse grid), each IPOPT call on `budget`
+    (default: a multistart start's, `options.start`).
 
     near: the guess is already close to an optimum (first stage with a small barrier)."""
     grid = grid or options.grid
+    budget = budget or options.start
     tc = transcription(problem.actuator, grid)
     nlp = tc.nlp
     params = problem.params
@@ -169,13 +175,17 @@ def solve_start(
         sigma, alpha = pending.pop(0)
         par = tc.parameters(params, problem.cost_fn, sigma=sigma, alpha=alpha)
         splittable = (
-            done is not None and splits < options.max_splits and time.process_time() - cpu0 < options.split_cpu_s
+            done is not None and splits < budget.max_splits and time.process_time() - cpu0 < options.split_cpu_s
         )
         attempts = _attempts(
-            first="near" if near else "cold", warm=lam is not None, splittable=splittable, options=options
+            first="near" if near else "cold",
+            warm=lam is not None,
+            splittable=splittable,
+            budget=budget,
+            options=options,
         )
-        for kind, call_options in attempts:
-            solver = ipopt_solver(problem.actuator, grid, kind, call_options)
+        for kind, call_budget in attempts:
+            solver = ipopt_solver(problem.actuator, grid, kind, call_budget, options)
             warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
             res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
             stats = solver.stats()
@@ -214,7 +224,7 @@ def solve_start(
 def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long: bool = False) -> StartOutcome:
     """Re-solve a coarse optimum on the fine grid, ending at the paper's smoothing.
 
-    long: with the long polish's budget (`long_polish_max_iter`, `long_polish_max_cpu_s`), for a problem whose
+    long: on the long polish's budget (`SolverOptions.long_polish`), for a problem whose
     ordinary polishes all stopped at their limits. Off by default: it rescued ballscrew SEA C_mech on a loaded
     machine (about 2400 iterations, 120 s CPU per call) but not SEA C_mech at n_l = 139, and on the knee
     problems it can add up to 9 x 120 s CPU per problem; with CPU-time limits on an idle machine the ordinary
@@ -225,7 +235,8 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
     return solve_start(
         problem,
         replace(coarse, origin=coarse.origin.then(step)),
-        options.for_polish(long=long),
+        options,
+        options.long_polish if long else options.polish,
         grid=options.fine_grid,
         schedule=schedule,
         near=True,
@@ -236,8 +247,8 @@ def release(
     problem: Problem, design: Trajectory, grid: Grid, options: SolverOptions, *, hold: bool = False
 ) -> StartOutcome:
     """Solve `problem` (k, n_r free) from a converged optimum `design` on its `grid`: one IPOPT call at the
-    paper's smoothing, on the release budget (`release_max_iter`, `release_max_cpu_s`), and, if it fails,
-    the polish's L-BFGS restart (`polish_lbfgs_fallback`) on the same budget.
+    paper's smoothing, on the release's budget (`SolverOptions.release`: its L-BFGS restart if the exact-Hessian
+    call fails).
 
     `design` is the optimum of the same problem with k and n_r held, or (hold True) a sibling's optimum
     (another cost function) or the problem's own optimum on another grid, which is first re-solved for this
@@ -253,19 +264,19 @@ def release(
     C_el optimum directly it did not converge; held at the SEA C_el design first (0.0893, by the L-BFGS
     restart: the exact-Hessian call alone stopped at its CPU limit after 356 iterations), then released, it
     did (0.0880)."""
-    budget = replace(
-        options,
-        max_iter=options.release_max_iter,
-        max_cpu_s=options.release_max_cpu_s,
-        lbfgs_fallback=options.polish_lbfgs_fallback,
-        max_splits=0,
-    )
+    budget = options.release
     schedule = [(options.sigma, options.alpha)]
     first = None
     if hold:
         held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
         first = solve_start(
-            held, replace(design, origin=design.origin.then(Step.HOLD)), budget, grid=grid, schedule=schedule, near=True
+            held,
+            replace(design, origin=design.origin.then(Step.HOLD)),
+            options,
+            budget,
+            grid=grid,
+            schedule=schedule,
+            near=True,
         )
         if not first.record.converged or first.trajectory is None:
             return StartOutcome(problem.name, first.record, None)
@@ -273,6 +284,7 @@ def release(
     out = solve_start(
         problem,
         replace(design, origin=design.origin.then(Step.RELEASE)),
+        options,
         budget,
         grid=grid,
         schedule=schedule,
