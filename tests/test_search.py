@@ -14,6 +14,7 @@ from mjhop.ocp import tasks as ocp_tasks
 from mjhop.ocp.guesses import GuessSpec, build, default_specs
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import adapt
+from mjhop.ocp.tasks import Kind
 from mjhop.solution import Status
 
 
@@ -69,13 +70,13 @@ def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     from mjhop.ocp.tasks import Task
 
     held = make_problem("sea", "el", "ballscrew", fix_k=23.4, fix_nr=2.5)
-    tasks = [Task("start", held, g, SolverOptions()) for g in cold_guesses(held, 8)]
+    tasks = [Task(Kind.START, held, g, SolverOptions()) for g in cold_guesses(held, 8)]
     labels = [t.guess.label for t in tasks]
     assert len(set(labels)) < len(labels)
     kept = _unique_starts(tasks)
     assert sorted(t.guess.label for t in kept) == sorted(set(labels))
     free = make_problem("sea", "el", "ballscrew")
-    assert len(_unique_starts([Task("start", free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
+    assert len(_unique_starts([Task(Kind.START, free, g, SolverOptions()) for g in cold_guesses(free, 8)])) == 8
 
 
 def test_without_friction_a_held_designs_sharp_and_gentle_starts_are_one_start():
@@ -149,7 +150,7 @@ def test_a_repeated_coarse_optimum_is_polished_only_where_its_polish_failed():
     for fine_a, expected in ((0.24, ["a"]), (None, ["a", "b"])):
         run, seen = _fake_polish({"a": fine_a, "b": 0.24})
         chosen = {problem.name: search._polish_candidates(coarse, 2)}
-        tasks = [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in chosen[problem.name]]
+        tasks = [ocp_tasks.Task(Kind.POLISH, problem, o.trajectory, options) for o in chosen[problem.name]]
         polished = solver.by_problem(run(tasks, "polish"))
         search._polish_repeats([problem], {problem.name: coarse}, chosen, polished, options, run)
         assert seen == expected
@@ -171,10 +172,10 @@ def test_coarse_optima_polished_before_are_not_polished_again(coarse_solution):
         out = []
         for t in tasks:
             label = t.guess.label
-            if t.kind == "polish":
+            if t.kind is Kind.POLISH:
                 polishes.append(label)
                 label = f"polish[{label}]"
-            cost = {"x": 0.25, "y": 0.27}[t.guess.label] * (0.9 if t.kind == "polish" else 1.0)
+            cost = {"x": 0.25, "y": 0.27}[t.guess.label] * (0.9 if t.kind is Kind.POLISH else 1.0)
             record = StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, True, cost, 10, 0.1, grid)
             out.append(
                 solver.StartOutcome(
@@ -269,7 +270,7 @@ def test_a_polish_that_lost_its_coarse_basin_polishes_the_next_candidate():
         return [outcome(f"polish[{t.guess.label}]", fine[t.guess.label]) for t in tasks]
 
     options = SolverOptions(polish_candidates=2, extra_polishes=3, extra_polish_margin=0.1)
-    first_two = [ocp_tasks.Task("polish", problem, o.trajectory, options) for o in coarse[:2]]
+    first_two = [ocp_tasks.Task(Kind.POLISH, problem, o.trajectory, options) for o in coarse[:2]]
     polished = {problem.name: run(first_two, "polish")}
     search._polish_further([problem], {problem.name: coarse}, polished, options, run)
     assert polished_labels == ["c0", "c1", "c2", "c3"]  # c3's 0.22 is within 10 % of c4's 0.25: stop

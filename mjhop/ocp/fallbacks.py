@@ -14,7 +14,7 @@ from mjhop.ocp.feasible import admissible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import polished_coarse_costs, solve_many, warm_guesses
 from mjhop.ocp.solver import by_problem, cheapest_first, finish
-from mjhop.ocp.tasks import Progress, Task, map_tasks, open_pool
+from mjhop.ocp.tasks import Kind, Progress, Task, map_tasks, open_pool
 from mjhop.solution import Solution
 
 
@@ -50,7 +50,7 @@ def release_many(
         return {}
     designs = list(designs)
     tasks = [
-        Task("release", s.problem, d.trajectory, options, grid=d.grid, hold=hold)
+        Task(Kind.RELEASE, s.problem, d.trajectory, options, grid=d.grid, hold=hold)
         for s in solutions.values()
         for d, hold in release_sources(s, designs, siblings=options.release_siblings)
     ]
@@ -97,7 +97,7 @@ def refine_many(
         return {}
     tasks = [
         Task(
-            "release",
+            Kind.RELEASE,
             s.problem,
             replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)),
             options,

@@ -22,7 +22,7 @@ from mjhop.ocp import guesses
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.solver import StartOutcome, by_problem, cheapest_first, finish
-from mjhop.ocp.tasks import Progress, Runner, Task, open_pool, runner
+from mjhop.ocp.tasks import Kind, Progress, Runner, Task, open_pool, runner
 from mjhop.solution import Solution, Status
 
 
@@ -140,7 +140,7 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
         for p in problems
         for i, g in enumerate(cold_guesses(p, options.starts) if cold else [])
     ]
-    tasks += [Task("start", by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
+    tasks += [Task(Kind.START, by_name[n], g, options) for n, gs in warm.items() if n in by_name for g in gs]
     tasks = _unique_starts(tasks)
     outcomes = {p.name: [] for p in problems}
     for name, got in by_problem(run(tasks, "cold starts")).items():
@@ -153,7 +153,7 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
             if best.get(nb.name):
                 src = best[nb.name][0].trajectory
                 guess = adapt(src, nb.params.transmission.n_l, p, Origin(Step.WARM, nb.name))
-                tasks.append(Task("start", p, guess, options))
+                tasks.append(Task(Kind.START, p, guess, options))
     for name, got in by_problem(run(tasks, "warm starts")).items():
         outcomes[name].extend(got)
 
@@ -163,13 +163,13 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
         for p in problems
     }
     chosen = {p.name: _polish_candidates(candidates[p.name], options.polish_candidates) for p in problems}
-    tasks = [Task("polish", p, o.trajectory, options) for p in problems for o in chosen[p.name]]
+    tasks = [Task(Kind.POLISH, p, o.trajectory, options) for p in problems for o in chosen[p.name]]
     polished = by_problem(run(tasks, "polish"))
     _polish_repeats(problems, candidates, chosen, polished, options, run)
     _polish_further(problems, candidates, polished, options, run)
     if options.long_polish.runs:
         failed = [p for p in problems if candidates[p.name] and not cheapest_first(polished.get(p.name, []))]
-        tasks = [Task("long-polish", p, candidates[p.name][0].trajectory, options) for p in failed]
+        tasks = [Task(Kind.LONG_POLISH, p, candidates[p.name][0].trajectory, options) for p in failed]
         for name, got in by_problem(run(tasks, "long polish")).items():
             polished.setdefault(name, []).extend(got)
     return outcomes, polished
@@ -203,7 +203,7 @@ def _friction_free(problem: Problem, guess: Trajectory) -> bool:
 
 def _cold_task(problem: Problem, guess: Trajectory, options: SolverOptions, *, sharp: bool) -> Task:
     origin = guess.origin.with_sharp() if sharp else guess.origin
-    return Task("start", problem, replace(guess, origin=origin), options, sharp=sharp)
+    return Task(Kind.START, problem, replace(guess, origin=origin), options, sharp=sharp)
 
 
 def _unique_starts(tasks: list[Task]) -> list[Task]:
@@ -233,7 +233,7 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
             c.record.cost for c, got in zip(done, polished.get(p.name, []), strict=True) if not got.record.converged
         ]
         repeats = [o for o in candidates[p.name] if o not in done and _among(o.record.cost, failed)]
-        tasks += [Task("polish", p, o.trajectory, options) for o in repeats[: options.polish_candidates - len(done)]]
+        tasks += [Task(Kind.POLISH, p, o.trajectory, options) for o in repeats[: options.polish_candidates - len(done)]]
     for name, got in by_problem(run(tasks, "polish repeats") if tasks else []).items():
         polished.setdefault(name, []).extend(got)
 
@@ -272,7 +272,7 @@ def _polish_further(problems, outcomes, polished, options: SolverOptions, run: R
             best = cheapest_first(polished.get(p.name, []))
             rest = _distinct(cheapest_first(outcomes[p.name]))[done[p.name] :]
             if best and rest and best[0].record.cost > (1 + options.extra_polish_margin) * rest[0].record.cost:
-                tasks.append(Task("polish", p, rest[0].trajectory, options))
+                tasks.append(Task(Kind.POLISH, p, rest[0].trajectory, options))
                 done[p.name] += 1
         if not tasks:
             return

@@ -8,6 +8,7 @@ import multiprocessing as mp
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from enum import StrEnum
 
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Trajectory
@@ -18,9 +19,22 @@ Progress = Callable[[str, int, int], None]
 """progress(stage, done, total)."""
 
 
+class Kind(StrEnum):
+    """What a task solves: a multistart start (coarse grid), the polish of a coarse optimum on the fine grid (or
+    the long polish, on its own budget), or the release of a held design (`solver.release`)."""
+
+    START = "start"
+    POLISH = "polish"
+    LONG_POLISH = "long-polish"
+    RELEASE = "release"
+
+
 @dataclass(frozen=True)
 class Task:
-    kind: str  # "start", "polish", "long-polish" or "release"
+    """One solve to run: its kind, problem and guess (for a polish or a release: the optimum it starts from), the
+    options, and for a start its path (`sharp`), for a release its grid and whether the design is held first."""
+
+    kind: Kind
     problem: Problem
     guess: Trajectory
     options: SolverOptions
@@ -30,10 +44,10 @@ class Task:
 
 
 def run_task(task: Task) -> StartOutcome:
-    if task.kind == "release":
+    if task.kind is Kind.RELEASE:
         return release(task.problem, task.guess, task.grid, task.options, hold=task.hold)
-    if task.kind in ("polish", "long-polish"):
-        return polish(task.problem, task.guess, task.options, long=task.kind == "long-polish")
+    if task.kind in (Kind.POLISH, Kind.LONG_POLISH):
+        return polish(task.problem, task.guess, task.options, long=task.kind is Kind.LONG_POLISH)
     return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))
 
 
