@@ -7,7 +7,9 @@ import pytest
 
 from mjhop.model.trajectory import Origin
 from mjhop.solution import Status, load, solution_path
-from mjhop.studies import reproduce, summary
+from mjhop.studies import pipeline, reproduce, summary
+from mjhop.studies.pipeline import Workers
+from mjhop.studies.store import Store
 
 from .conftest import COARSE
 
@@ -16,12 +18,8 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
     from mjhop.verify import accuracy
 
     refined = []  # what goes through the accuracy refinement
-    real = accuracy.refine_inaccurate
-    monkeypatch.setattr(
-        accuracy,
-        "refine_inaccurate",
-        lambda folder, sols, *a, **kw: refined.append(sorted(sols)) or real(folder, sols, *a, **kw),
-    )
+    real = accuracy.refine
+    monkeypatch.setattr(accuracy, "refine", lambda sols, *a, **kw: refined.append(sorted(sols)) or real(sols, *a, **kw))
     saved = coarse_solution.save(tmp_path)
     before = saved.stat().st_mtime_ns
     result = reproduce.run(tmp_path, options=COARSE, problems=[coarse_solution.problem])
@@ -73,8 +71,7 @@ def test_the_refinement_runs_beside_the_fixed_design_problems():
 def test_corrupt_saved_solution_is_solved_again(coarse_solution, tmp_path):
     path = coarse_solution.save(tmp_path)
     path.write_text("{ not json")
-    existing = reproduce._load_existing(tmp_path, [coarse_solution.problem])
-    assert existing == {}
+    assert Store(tmp_path).load_all({coarse_solution.name: coarse_solution.problem}) == {}
 
 
 def test_published_numbers_are_the_papers():
@@ -154,10 +151,11 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
     )
     coarse_solution.save(tmp_path)
     failed.save(tmp_path)
-    problems = [coarse_solution.problem, mech]
-    assert set(reproduce._load_existing(tmp_path, problems)) == {coarse_solution.name}
-    existing = reproduce._load_existing(tmp_path, problems, unconverged=True)
-    kept = reproduce._with_feasible_designs(tmp_path, existing, existing.values())
+    store = Store(tmp_path)
+    problems = {p.name: p for p in (coarse_solution.problem, mech)}
+    assert set(store.load_all(problems)) == {coarse_solution.name}
+    existing = store.load_all(problems, unconverged=True)
+    kept = pipeline.feasible(store, existing, existing.values())
     back = load(solution_path(tmp_path, mech))
     for sol in (kept[mech.name], back):
         assert not sol.converged and sol.feasible and sol.status == Status.MAX_CPU_TIME
@@ -168,7 +166,7 @@ def test_a_kept_unconverged_problem_is_saved_as_its_cheapest_feasible_design(coa
 def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_solution, tmp_path):
     """A problem solved in this run is solved again from its neighbours' optima: PEA C_mech, whose saved
     'optimum' is a dear fake, gets the one reached from the C_el optimum, cheaper, with both records kept.
-    A problem loaded on a resume (not in solved_now) is left alone."""
+    A problem that is not a target (one loaded on a resume) is left alone."""
     from dataclasses import replace
 
     from mjhop.model.problem import make_problem
@@ -177,8 +175,7 @@ def test_the_chain_pass_keeps_a_cheaper_optimum_found_from_a_neighbour(coarse_so
     dear = {**coarse_solution.costs_smoothed, "mech": 10.0 * coarse_solution.costs_smoothed["mech"]}
     fake = replace(coarse_solution, problem=mech, costs_smoothed=dear)
     solutions = {coarse_solution.name: coarse_solution, mech.name: fake}
-    problems = [coarse_solution.problem, mech]
-    chained = reproduce._chain(problems, tmp_path, solutions, {mech.name}, COARSE, None, None)
+    chained = pipeline.chain(Store(tmp_path), solutions, [mech.name], COARSE, Workers())
     assert chained[coarse_solution.name] is coarse_solution
     best = chained[mech.name]
     assert best.converged and best.cost < fake.cost
@@ -195,7 +192,7 @@ def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(
     from dataclasses import replace
 
     failed = replace(coarse_solution, converged=False, status=Status.MAX_CPU_TIME)
-    got = reproduce._release(tmp_path, {failed.name: failed}, [held_solution], COARSE, None, None)[failed.name]
+    got = pipeline.release(Store(tmp_path), {failed.name: failed}, [held_solution], COARSE, Workers())[failed.name]
     assert got.converged and got.cost < held_solution.cost
     back = load(solution_path(tmp_path, failed.problem))
     assert back.converged and back.cost == pytest.approx(got.cost) and back.starts[-1].label.startswith("release[")

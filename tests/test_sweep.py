@@ -211,13 +211,16 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
     grid's optima meet the re-integration requirement, so the test asks for an apex within 1e-5 instead."""
     from mjhop.model.trajectory import Grid
+    from mjhop.studies import pipeline
+    from mjhop.studies.pipeline import Workers
+    from mjhop.studies.store import Store
     from mjhop.verify import accuracy, verdicts
 
     monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-5)
     shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)
     folders = [sweep._folder(tmp_path, "n_l", p.value) for p in therm_sweep[1]]
     misses = [
-        {k: accuracy.miss(c) for k, c in accuracy.check_all(folder, p.solutions).items()}
+        {k: accuracy.miss(c) for k, c in pipeline.checks(Store(folder), p.solutions, Workers()).items()}
         for folder, p in zip(folders, therm_sweep[1], strict=True)
     ]
     opts = replace(THERM, solver=replace(THERM.solver, refine_grid=Grid((24, 20, 24))), refine=True)
@@ -235,6 +238,8 @@ def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution,
     """After the multistart, the optima solved at a point are solved once more from the point's other optima
     (`fallbacks.chain_many`); what the chain returns is what the point keeps and saves. Saved optima loaded on a
     resume are not chained again."""
+    from mjhop.studies import pipeline
+
     value = 200.0
     opts = sweep.SweepOptions("n_l", (value, 300.0), cost_fns=("el", "mech"), solver=COARSE)
 
@@ -250,8 +255,8 @@ def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution,
         cheaper = {**coarse_solution.costs_smoothed, "mech": 0.5 * solutions["pea-mech"].cost}
         return {"pea-mech": replace(solutions["pea-mech"], costs_smoothed=cheaper)}
 
-    monkeypatch.setattr(sweep, "solve_many", fake_solve_many)
-    monkeypatch.setattr(sweep, "chain_many", fake_chain)
+    monkeypatch.setattr(pipeline, "solve_many", fake_solve_many)
+    monkeypatch.setattr(pipeline, "chain_many", fake_chain)
     point = sweep.solve_point(tmp_path, opts, value, {}, fresh=True)
     assert chained == [["pea-el", "pea-mech"]]
     saved = sweep.load_points(tmp_path, opts)[0].solutions["pea-mech"]
@@ -260,7 +265,7 @@ def test_the_optima_solved_at_a_point_go_through_the_chain_pass(coarse_solution,
     sweep.solve_point(tmp_path, opts, value, {}, fresh=True)
     assert chained[1:] == [[]]  # the SEA problems are solved again (the fake leaves them out), no PEA one
     # a point saved before the sweep chained: chain_point chains every saved optimum, solving nothing else
-    monkeypatch.setattr(sweep, "solve_many", None)
+    monkeypatch.setattr(pipeline, "solve_many", None)
     again = sweep.chain_point(tmp_path, opts, value)
     assert chained[2:] == [["pea-el", "pea-mech"]] and set(again.solutions) == {"pea-el", "pea-mech"}
     assert again.cost("pea", "mech") == pytest.approx(0.25 * coarse_solution.costs_smoothed["mech"])

@@ -19,7 +19,10 @@ from pathlib import Path
 
 from mjhop.model.problem import all_problems
 from mjhop.ocp.options import SolverOptions
-from mjhop.studies import reproduce
+from mjhop.ocp.tasks import open_pool
+from mjhop.studies import pipeline
+from mjhop.studies.pipeline import Workers
+from mjhop.studies.store import Store
 
 
 def main() -> None:
@@ -33,9 +36,11 @@ def main() -> None:
     for f in [*args.source.glob("*.json"), *args.source.glob("*.npz")]:
         shutil.copy2(f, out / f.name)
     problems = all_problems()
-    before = reproduce._load_existing(out, problems, unconverged=True)
+    store = Store(out)
+    before = store.load_all({p.name: p for p in problems}, unconverged=True)
     t0 = time.perf_counter()
-    after = reproduce._chain(problems, out, before, set(before), SolverOptions(), args.jobs, None)
+    with open_pool(args.jobs) as pool:
+        after = pipeline.chain(store, before, list(before), SolverOptions(), Workers(pool))
     print(f"chain pass over {len(before)} saved optima in {out}: {time.perf_counter() - t0:.0f} s, jobs {args.jobs}")
     print("| problem | converged | cost before | cost after | change | kept optimum from |")
     print("|---|---|---|---|---|---|")

@@ -21,8 +21,11 @@ from pathlib import Path
 
 from mjhop.model.problem import all_problems
 from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.tasks import open_pool
 from mjhop.solution import load_dir
-from mjhop.studies import reproduce
+from mjhop.studies import pipeline
+from mjhop.studies.pipeline import Workers
+from mjhop.studies.store import Store
 
 
 def main() -> None:
@@ -40,13 +43,15 @@ def main() -> None:
         )
     out = args.out or Path(tempfile.mkdtemp(prefix="mjhop-release-"))
     shutil.copytree(args.source, out, dirs_exist_ok=True)
-    solutions = reproduce._load_existing(out, all_problems(), unconverged=True)
+    store = Store(out)
+    solutions = store.load_all({p.name: p for p in all_problems()}, unconverged=True)
     targets = {n: s for n, s in solutions.items() if (n in args.only if args.only else not s.converged)}
     targets = {n: replace(s, converged=False) for n, s in targets.items()}  # --only may name a converged one
     designs = [*solutions.values(), *load_dir(out / "fixed").values()]
     options = replace(SolverOptions(), release_siblings=args.siblings)
     t0 = time.perf_counter()
-    released = reproduce._release(out, targets, designs, options, args.jobs, None)
+    with open_pool(args.jobs) as pool:
+        released = pipeline.release(store, targets, designs, options, Workers(pool))
     print(f"release of {sorted(targets)} in {out}: {time.perf_counter() - t0:.0f} s, jobs {args.jobs}")
     print("| problem | attempt | status | iterations | wall s | cost |")
     print("|---|---|---|---|---|---|")

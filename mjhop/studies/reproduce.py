@@ -20,15 +20,14 @@ from pathlib import Path
 
 from mjhop.fileio import atomic_write_text
 from mjhop.model.problem import Problem, all_problems, make_problem
-from mjhop.ocp.fallbacks import chain_many, release_many
-from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
-from mjhop.ocp.search import solve_many, warm_guesses
+from mjhop.ocp.search import warm_guesses
 from mjhop.ocp.tasks import Progress, open_pool
-from mjhop.sim.replay import ReplayOptions
-from mjhop.solution import Solution, SolutionFileError, load, solution_path
+from mjhop.solution import Solution
+from mjhop.studies import pipeline
+from mjhop.studies.pipeline import Workers
+from mjhop.studies.store import Store
 from mjhop.studies.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
-from mjhop.verify import accuracy
 
 
 def fixed_problem(problem: Problem, paper: dict) -> Problem:
@@ -52,99 +51,29 @@ class ReproduceResult:
         return len(self.solutions) == 18 and all(s.converged for s in self.solutions.values())
 
 
-def _load_existing(directory: Path, problems: list[Problem], *, unconverged: bool = False) -> dict[str, Solution]:
-    """The saved converged solutions (and, with `unconverged`, the saved unconverged ones too)."""
-    out = {}
-    for p in problems:
-        path = solution_path(directory, p)
-        if path.exists():
-            try:
-                sol = load(path)
-            except SolutionFileError:
-                continue  # corrupt or foreign: solve again
-            if sol.converged or unconverged:
-                out[p.name] = sol
-    return out
-
-
-def _with_feasible_designs(directory: Path, solutions: dict[str, Solution], designs) -> dict[str, Solution]:
-    """Each unconverged solution replaced (and saved) by the cheapest feasible design among it and the
-    converged `designs` (`feasible.best_feasible`): saved optima of sibling problems on a resume that keeps
-    unconverged problems, and the fixed-design optima (a design held at the paper's k, n_r satisfies the
-    free problem's constraints)."""
-    designs = list(designs)
-    out = {}
-    for name, sol in solutions.items():
-        best = best_feasible(sol, designs)
-        if best is not sol:
-            best.save(directory)
-        out[name] = best
-    return out
-
-
-def _solve_missing(problems, directory, existing, options, pool, progress, warm_from=None):
-    missing = [p for p in problems if p.name not in existing]
-    if not missing:
-        return dict(existing)
+def _solve_missing(store: Store, problems: dict[str, Problem], existing, options, workers, warm_from=None):
+    """`existing` with the problems it lacks solved, each warm-started from the related optima among
+    `existing` and `warm_from` (`search.warm_guesses`)."""
+    missing = {name: p for name, p in problems.items() if name not in existing}
     sources = {**existing, **(warm_from or {})}
-    warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing}
-    solved = solve_many(missing, options, pool=pool, progress=progress, warm=warm, siblings=existing.values())
-    for sol in solved.values():
-        sol.save(directory)
-    return {**existing, **solved}
+    warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing.values()}
+    return pipeline.solve(store, missing, existing, options, workers, warm=warm)
 
 
-def _chain(problems, directory, solutions, solved_now, options, pool, progress) -> dict[str, Solution]:
-    """The chain pass (`fallbacks.chain_many`) over the converged optima solved in this run, each saved.
-    Problems loaded on a resume are left as they are, and so are unconverged ones: their failing polishes
-    made the pass cost 29 minutes on 2 cores with them, and a resume retries them anyway."""
-    targets = [p.name for p in problems if p.name in solved_now]
-    chained = chain_many(solutions, targets, options, pool=pool, progress=progress)
-    for sol in chained.values():
-        sol.save(directory)
-    return {**solutions, **chained}
-
-
-def _release(directory, solutions, designs, options, pool, progress) -> dict[str, Solution]:
-    """Each unconverged free problem solved again from its converged fixed-design optimum (and, with
-    `options.release_siblings`, from its siblings' optima) with k and n_r set free
-    (`fallbacks.release_many`), saved whether it converged or not (its record grows by the attempts)."""
-    released = release_many(solutions, designs, options, pool=pool, progress=progress)
-    for sol in released.values():
-        sol.save(directory)
-    return {**solutions, **released}
-
-
-def _fixed_designs(out, problems, solutions, pub, options, pool, progress, *, force, retry_unconverged):
+def _fixed_designs(out, problems, solutions, pub, options, workers, *, force, retry_unconverged):
     """{free problem name: its problem solved with k and n_r held at the paper's values (`pub`)} for the
     published problems (saved in OUT/fixed, resumable as the free optima), warm-started from the free optima."""
-    fixed_dir = out / "fixed"
+    store = Store(out / "fixed")
     fixed_problems = {
         p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
     }
-    existing = (
-        {} if force else _load_existing(fixed_dir, list(fixed_problems.values()), unconverged=not retry_unconverged)
+    by_name = {fp.name: fp for fp in fixed_problems.values()}
+    existing = {} if force else store.load_all(by_name, unconverged=not retry_unconverged)
+    existing = pipeline.feasible(store, existing, existing.values())
+    solved = _solve_missing(
+        store, by_name, existing, options, workers, warm_from={f"free:{n}": s for n, s in solutions.items()}
     )
-    existing = _with_feasible_designs(fixed_dir, existing, existing.values())
-    by_name = _solve_missing(
-        list(fixed_problems.values()),
-        fixed_dir,
-        existing,
-        options,
-        pool,
-        progress,
-        warm_from={f"free:{n}": s for n, s in solutions.items()},
-    )
-    return {free: by_name[fp.name] for free, fp in fixed_problems.items() if fp.name in by_name}
-
-
-def _accurate(out, solutions, options, pool, progress, force, *, among=None):
-    """(solutions, checks): every optimum re-integrated (`accuracy.check_all`, cached against its cost), the
-    inaccurate ones refined (`accuracy.refine_inaccurate`); with `among` (names), only those may be refined."""
-    checks = accuracy.check_all(out, solutions, pool=pool, progress=progress, force=force)
-    todo = solutions if among is None else {n: solutions[n] for n in among}
-    refined, checks = accuracy.refine_inaccurate(out, todo, checks, options, pool=pool, progress=progress)
-    return {**solutions, **refined}, checks
+    return {free: solved[fp.name] for free, fp in fixed_problems.items() if fp.name in solved}
 
 
 def run(
@@ -161,8 +90,10 @@ def run(
     """Solve (or resume) everything and write the summary; see the module docstring.
 
     retry_unconverged: on resume, solve saved unconverged problems again (the default); False keeps them,
-    each as the cheapest feasible design known (see `_with_feasible_designs`). chain: the chain pass over the
-    optima solved in this run (`_chain`).
+    each as the cheapest feasible design known (`pipeline.feasible`). chain: the chain pass
+    (`pipeline.chain`) over the optima solved in this run; problems loaded on a resume are left as they are,
+    and so are unconverged ones (`fallbacks.chain_many` chains converged optima only: the failing polishes of
+    unconverged ones made the pass cost 29 minutes on 2 cores, and a resume retries them anyway).
 
     All of it runs on one pool of `jobs` worker processes, so each worker builds its solvers once (about
     17 s per worker for the coarse and polish kinds). The accuracy refinement of the free optima (one long
@@ -175,12 +106,16 @@ def run(
     problems = problems or all_problems()
     pub = published()
 
+    store = Store(out)
+    named = {p.name: p for p in problems}
     with open_pool(jobs) as pool:
-        existing = {} if force else _load_existing(out, problems, unconverged=not retry_unconverged)
-        existing = _with_feasible_designs(out, existing, existing.values())
-        solutions = _solve_missing(problems, out, existing, options, pool, progress)
+        workers = Workers(pool, progress)
+        existing = {} if force else store.load_all(named, unconverged=not retry_unconverged)
+        existing = pipeline.feasible(store, existing, existing.values())
+        solutions = _solve_missing(store, named, existing, options, workers)
         if chain:
-            solutions = _chain(problems, out, solutions, set(solutions) - set(existing), options, pool, progress)
+            targets = [name for name in named if name in solutions and name not in existing]
+            solutions = pipeline.chain(store, solutions, targets, options, workers)
 
         fixed, (solutions, checks) = _beside(
             partial(
@@ -190,21 +125,20 @@ def run(
                 solutions,
                 pub,
                 options,
-                pool,
-                progress,
+                workers,
                 force=force,
                 retry_unconverged=retry_unconverged,
             ),
-            partial(_accurate, out, solutions, options, pool, progress, force),
+            partial(pipeline.accurate, store, solutions, options, workers, force=force),
             parallel=pool is not None,
         )
         settled = solutions
-        solutions = _release(out, solutions, [*fixed.values(), *solutions.values()], options, pool, progress)
-        solutions = _with_feasible_designs(out, solutions, [*solutions.values(), *fixed.values()])
+        solutions = pipeline.release(store, solutions, [*fixed.values(), *solutions.values()], options, workers)
+        solutions = pipeline.feasible(store, solutions, [*solutions.values(), *fixed.values()])
         changed = {n: s for n, s in solutions.items() if s is not settled[n]}
         if changed:  # released or replaced by a sibling's design: re-integrated (and refined) in turn
-            solutions, checks = _accurate(out, solutions, options, pool, progress, False, among=changed)
-        validation = _validations(out, solutions, pool, progress, force)
+            solutions, checks = pipeline.accurate(store, solutions, options, workers, among=changed)
+        validation = pipeline.validate(store, solutions, workers, force=force)
     rows = summary_rows(solutions, fixed, checks, pub)
     md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
     atomic_write_text(out / "summary.md", md)
@@ -221,34 +155,3 @@ def _beside(main, side, *, parallel: bool):
     with cf.ThreadPoolExecutor(1) as thread:
         second = thread.submit(side)
         return main(), second.result()
-
-
-def _validations(out: Path, solutions: dict[str, Solution], pool, progress, force: bool) -> dict[str, dict]:
-    """One-hop MuJoCo replay of every optimum in both actuation forms (cached in validation.json)."""
-    return accuracy.cached_map(
-        out / "validation.json",
-        out,
-        solutions,
-        _validate_one,
-        "MuJoCo replay",
-        pool=pool,
-        progress=progress,
-        force=force,
-        computation=VALIDATION_COMPUTATION,
-    )
-
-
-VALIDATION_COMPUTATION = "replay.replay(hops=1, forms=callback+native, " + repr(ReplayOptions().sim) + ")"
-"""What a cached MuJoCo validation was computed by (part of its fingerprint)."""
-
-
-def _validate_one(path: str) -> dict:
-    from mjhop.sim.replay import replay
-
-    sol = load(path)
-    out = {}
-    for form in ("callback", "native"):
-        summary = replay(sol, ReplayOptions(hops=1, form=form)).summary()
-        summary.pop("hops")
-        out[form] = summary
-    return out

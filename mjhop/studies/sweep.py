@@ -38,13 +38,14 @@ from mjhop.model.params import (
 )
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Origin, Step
-from mjhop.ocp.fallbacks import chain_many
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
-from mjhop.ocp.search import adapt, solve_many
+from mjhop.ocp.search import adapt
 from mjhop.ocp.tasks import open_pool
 from mjhop.solution import Solution, SolutionFileError, cheaper, load
-from mjhop.verify import accuracy
+from mjhop.studies import pipeline
+from mjhop.studies.pipeline import Workers
+from mjhop.studies.store import Store
 
 QUANTITIES = ("n_l", "apex", "motor_mass")
 
@@ -208,8 +209,8 @@ def _saved(out: Path, options: SweepOptions, value: float, cost_fns: tuple[str, 
     (`feasible.best_feasible`; files from before that rule hold the attempt, which may not be a hop)."""
     params = params_at(options.quantity, value)
     problems = {f"{a}-{c}": Problem(a, c, params) for a in ACTUATORS for c in cost_fns}
-    folder = _folder(out, options.quantity, value)
-    saved = {key: _load(folder / f"{p.name}.json") for key, p in problems.items()}
+    store = Store(_folder(out, options.quantity, value))
+    saved = {key: store.load(p) for key, p in problems.items()}
     siblings = [s for s in saved.values() if s is not None and s.converged]
     return problems, {key: s if s is None else best_feasible(s, siblings) for key, s in saved.items()}
 
@@ -251,7 +252,8 @@ def solve_point(
 
     cost_fns: the cost functions to solve here (default: the sweep's); a bisection needs only one.
     """
-    folder = _folder(out, options.quantity, value)
+    store = Store(_folder(out, options.quantity, value))
+    workers = Workers(pool)
     problems, saved = _saved(out, options, value, cost_fns or options.cost_fns)
     redo = {key for key, s in saved.items() if s is not None and not s.converged and options.retry_unconverged}
     todo = {key: p for key, p in problems.items() if saved[key] is None or key in redo}
@@ -269,15 +271,10 @@ def solve_point(
             previous = saved[key].trajectory
             warm[problems[key].name].append(replace(previous, origin=previous.origin.then(Step.RETRY)))
         solver = options.solver if fresh else replace(options.solver, starts=options.warm_starts_only)
-        solved = solve_many(list(todo.values()), solver, warm=warm, pool=pool, siblings=solutions.values())
-        for key, p in todo.items():
-            if p.name in solved:
-                solved[p.name].save(folder)
-                solutions[key] = solved[p.name]
-        solutions = _chain(folder, solutions, [key for key in todo if key in solutions], options.solver, pool)
+        solutions = pipeline.solve(store, todo, solutions, solver, workers, warm=warm)
+        solutions = pipeline.chain(store, solutions, [key for key in todo if key in solutions], options.solver, workers)
     if options.refine:
-        checks = accuracy.check_all(folder, solutions)
-        solutions, _ = accuracy.refine_inaccurate(folder, solutions, checks, options.solver)
+        solutions, _ = pipeline.accurate(store, solutions, options.solver, Workers())
     return Point(value, solutions)
 
 
@@ -285,19 +282,9 @@ def chain_point(out: Path, options: SweepOptions, value: float, *, pool: cf.Exec
     """The chain pass (`fallbacks.chain_many`) over every converged optimum saved at one point, the cheaper
     optima saved in place: for points saved before `solve_point` chained what it solved (a resumed sweep
     loads those as they are). Nothing else is solved."""
-    folder = _folder(out, options.quantity, value)
+    store = Store(_folder(out, options.quantity, value))
     saved = {k: s for k, s in _saved(out, options, value, options.cost_fns)[1].items() if s is not None}
-    return Point(value, _chain(folder, saved, list(saved), options.solver, pool))
-
-
-def _chain(
-    folder: Path, solutions: dict[str, Solution], targets: list[str], solver: SolverOptions, pool: cf.Executor | None
-) -> dict[str, Solution]:
-    """`solutions` with the targets chained (`fallbacks.chain_many`), each chained one saved in `folder`."""
-    chained = chain_many(solutions, targets, solver, pool=pool)
-    for sol in chained.values():
-        sol.save(folder)
-    return {**solutions, **chained}
+    return Point(value, pipeline.chain(store, saved, list(saved), options.solver, Workers(pool)))
 
 
 def _load(path: Path) -> Solution | None:

@@ -1,0 +1,174 @@
+"""The stages a study runs over one `Store`, shared by `mjhop reproduce` (over the 18 problems and their
+fixed-design twins) and `mjhop sweep` (over each point's problems): solve what is missing, chain, release, let a
+feasible design stand in for an unconverged problem, check the accuracy and refine what misses it, validate in
+MuJoCo.
+
+Each stage takes the solutions so far (by the caller's keys: problem names, or a sweep point's
+"<actuator>-<cost>") and returns them with its results, having saved every solution it changed and cached every
+record it computed (fingerprinted, `store`), so a study that stops resumes from the store and a cache never
+serves a result of another solution or other settings.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Trajectory
+from mjhop.ocp.fallbacks import chain_many, release_many
+from mjhop.ocp.feasible import best_feasible
+from mjhop.ocp.options import SolverOptions
+from mjhop.ocp.search import solve_many
+from mjhop.ocp.tasks import Progress
+from mjhop.sim.replay import ReplayOptions
+from mjhop.solution import Solution, load
+from mjhop.studies.store import Store
+from mjhop.verify import accuracy
+
+CHECKS = "checks.json"
+VALIDATION = "validation.json"
+VALIDATION_COMPUTATION = "replay.replay(hops=1, forms=callback+native, " + repr(ReplayOptions().sim) + ")"
+"""What a cached MuJoCo validation was computed by (part of its fingerprint)."""
+
+
+@dataclass(frozen=True)
+class Workers:
+    """Where a stage's solves and checks run (a pool, left open; None: in this process) and whom it tells its
+    progress."""
+
+    pool: cf.Executor | None = None
+    progress: Progress | None = None
+
+
+def solve(
+    store: Store,
+    problems: dict[str, Problem],
+    solutions: dict[str, Solution],
+    options: SolverOptions,
+    workers: Workers,
+    *,
+    warm: dict[str, list[Trajectory]] | None = None,
+) -> dict[str, Solution]:
+    """`solutions` with each of `problems` (by key) solved by the multistart (`search.solve_many`) and saved.
+    warm: extra guesses by problem name; the solutions so far may stand as feasible designs of an unconverged
+    problem (`feasible.best_feasible`)."""
+    if not problems:
+        return dict(solutions)
+    solved = solve_many(
+        list(problems.values()),
+        options,
+        pool=workers.pool,
+        progress=workers.progress,
+        warm=warm,
+        siblings=solutions.values(),
+    )
+    got = {key: solved[p.name] for key, p in problems.items() if p.name in solved}
+    store.save(got.values())
+    return {**solutions, **got}
+
+
+def chain(
+    store: Store, solutions: dict[str, Solution], targets: Iterable[str], options: SolverOptions, workers: Workers
+) -> dict[str, Solution]:
+    """`solutions` with the targets (keys) chained (`fallbacks.chain_many`), each chained one saved."""
+    chained = chain_many(solutions, list(targets), options, pool=workers.pool, progress=workers.progress)
+    store.save(chained.values())
+    return {**solutions, **chained}
+
+
+def release(
+    store: Store,
+    solutions: dict[str, Solution],
+    designs: Iterable[Solution],
+    options: SolverOptions,
+    workers: Workers,
+) -> dict[str, Solution]:
+    """`solutions` with each unconverged free one solved again from its converged held-design optimum among
+    `designs` (and, with `options.release_siblings`, from its siblings' optima) with k and n_r set free
+    (`fallbacks.release_many`), saved whether it converged or not (its record grows by the attempts)."""
+    released = release_many(solutions, designs, options, pool=workers.pool, progress=workers.progress)
+    store.save(released.values())
+    return {**solutions, **released}
+
+
+def feasible(store: Store, solutions: dict[str, Solution], designs: Iterable[Solution]) -> dict[str, Solution]:
+    """`solutions` with each unconverged one replaced (and saved) by the cheapest feasible design among it and
+    the converged `designs` (`feasible.best_feasible`): a sibling problem's optimum, or a design held at the
+    paper's k and n_r, satisfies the free problem's constraints."""
+    designs = list(designs)
+    out = {}
+    for key, sol in solutions.items():
+        best = best_feasible(sol, designs)
+        if best is not sol:
+            store.save([best])
+        out[key] = best
+    return out
+
+
+def checks(store: Store, solutions: dict[str, Solution], workers: Workers, *, force: bool = False) -> dict[str, dict]:
+    """{key: re-integration record (`accuracy.check`)} of every solution, cached in the store's checks.json."""
+    return store.cached(
+        CHECKS,
+        solutions,
+        accuracy.check_file,
+        "re-integration",
+        computation=accuracy.CHECK_COMPUTATION,
+        pool=workers.pool,
+        progress=workers.progress,
+        force=force,
+    )
+
+
+def accurate(
+    store: Store,
+    solutions: dict[str, Solution],
+    options: SolverOptions,
+    workers: Workers,
+    *,
+    force: bool = False,
+    among: Iterable[str] | None = None,
+) -> tuple[dict[str, Solution], dict[str, dict]]:
+    """(solutions, checks): every solution re-integrated (`checks`), and each converged optimum that misses the
+    accuracy requirement refined on the finer mesh (`accuracy.refine`; with `among`, only those keys): the
+    refined optimum replaces it (saved) where its own re-integration misses by less, and that record replaces
+    its check in the cache (so it is not computed again)."""
+    records = checks(store, solutions, workers, force=force)
+    todo = solutions if among is None else {key: solutions[key] for key in among}
+    refined = accuracy.refine(todo, records, options, pool=workers.pool, progress=workers.progress)
+    if not refined:
+        return dict(solutions), records
+    store.save(new for new, _ in refined.values())
+    records = {
+        **records,
+        **{key: store.record(r, new, accuracy.CHECK_COMPUTATION) for key, (new, r) in refined.items()},
+    }
+    store.write_cache(CHECKS, records)
+    return {**solutions, **{key: new for key, (new, _) in refined.items()}}, records
+
+
+def validate(store: Store, solutions: dict[str, Solution], workers: Workers, *, force: bool = False) -> dict[str, dict]:
+    """{key: one-hop MuJoCo replay in both actuation forms} of every solution, cached in validation.json."""
+    return store.cached(
+        VALIDATION,
+        solutions,
+        _validate_file,
+        "MuJoCo replay",
+        computation=VALIDATION_COMPUTATION,
+        pool=workers.pool,
+        progress=workers.progress,
+        force=force,
+    )
+
+
+def _validate_file(path: str) -> dict:
+    from mjhop.sim.replay import replay
+
+    sol = load(path)
+    out = {}
+    for form in ("callback", "native"):
+        summary = replay(sol, ReplayOptions(hops=1, form=form)).summary()
+        summary.pop("hops")
+        out[form] = summary
+    return out
