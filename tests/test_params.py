@@ -93,6 +93,30 @@ def test_regressions_reproduce_table1_inertia_and_torque_but_not_K_and_speed():
         motor_regression(-0.6)
 
 
+def test_the_friction_law_covers_a_constant_efficiency_and_a_given_coulomb_torque():
+    """eps_max = eta0 n_r^gamma and T_f = n_r T_mmax (1 - eps_max) / eps_max + T_c: a constant efficiency (gamma 0,
+    eta0 = eta) gives a friction torque in proportion to n_r; a Coulomb torque T_c given outright adds to it;
+    a frictionless transmission has none whatever the law."""
+    ball = transmission("ballscrew")
+    flat = HopperParams(n_r=4.0, transmission=ball, gamma=0.0, eta0=0.8)
+    assert flat.eps_max == 0.8 and flat.T_f == pytest.approx(4.0 * flat.T_mmax * 0.2 / 0.8)
+    assert flat.with_design(flat.k, 8.0).T_f == pytest.approx(2 * flat.T_f)
+    given = HopperParams(n_r=4.0, transmission=ball, gamma=0.0, T_c=0.003)
+    assert given.T_f == pytest.approx(0.003)
+    assert HopperParams(n_r=4.0, T_c=0.003, eta0=0.5).T_f == 0.0  # frictionless
+    for bad in ({"eta0": 0.0}, {"eta0": 1.2}, {"T_c": -1e-3}):
+        with pytest.raises(ParameterError, match=rf"HopperParams\.{next(iter(bad))}"):
+            HopperParams(**bad)
+
+
+def test_the_papers_friction_law_writes_the_dict_it_always_wrote():
+    """eta0 and T_c at the paper's values are left out of `to_dict` (the shipped solutions' parameters and content
+    hashes stay what they are); any other value is written and read back."""
+    assert {"eta0", "T_c"}.isdisjoint(HopperParams().to_dict())
+    other = HopperParams(eta0=0.9, T_c=1e-3, transmission=transmission("knee"))
+    assert other.to_dict()["eta0"] == 0.9 and HopperParams.from_dict(other.to_dict()) == other
+
+
 def test_round_trip_through_dict():
     p = HopperParams(k=12.0, n_r=7.0, transmission=transmission("ballscrew"))
     assert HopperParams.from_dict(p.to_dict()) == p

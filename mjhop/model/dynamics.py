@@ -44,6 +44,8 @@ PARAM_NAMES = (
     "j_rot",
     "T_mmax",
     "gamma",
+    "eta0",
+    "T_c",
     "g",
     "l0",
     "alpha",
@@ -81,6 +83,8 @@ class P:
     j_rot: object
     T_mmax: object
     gamma: object
+    eta0: object
+    T_c: object
     g: object
     l0: object
     alpha: object
@@ -103,7 +107,7 @@ class P:
 
     @property
     def T_f(self):
-        return friction_torque(self.n_r, self.T_mmax, self.gamma, self.friction)
+        return friction_torque(self.n_r, self.T_mmax, self.gamma, self.friction, self.eta0, self.T_c)
 
 
 def smooth_sign(w, alpha):

@@ -70,19 +70,22 @@ def damping(k: Any, m2: Any, zeta: Any) -> Any:
     return 2.0 * zeta * (k * m2) ** 0.5
 
 
-def max_efficiency(n_r: Any, gamma: Any) -> Any:
-    """eps_max = n_r^gamma: gearbox efficiency at the maximum output torque."""
-    return n_r**gamma
+def max_efficiency(n_r: Any, gamma: Any, eta0: Any = 1.0) -> Any:
+    """eps_max = eta0 n_r^gamma: gearbox efficiency at the maximum output torque (the paper's law: eta0 = 1; a
+    constant efficiency eta: gamma = 0, eta0 = eta)."""
+    return eta0 * n_r**gamma
 
 
-def friction_torque(n_r: Any, T_mmax: Any, gamma: Any, friction: Any) -> Any:
-    """Coulomb gear friction T_f = T_omax (1 - eps_max) / (n_l eps_max) [m0 g l0 / rad].
+def friction_torque(n_r: Any, T_mmax: Any, gamma: Any, friction: Any, eta0: Any = 1.0, T_c: Any = 0.0) -> Any:
+    """Coulomb gear friction at the gearbox output, T_f = T_omax (1 - eps_max) / (n_l eps_max) + T_c
+    [m0 g l0 / rad].
 
-    With T_omax = n_r n_l T_mmax the n_l cancels: T_f = n_r T_mmax (1 - eps_max) / eps_max.
+    With T_omax = n_r n_l T_mmax the n_l cancels: T_f = n_r T_mmax (1 - eps_max) / eps_max + T_c. T_c is a
+    Coulomb torque given outright (a gearbox's no-load friction torque at its output); the paper's law has 0.
     `friction` is 1 for a geared transmission and 0 for the frictionless case.
     """
-    eps = max_efficiency(n_r, gamma)
-    return friction * n_r * T_mmax * (1.0 - eps) / eps
+    eps = max_efficiency(n_r, gamma, eta0)
+    return friction * (n_r * T_mmax * (1.0 - eps) / eps + T_c)
 
 
 def check_choice(field_name: str, value: str, allowed: tuple[str, ...]) -> str:
@@ -164,7 +167,9 @@ class HopperParams:
     m1: main body mass [m0]; m2: foot mass [m0]; zeta: spring damping ratio [-] (b = 2 zeta sqrt(k m2));
     K: motor constant k_T k_b / R, so thermal power = T_m^2 / K [m0 g l0 / (rad^2 sqrt(l0/g))^-1];
     j_rot: rotor inertia [m0 l0^2]; T_mmax: motor torque limit [m0 g l0 / rad];
-    omega_mmax: motor speed limit [rad / sqrt(l0/g)]; gamma: exponent of eps_max = n_r^gamma;
+    omega_mmax: motor speed limit [rad / sqrt(l0/g)]; gamma, eta0: the gearbox's efficiency at its maximum output
+    torque, eps_max = eta0 n_r^gamma (the paper: eta0 = 1); T_c: a Coulomb torque at the gearbox output added to
+    the one that efficiency implies [m0 g l0 / rad] (the paper: 0);
     k: spring stiffness [m0 g / l0]; n_r: gearbox ratio [-]; apex_height: body apex y [l0];
     l0: rest leg length [l0] (1); g: gravity [g] (1).
 
@@ -182,6 +187,8 @@ class HopperParams:
     T_mmax: float = 0.0157
     omega_mmax: float = 748.0
     gamma: float = -0.0952
+    eta0: float = 1.0
+    T_c: float = 0.0
     apex_height: float = 1.3
     l0: float = 1.0
     g: float = 1.0
@@ -203,6 +210,8 @@ class HopperParams:
             _check_positive(f"HopperParams.{name}", getattr(self, name), unit)
         _check_range("HopperParams.zeta", self.zeta, 0.0, 10.0, "(damping ratio)")
         _check_range("HopperParams.gamma", self.gamma, -1.0, 0.0, "(efficiency exponent)")
+        _check_range("HopperParams.eta0", self.eta0, 1e-3, 1.0, "(gearbox efficiency at n_r = 1)")
+        _check_range("HopperParams.T_c", self.T_c, 0.0, math.inf, "m0 g l0 / rad")
         _check_range("HopperParams.k", self.k, *self.bounds.k, "m0 g / l0")
         _check_range("HopperParams.n_r", self.n_r, *self.bounds.n_r, "(gearbox ratio)")
         # at least the rest leg length: lower, the leg would have to be held compressed through flight
@@ -227,12 +236,14 @@ class HopperParams:
     @property
     def eps_max(self) -> float:
         """Gearbox efficiency at maximum output torque (1 when frictionless)."""
-        return max_efficiency(self.n_r, self.gamma) if self.transmission.friction else 1.0
+        return max_efficiency(self.n_r, self.gamma, self.eta0) if self.transmission.friction else 1.0
 
     @property
     def T_f(self) -> float:
         """Coulomb gear friction torque [m0 g l0 / rad]."""
-        return friction_torque(self.n_r, self.T_mmax, self.gamma, float(self.transmission.friction))
+        return friction_torque(
+            self.n_r, self.T_mmax, self.gamma, float(self.transmission.friction), self.eta0, self.T_c
+        )
 
     @property
     def T_omax(self) -> float:
@@ -253,8 +264,14 @@ class HopperParams:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (the transmission and bounds as nested dicts)."""
-        return asdict(self)
+        """JSON-ready dict (the transmission and bounds as nested dicts). The friction law's eta0 and T_c are left
+        out where they are the paper's (1 and 0): a hopper on the paper's law then writes, and hashes, the same
+        dict as one whose files never had them (`from_dict` reads both)."""
+        out = asdict(self)
+        for name, paper in _PAPER_FRICTION_LAW.items():
+            if out[name] == paper:
+                del out[name]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HopperParams:
@@ -269,6 +286,9 @@ class HopperParams:
         if isinstance(data.get("bounds"), dict):
             data["bounds"] = Bounds(**{k: tuple(v) for k, v in data["bounds"].items()})
         return cls(**data)
+
+
+_PAPER_FRICTION_LAW = {"eta0": 1.0, "T_c": 0.0}
 
 
 # --------------------------------------------------------------------------------------------------
