@@ -21,6 +21,15 @@ def test_a_corrupt_saved_solution_is_not_loaded(coarse_solution, tmp_path):
     assert store.load_all(problems) == {} and store.load(coarse_solution.problem) is None
 
 
+def test_a_solution_of_other_parameters_is_not_loaded(coarse_solution, tmp_path):
+    """A file of the same name that solves another problem (here a heavier foot) is stale: solved again."""
+    store = Store(tmp_path)
+    coarse_solution.save(tmp_path)
+    assert store.load(coarse_solution.problem).content_sha256() == coarse_solution.content_sha256()
+    other = replace(coarse_solution.problem, params=coarse_solution.problem.params.replace(m2=0.06, m1=0.94))
+    assert other.name == coarse_solution.name and store.load(other) is None
+
+
 def test_records_are_cached_against_the_solutions_content_and_the_computation(coarse_solution, tmp_path):
     """A record is computed once per solution content: a second call reads the cache; a solution whose content
     changed (here its torque, not its cost) is computed again, and so is a record of another computation

@@ -40,15 +40,17 @@ class Store:
         return solution_path(self.folder, problem)
 
     def load(self, problem: Problem) -> Solution | None:
-        """The saved solution of `problem`; None where there is none or its file is corrupt or foreign (the
-        problem is then solved again)."""
+        """The saved solution of `problem`; None where there is none, its file is corrupt or foreign, or it solves
+        another problem of the same name (other parameters: a design file edited since): the problem is then
+        solved again."""
         path = self.path(problem)
         if not path.exists():
             return None
         try:
-            return load(path)
+            sol = load(path)
         except SolutionFileError:
             return None
+        return sol if sol.problem == problem else None
 
     def load_all(self, problems: dict[str, Problem], *, unconverged: bool = False) -> dict[str, Solution]:
         """{key: saved solution} of the problems (by the caller's keys) that have a converged one saved (and, with
