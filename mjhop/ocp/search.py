@@ -52,14 +52,16 @@ def warm_guesses(problem: Problem, sources: dict[str, Solution], *, related_only
 
 
 def cold_guesses(problem: Problem, count: int) -> list[Trajectory]:
-    """The strategy-covering cold starts of a problem (fixed designs override the spec's)."""
+    """The strategy-covering cold starts of a problem (fixed designs override the spec's; a spec's design
+    outside the problem's bounds of k and n_r is moved to the nearest bound)."""
     specs = guesses.default_specs(problem.actuator, problem.params.transmission.n_l, count)
+    bd = problem.params.bounds
     out = []
     for spec in specs:
-        if problem.fix_k is not None or problem.fix_nr is not None:
-            spec = guesses.GuessSpec(
-                spec.strategy, problem.fix_k or spec.k, problem.fix_nr or spec.n_r, spec.l_touchdown
-            )
+        k = problem.fix_k or float(np.clip(spec.k, *bd.k))
+        n_r = problem.fix_nr or float(np.clip(spec.n_r, *bd.n_r))
+        if (k, n_r) != (spec.k, spec.n_r):
+            spec = guesses.GuessSpec(spec.strategy, k, n_r, spec.l_touchdown)
         out.append(guesses.build(problem.actuator, problem.params, spec))
     return out
 
