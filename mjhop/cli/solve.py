@@ -217,3 +217,36 @@ def _confirm_crossovers(points, crossovers, quantity: str):
             pea, sea = point.solutions[f"pea-{x.cost_fn}"], point.solutions[f"sea-{x.cost_fn}"]
             checked.append(confirm.compare_in_mujoco(f"{x.cost_fn}, {quantity} = {value:.4g}", pea, sea))
     return checked
+
+
+@app.command()
+def design(
+    file: Annotated[Path, typer.Argument(help="a design file (TOML, SI units; see examples/)")],
+    out: Annotated[Path, typer.Option(help="directory for the optima, models and the answer")] = Path("results/design"),
+    jobs: Annotated[int | None, typer.Option(help="worker processes (default: all cores)")] = None,
+    force: Annotated[bool, typer.Option(help="re-solve problems already solved in OUT")] = False,
+    starts: Annotated[int, typer.Option(help="cold starts per problem")] = 8,
+    linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
+) -> None:
+    """PEA or SEA for your own hopper: solve a design file's problems and answer in SI units (design.md).
+
+    Exits 1 where an optimum did not converge, misses the accuracy or MuJoCo check, or a cost function's
+    recommendation is undecided."""
+    from mjhop.fileio import check_output_folder
+    from mjhop.model.design import load_design
+    from mjhop.studies import recommend as study
+
+    spec = load_design(file)
+    check_output_folder(out)
+    t0 = time.perf_counter()
+    with ProgressBar() as bar:
+        answer = study.run(
+            spec, out, options=solver_options(starts, linear_solver), jobs=job_count(jobs), progress=bar, force=force
+        )
+    for r in answer.recommendations:
+        margin = f" by {r.margin:.1%} ({r.basis})" if r.actuator else ""
+        typer.echo(f"{r.cost_fn}: {r.actuator or 'undecided'}{margin}")
+    typer.echo(f"wrote {out / 'design.md'} in {time.perf_counter() - t0:.0f} s")
+    if not answer.complete:
+        typer.echo("not every optimum is converged, accurate and confirmed in MuJoCo: see design.md", err=True)
+        raise typer.Exit(1)

@@ -1,0 +1,47 @@
+"""PEA or SEA for a design: the answer in SI units is the normalised result times its units, and the study runs
+end to end on a small grid, resuming from its folder."""
+
+import json
+import math
+from dataclasses import replace
+
+import pytest
+
+from mjhop.model.design import Design
+from mjhop.model.params import TRANSMISSIONS, HopperParams, Units
+from mjhop.studies import recommend
+from tests.conftest import COARSE
+
+
+def test_the_energy_per_hop_in_joules_is_the_cost_times_m0_g_l0(coarse_solution):
+    """Recomputed by hand: a 5 kg robot with a 0.4 m leg on Earth has an energy unit of 5 x 9.81 x 0.4 = 19.62 J
+    and a time unit of sqrt(0.4 / 9.81) s; the mean power is the energy over the period in seconds."""
+    units = Units(5.0, 0.4, 9.81)
+    si = recommend.optimum_si(coarse_solution, units, accurate=True, mujoco_apex_error=0.0)
+    assert si.energy_per_hop_j == pytest.approx(coarse_solution.cost * 5.0 * 9.81 * 0.4, rel=1e-12)
+    period_s = coarse_solution.period * math.sqrt(0.4 / 9.81)
+    assert si.period_s == pytest.approx(period_s) and si.mean_power_w == pytest.approx(si.energy_per_hop_j / period_s)
+    assert si.k_n_per_m == pytest.approx(coarse_solution.k * 5.0 * 9.81 / 0.4)
+    assert si.peak_torque_nm <= si.torque_limit_nm * (1 + 1e-9)
+    assert 0 < si.peak_speed_rad_s <= si.speed_limit_rad_s
+
+
+def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
+    """The frictionless paper hopper in SI, C_el only, on the coarse test grid: both actuators solved, checked,
+    replayed in MuJoCo, answered (design.md, design.json, an MJCF per optimum); a second run solves nothing."""
+    design = Design.from_params(HopperParams(transmission=TRANSMISSIONS["frictionless"]), Units(5.0, 0.5, 9.81))
+    design = replace(design, cost_functions=("el",))
+    answer = recommend.run(design, tmp_path, options=COARSE)
+    assert set(answer.optima) == {"pea-el", "sea-el"} and all(o.converged for o in answer.optima.values())
+    (rec,) = answer.recommendations
+    assert rec.actuator in ("PEA", "SEA") and rec.margin > 0
+    saved = json.loads((tmp_path / "design.json").read_text())
+    assert saved["recommendations"][0]["actuator"] == rec.actuator
+    assert {p.name for p in (tmp_path / "models").glob("*.xml")} == {
+        "frictionless-pea-el.xml",
+        "frictionless-sea-el.xml",
+    }
+    assert "PEA or SEA for frictionless" in (tmp_path / "design.md").read_text()
+    stamp = (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns
+    recommend.run(design, tmp_path, options=COARSE)
+    assert (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns == stamp
