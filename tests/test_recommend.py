@@ -9,6 +9,7 @@ import pytest
 
 from mjhop.model.design import Design
 from mjhop.model.params import TRANSMISSIONS, HopperParams, Units
+from mjhop.present import design_report
 from mjhop.studies import recommend
 from tests.conftest import COARSE
 
@@ -41,7 +42,8 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
         "frictionless-pea-el.xml",
         "frictionless-sea-el.xml",
     }
-    assert "PEA or SEA for frictionless" in (tmp_path / "design.md").read_text()
+    report = design_report.write(tmp_path, answer, media=False).read_text()
+    assert "PEA or SEA for frictionless" in report and f"| el (positive electrical energy) | {rec.actuator} |" in report
     stamp = (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns
     recommend.run(design, tmp_path, options=COARSE)
     assert (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns == stamp

@@ -227,6 +227,7 @@ def design(
     force: Annotated[bool, typer.Option(help="re-solve problems already solved in OUT")] = False,
     starts: Annotated[int, typer.Option(help="cold starts per problem")] = 8,
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
+    media: Annotated[bool, typer.Option(help="videos and a Rerun recording of the recommended optima")] = True,
 ) -> None:
     """PEA or SEA for your own hopper: solve a design file's problems and answer in SI units (design.md).
 
@@ -234,6 +235,7 @@ def design(
     recommendation is undecided."""
     from mjhop.fileio import check_output_folder
     from mjhop.model.design import load_design
+    from mjhop.present import design_report
     from mjhop.studies import recommend as study
 
     spec = load_design(file)
@@ -243,10 +245,11 @@ def design(
         answer = study.run(
             spec, out, options=solver_options(starts, linear_solver), jobs=job_count(jobs), progress=bar, force=force
         )
+    report = design_report.write(out, answer, media=media)
     for r in answer.recommendations:
         margin = f" by {r.margin:.1%} ({r.basis})" if r.actuator else ""
         typer.echo(f"{r.cost_fn}: {r.actuator or 'undecided'}{margin}")
-    typer.echo(f"wrote {out / 'design.md'} in {time.perf_counter() - t0:.0f} s")
+    typer.echo(f"wrote {report} in {time.perf_counter() - t0:.0f} s")
     if not answer.complete:
         typer.echo("not every optimum is converged, accurate and confirmed in MuJoCo: see design.md", err=True)
         raise typer.Exit(1)

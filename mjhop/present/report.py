@@ -251,14 +251,15 @@ def _media(directory: Path, solutions: dict[str, Solution], hops: int):
             recordings.append(log_replay(result, sol, directory / "media" / f"{name}.rrd"))
         try:
             videos.append(video.write(result, sol, directory / "media" / f"{name}.mp4"))
-            _first_frame(result, sol, directory / "media" / f"{name}.png")
+            first_frame(result, sol, directory / "media" / f"{name}.png")
         except video.RenderingError as exc:
             notes.append(f"videos skipped: {exc}")
             break
     return videos, recordings, notes, overlays
 
 
-def _first_frame(result, solution, path: Path) -> None:
+def first_frame(result, solution, path: Path) -> None:
+    """The first frame of a replay's video as a PNG at `path` (written atomically)."""
     import mediapy
 
     from mjhop.present.video import frames

@@ -9,7 +9,7 @@ Layout under OUT (resumable: a problem whose saved solution solves the same prob
     <name>-<actuator>-<cost>.npz/.json   the optima (normalised units, `mjhop.solution`)
     checks.json, validation.json         their re-integration and one-hop MuJoCo replay (`studies.pipeline`)
     models/<name>-<actuator>-<cost>.xml  the MJCF of each optimum
-    design.json, design.md               the answer in SI units
+    design.json                          the answer in SI units (`mjhop.present.design_report` writes design.md)
 """
 
 from __future__ import annotations
@@ -33,8 +33,6 @@ from mjhop.studies import pipeline
 from mjhop.studies.pipeline import Workers
 from mjhop.studies.store import Store
 from mjhop.verify import accuracy, verdicts
-
-COST_NAMES = {"mech": "positive motor work", "therm": "copper loss", "el": "positive electrical energy"}
 
 
 @dataclass(frozen=True)
@@ -79,9 +77,13 @@ class Recommendation:
 
 @dataclass(frozen=True)
 class DesignAnswer:
+    """The answer for a design: its optima in SI (by "<actuator>-<cost>"), the recommendation per cost function,
+    and the solutions they come from (normalised units)."""
+
     design: Design
     optima: dict[str, OptimumSI]
     recommendations: tuple[Recommendation, ...]
+    solutions: dict[str, Solution]
 
     @property
     def complete(self) -> bool:
@@ -127,7 +129,6 @@ def run(
     answer = answer_of(design, solutions, checks, validation)
     _write_models(out / "models", solutions)
     atomic_write_text(out / "design.json", dumps(_jsonable(answer), indent=1))
-    atomic_write_text(out / "design.md", markdown(answer))
     return answer
 
 
@@ -149,7 +150,7 @@ def answer_of(
             lo, hi = (pea, sea) if side == "PEA" else (sea, pea)
             margin = hi.cost / lo.cost - 1
         recs.append(Recommendation(c, side, margin, basis))
-    return DesignAnswer(design, optima, tuple(recs))
+    return DesignAnswer(design, optima, tuple(recs), dict(solutions))
 
 
 def optimum_si(sol: Solution, units: Units, *, accurate: bool, mujoco_apex_error: float) -> OptimumSI:
@@ -199,74 +200,6 @@ def peak_motor_speed(sol: Solution) -> float:
         speeds = omega.map(len(arr.tau))(arr.x.T, 0.0, p)
         peak = max(peak, float(np.max(np.abs(np.asarray(speeds)))))
     return peak
-
-
-def markdown(answer: DesignAnswer) -> str:
-    """design.md: the recommendation, then each optimum's numbers, in SI units."""
-    d = answer.design
-    lines = [
-        f"# PEA or SEA for {d.name}",
-        "",
-        f"{d.body_mass_kg:g} kg body, {d.foot_mass_kg:g} kg foot, leg {d.leg_length_m:g} m, apex {d.apex_height_m:g} m;"
-        f" motor K = {d.motor_constant_nm2_per_w:.4g} N^2 m^2/W, peak torque {d.peak_torque_nm:g} N m, speed limit "
-        f"{d.max_speed_rad_s:.4g} rad/s ({d.motor_source or 'no source given'}); leg ratio "
-        f"{d.leg_ratio_rad_per_m:g} rad/m, gear ratios {d.gear_ratio_range[0]:g}-{d.gear_ratio_range[1]:g}, "
-        f"friction: {d.friction}.",
-        "",
-        "## Recommendation",
-        "",
-        "| cost function | cheaper | margin | on the basis of |",
-        "|---|---|---|---|",
-    ]
-    for r in answer.recommendations:
-        side = r.actuator or "undecided"
-        margin = f"{r.margin:+.1%}" if math.isfinite(r.margin) else "-"
-        lines.append(f"| {r.cost_fn} ({COST_NAMES[r.cost_fn]}) | {side} | {margin} | {r.basis or '-'} |")
-    lines += [
-        "",
-        "Margin: the other actuator's optimal energy per hop over the cheaper one's, minus 1.",
-        "",
-        "## The optima",
-        "",
-        "| optimum | converged | accurate | MuJoCo apex err | energy/hop [J] | mean power [W] | period [s] | k [N/m] "
-        "| gear ratio | n [rad/m] | peak torque / limit [N m] | peak speed / limit [rad/s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for o in answer.optima.values():
-        lines.append(
-            f"| {o.problem} | {'yes' if o.converged else '**no**'} | {'yes' if o.accurate else '**no**'} | "
-            f"{o.mujoco_apex_error:+.2%} | {o.energy_per_hop_j:.4g} | {o.mean_power_w:.4g} | {o.period_s:.3f} | "
-            f"{o.k_n_per_m:.4g}{_bound_mark(o, 'k')} | {o.gear_ratio:.4g}{_bound_mark(o, 'gear ratio')} | "
-            f"{o.overall_ratio_rad_per_m:.4g} | "
-            f"{o.peak_torque_nm:.3g} / {o.torque_limit_nm:.3g} | {o.peak_speed_rad_s:.4g} / {o.speed_limit_rad_s:.4g} |"
-        )
-    lines += [
-        "",
-        "## Where the energy goes (per hop) [J]",
-        "",
-        "| optimum | damping | gear friction | impact | copper loss |",
-    ]
-    lines.append("|---|---|---|---|---|")
-    for o in answer.optima.values():
-        lj = o.losses_j
-        lines.append(
-            f"| {o.problem} | {lj['damping']:.4g} | {lj['friction']:.4g} | {lj['impact']:.4g} | {lj['thermal']:.4g} |"
-        )
-    limit = verdicts.REINTEGRATION
-    lines += [
-        "",
-        f"Accurate: the optimum's re-integration meets apex {limit['apex']:.0e} and cost {limit['cost']:.0e} "
-        "(`mjhop.verify.verdicts.REINTEGRATION`). MuJoCo apex err: one open-loop hop of the MJCF model "
-        "(models/) against the optimum's apex. An optimum that did not converge is never an optimum: its row is "
-        "the best design found, and a recommendation resting on it says so. (bound): the value sits at an end of "
-        "the design file's range, which then chose it; widen the range to see the optimum.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def _bound_mark(o: OptimumSI, name: str) -> str:
-    return " (bound)" if name in o.at_bound else ""
 
 
 def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:
