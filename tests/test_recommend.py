@@ -1,6 +1,7 @@
 """PEA or SEA for a design: the answer in SI units is the normalised result times its units, and the study runs
 end to end on a small grid, resuming from its folder."""
 
+import itertools
 import json
 import math
 from dataclasses import replace
@@ -29,13 +30,17 @@ def test_the_energy_per_hop_in_joules_is_the_cost_times_m0_g_l0(coarse_solution)
 
 def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     """The frictionless paper hopper in SI, C_el only, on the coarse test grid: both actuators solved, checked,
-    replayed in MuJoCo, answered (design.md, design.json, an MJCF per optimum); a second run solves nothing."""
+    replayed in MuJoCo, answered (design.md, design.json, an MJCF per optimum) with each input's effect on the
+    recommendation, the soonest to flip it first; a second run solves nothing."""
     design = Design.from_params(HopperParams(transmission=TRANSMISSIONS["frictionless"]), Units(5.0, 0.5, 9.81))
     design = replace(design, cost_functions=("el",))
     answer = recommend.run(design, tmp_path, options=COARSE)
     assert set(answer.optima) == {"pea-el", "sea-el"} and all(o.converged for o in answer.optima.values())
     (rec,) = answer.recommendations
     assert rec.actuator in ("PEA", "SEA") and rec.margin > 0
+    effects = answer.sensitivity["el"]
+    assert {e.input for e in effects} == set(recommend.INPUTS)  # frictionless: no friction law's number
+    assert all(abs(a.flip_at) <= abs(b.flip_at) for a, b in itertools.pairwise(effects))
     saved = json.loads((tmp_path / "design.json").read_text())
     assert saved["recommendations"][0]["actuator"] == rec.actuator
     assert {p.name for p in (tmp_path / "models").glob("*.xml")} == {
@@ -47,3 +52,30 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     stamp = (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns
     recommend.run(design, tmp_path, options=COARSE)
     assert (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns == stamp
+
+
+def test_a_design_inputs_first_order_effect_in_joules_matches_the_re_solved_optimum(coarse_solution):
+    """Through the SI conversion too: a body 2 % heavier changes m0, hence every normalised parameter and the energy
+    unit m0 g l0; the predicted J per hop matches the optimum re-solved for the heavier design (within 5 % of the
+    change), and an input that maps onto one parameter (the damping ratio) is E dJ*/dzeta zeta exactly."""
+    from mjhop.model.design import Design
+    from mjhop.model.params import Units
+    from mjhop.model.problem import Problem
+    from mjhop.ocp.sensitivity import cost_gradient
+    from mjhop.ocp.solver import solve_start
+    from mjhop.studies.recommend import energy_gradient
+
+    sol = coarse_solution
+    design = Design.from_params(sol.problem.params, Units(5.0, 0.5, 9.81))
+    grad = cost_gradient(sol, COARSE)
+    e = design.units.energy_j
+    assert energy_gradient(design, sol, "damping_ratio", grad) == pytest.approx(e * grad["zeta"] * 0.2, rel=1e-6)
+    heavier = replace(design, body_mass_kg=design.body_mass_kg * 1.02)
+    moved = Problem("pea", "el", heavier.params())
+    out = solve_start(
+        moved, sol.trajectory, COARSE, COARSE.polish, grid=sol.grid, schedule=[(sol.sigma, sol.alpha)], near=True
+    )
+    assert out.record.converged
+    actual = out.record.cost * heavier.units.energy_j - sol.cost * e
+    predicted = energy_gradient(design, sol, "body_mass_kg", grad) * 0.02
+    assert abs(predicted) > 1e-3 and actual == pytest.approx(predicted, rel=0.05)

@@ -117,6 +117,10 @@ def markdown(answer: DesignAnswer, media_lines: list[str] = ()) -> str:
         "the best design found, and a recommendation resting on it says so. (bound): the value sits at an end of "
         "the design file's range, which then chose it; widen the range to see the optimum.",
         "",
+        "## Which input to measure carefully",
+        "",
+        *_sensitivity_lines(answer),
+        "",
         "## Media",
         "",
         *(media_lines or ["- (none: `mjhop design` writes them unless --no-media)"]),
@@ -131,3 +135,27 @@ def _bound_mark(o: OptimumSI, name: str) -> str:
 
 def _bound_mark(o: OptimumSI, name: str) -> str:
     return " (bound)" if name in o.at_bound else ""
+
+
+def _sensitivity_lines(answer: DesignAnswer) -> list[str]:
+    """Per cost function, the inputs by the relative error that would flip its recommendation (first order)."""
+    from mjhop.studies.recommend import FLIP
+
+    lines = [
+        f"The relative error of each input that would close the gap between PEA and SEA, to first order (the "
+        f"optimiser's multipliers, `mjhop.studies.recommend`); **bold**: within {FLIP:.0%}, so measure that "
+        "number carefully. The sign says the direction of the error; past a few per cent the optima can move to "
+        "other basins, which a re-solve would show.",
+        "",
+    ]
+    for c, effects in answer.sensitivity.items():
+        if isinstance(effects, str):
+            lines.append(f"- {c}: not known ({effects})")
+            continue
+        shown = [
+            (f"**{e.input} {e.flip_at:+.1%}**" if e.could_flip else f"{e.input} {e.flip_at:+.0%}")
+            for e in effects[:5]
+            if math.isfinite(e.flip_at) and abs(e.flip_at) < 10
+        ]
+        lines.append(f"- {c}: " + (", ".join(shown) if shown else "no input within 1000 % flips it"))
+    return lines

@@ -2,7 +2,8 @@
 chain, accuracy check and refinement, MuJoCo validation), and the answer in SI units (`DesignAnswer`): per cost
 function the cheaper actuator and by what margin, each optimum's spring stiffness [N/m], gear ratio, energy per
 hop [J] and mean power [W], its loss breakdown [J], and its peak motor torque and speed against the datasheet's
-limits; the MJCF model of every optimum.
+limits; which inputs, if off by 10 %, could flip each recommendation (`recommendation_sensitivity`); the MJCF model of
+every optimum.
 
 Layout under OUT (resumable: a problem whose saved solution solves the same problem is not solved again):
     design.toml                          the design as read (the motor by K = k_T^2 / R and its speed in rad/s)
@@ -15,7 +16,7 @@ Layout under OUT (resumable: a problem whose saved solution solves the same prob
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,8 @@ from mjhop.model.params import ACTUATORS, Units
 from mjhop.model.problem import Problem
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import warm_guesses
+from mjhop.ocp.sensitivity import NLP_PARAMETERS, SensitivityError, cost_gradient
+from mjhop.ocp.solver import transcription
 from mjhop.ocp.tasks import Progress, open_pool
 from mjhop.solution import Solution, cheaper
 from mjhop.studies import pipeline
@@ -78,12 +81,14 @@ class Recommendation:
 @dataclass(frozen=True)
 class DesignAnswer:
     """The answer for a design: its optima in SI (by "<actuator>-<cost>"), the recommendation per cost function,
-    and the solutions they come from (normalised units)."""
+    the solutions they come from (normalised units), and per cost function which inputs could flip the
+    recommendation (`recommendation_sensitivity`; or why that is not known)."""
 
     design: Design
     optima: dict[str, OptimumSI]
     recommendations: tuple[Recommendation, ...]
     solutions: dict[str, Solution]
+    sensitivity: dict[str, list[InputEffect] | str] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -126,7 +131,9 @@ def run(
         solutions = pipeline.feasible(store, solutions, solutions.values())
         solutions, checks = pipeline.accurate(store, solutions, options, workers, force=force)
         validation = pipeline.validate(store, solutions, workers, force=force)
-    answer = answer_of(design, solutions, checks, validation)
+    answer = replace(
+        answer_of(design, solutions, checks, validation), sensitivity=recommendation_sensitivity(design, solutions)
+    )
     _write_models(out / "models", solutions)
     atomic_write_text(out / "design.json", dumps(_jsonable(answer), indent=1))
     return answer
@@ -202,6 +209,102 @@ def peak_motor_speed(sol: Solution) -> float:
     return peak
 
 
+# --- which input could flip the recommendation ----------------------------------------------------------------
+# A local sensitivity from the optimiser's multipliers (`mjhop.ocp.sensitivity`, the envelope theorem), not a
+# re-solve per input. For each SI input theta of the design file (masses, leg length, damping ratio, the motor's
+# constant, inertia, torque and speed limits, the leg ratio, the friction law's number, the apex height), each
+# optimum's energy per hop J = E(theta) J*(p(theta)), E = m0 g l0 the energy unit and p the NLP's normalised
+# parameters, changes to first order by dJ/dln(theta) = (dE/dln theta) J* + E grad_p J* . dp/dln(theta)
+# (dp/dln theta by central differences of the design's conversion). The gap between the dearer and the cheaper
+# optimum closes at the relative error e = -gap / d(gap)/dln(theta): an input with |e| <= FLIP could flip the
+# recommendation (to first order: past a few per cent an optimum may move to another basin, which only a re-solve
+# shows). The box bounds (the ranges of k and n_r, the leg's travel) are held in normalised units.
+
+INPUTS = (
+    "body_mass_kg",
+    "foot_mass_kg",
+    "leg_length_m",
+    "damping_ratio",
+    "motor_constant_nm2_per_w",
+    "rotor_inertia_kg_m2",
+    "peak_torque_nm",
+    "max_speed_rad_s",
+    "leg_ratio_rad_per_m",
+    "apex_height_m",
+)
+LAW_INPUT = {"paper": "efficiency_exponent", "efficiency": "efficiency", "coulomb": "friction_torque_nm"}
+FLIP = 0.10  # the error a datasheet number may plausibly carry
+_STEP = 1e-5  # relative step of the central differences of the conversion
+
+
+@dataclass(frozen=True)
+class InputEffect:
+    """One input's effect on one cost function's recommendation. d_pea, d_sea: dJ/dln(theta) of each optimum
+    [J per unit relative change]; flip_at: the relative error of the input that closes the gap (first order;
+    its sign says the direction; inf where the gap does not move)."""
+
+    input: str
+    d_pea_j: float
+    d_sea_j: float
+    flip_at: float
+
+    @property
+    def could_flip(self) -> bool:
+        return bool(abs(self.flip_at) <= FLIP)
+
+
+def inputs_of(design: Design) -> tuple[str, ...]:
+    """The SI inputs whose error is measured: the design's, and its friction law's number where it has one."""
+    law = LAW_INPUT.get(design.friction)
+    return (*INPUTS, law) if law else INPUTS
+
+
+def energy_gradient(design: Design, solution: Solution, name: str, grad: dict[str, float]) -> float:
+    """dJ/dln(theta) [J] of one optimum's energy per hop for the input `name` (module docstring)."""
+    tc = transcription(solution.problem.actuator, solution.grid)
+    p = solution.problem
+
+    def at(factor: float) -> tuple[np.ndarray, float]:
+        moved = replace(design, **{name: getattr(design, name) * factor})
+        params = moved.params()  # its k and n_r entries do not count: the NLP's own k and n_r stand in for them
+        return tc.parameters(params, p.cost_fn, sigma=solution.sigma, alpha=solution.alpha), moved.units.energy_j
+
+    (p_hi, e_hi), (p_lo, e_lo) = at(1 + _STEP), at(1 - _STEP)
+    dp = (p_hi - p_lo) / (2 * _STEP)
+    de = (e_hi - e_lo) / (2 * _STEP)
+    g = np.array([grad[n] for n in NLP_PARAMETERS])
+    return float(de * solution.cost + design.units.energy_j * g @ dp)
+
+
+def effects(design: Design, pea: Solution, sea: Solution) -> list[InputEffect]:
+    """Each input's effect on the recommendation between two converged optima of one cost function, the inputs
+    that flip it soonest first. Raises SensitivityError where an optimum's multipliers cannot be had."""
+    gp, gs = cost_gradient(pea), cost_gradient(sea)
+    gap = (sea.cost - pea.cost) * design.units.energy_j  # > 0: PEA cheaper
+    out = []
+    for name in inputs_of(design):
+        dp, ds = energy_gradient(design, pea, name, gp), energy_gradient(design, sea, name, gs)
+        slope = ds - dp
+        flip = float(-gap / slope) if slope != 0 else math.inf
+        out.append(InputEffect(name, dp, ds, flip))
+    return sorted(out, key=lambda e: abs(e.flip_at))
+
+
+def recommendation_sensitivity(design: Design, solutions: dict[str, Solution]) -> dict[str, list[InputEffect] | str]:
+    """{cost function: the inputs' effects, or why there are none (an optimum unconverged or not re-solvable)}."""
+    out: dict[str, list[InputEffect] | str] = {}
+    for c in design.cost_functions:
+        pea, sea = solutions.get(f"pea-{c}"), solutions.get(f"sea-{c}")
+        if not (pea and sea and pea.converged and sea.converged):
+            out[c] = "not both optima converged: no multipliers to differentiate"
+            continue
+        try:
+            out[c] = effects(design, pea, sea)
+        except SensitivityError as exc:
+            out[c] = str(exc)
+    return out
+
+
 def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:
     from mjhop.sim.mjcf import build_spec
 
@@ -217,5 +320,9 @@ def _jsonable(answer: DesignAnswer) -> dict:
         "design": design_to_dict(answer.design),
         "optima": {k: asdict(o) for k, o in answer.optima.items()},
         "recommendations": [asdict(r) for r in answer.recommendations],
+        "sensitivity": {
+            c: effs if isinstance(effs, str) else [{**asdict(e), "could_flip": e.could_flip} for e in effs]
+            for c, effs in answer.sensitivity.items()
+        },
         "complete": answer.complete,
     }
