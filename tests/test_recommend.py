@@ -34,13 +34,16 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     recommendation, the soonest to flip it first; a second run solves nothing."""
     design = Design.from_params(HopperParams(transmission=TRANSMISSIONS["frictionless"]), Units(5.0, 0.5, 9.81))
     design = replace(design, cost_functions=("el",))
-    answer = recommend.run(design, tmp_path, options=COARSE)
+    answer = recommend.run(design, tmp_path, options=COARSE, robustness_samples=4)
     assert set(answer.optima) == {"pea-el", "sea-el"} and all(o.converged for o in answer.optima.values())
     (rec,) = answer.recommendations
     assert rec.actuator in ("PEA", "SEA") and rec.margin > 0
     effects = answer.sensitivity["el"]
     assert {e.input for e in effects} == set(recommend.INPUTS)  # frictionless: no friction law's number
     assert all(abs(a.flip_at) <= abs(b.flip_at) for a, b in itertools.pairwise(effects))
+    assert set(answer.robustness) == {"pea-el", "sea-el"}
+    # a coarse optimum whose k sits at the top of its range, where a draw's +0.2 % is refused: said, not hidden
+    assert all(("error" in r or 0 <= r["survival"] <= 1) and r["runs"] == 4 for r in answer.robustness.values())
     saved = json.loads((tmp_path / "design.json").read_text())
     assert saved["recommendations"][0]["actuator"] == rec.actuator
     assert {p.name for p in (tmp_path / "models").glob("*.xml")} == {
@@ -49,8 +52,10 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     }
     report = design_report.write(tmp_path, answer, media=False).read_text()
     assert "PEA or SEA for frictionless" in report and f"| el (positive electrical energy) | {rec.actuator} |" in report
+    for key, r in answer.robustness.items():
+        assert (f"| {answer.optima[key].problem} | not measured: " in report) == ("error" in r)
     stamp = (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns
-    recommend.run(design, tmp_path, options=COARSE)
+    recommend.run(design, tmp_path, options=COARSE, robustness_samples=4)
     assert (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns == stamp
 
 
@@ -79,3 +84,18 @@ def test_a_design_inputs_first_order_effect_in_joules_matches_the_re_solved_opti
     actual = out.record.cost * heavier.units.energy_j - sol.cost * e
     predicted = energy_gradient(design, sol, "body_mass_kg", grad) * 0.02
     assert abs(predicted) > 1e-3 and actual == pytest.approx(predicted, rel=0.05)
+
+
+def test_a_library_optimum_starts_the_search_with_its_motion(coarse_solution):
+    """Every converged library optimum of the problem's actuator and cost function becomes one guess, adapted to
+    the problem (same overall ratio n where the range allows), named after where it came from."""
+    from mjhop.model.problem import Problem
+
+    design = Design.from_params(HopperParams(transmission=TRANSMISSIONS["knee"]), Units(5.0, 0.5, 9.81))
+    problem = Problem("pea", "el", design.params())
+    other = Problem("sea", "el", design.params())
+    library = {"frictionless-pea-el": coarse_solution, "unconverged": replace(coarse_solution, converged=False)}
+    (guess,) = recommend.library_guesses(problem, library)
+    assert guess.label == "warm[library:frictionless-pea-el]"
+    assert guess.n_r * problem.params.transmission.n_l == pytest.approx(coarse_solution.n)
+    assert recommend.library_guesses(other, library) == []

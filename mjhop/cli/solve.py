@@ -228,6 +228,12 @@ def design(
     starts: Annotated[int, typer.Option(help="cold starts per problem")] = 8,
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
     media: Annotated[bool, typer.Option(help="videos and a Rerun recording of the recommended optima")] = True,
+    robustness_samples: Annotated[
+        int, typer.Option(help="Monte Carlo draws per optimum under the LQR (0: no robustness study)")
+    ] = 100,
+    warm_from: Annotated[
+        Path | None, typer.Option(help="a folder of optima (e.g. models/optima) whose motions start the search too")
+    ] = None,
 ) -> None:
     """PEA or SEA for your own hopper: solve a design file's problems and answer in SI units (design.md).
 
@@ -240,10 +246,24 @@ def design(
 
     spec = load_design(file)
     check_output_folder(out)
+    library = {}
+    if warm_from is not None:
+        from mjhop.solution import load_dir
+
+        if not warm_from.is_dir():
+            fail(f"--warm-from {warm_from}: not a folder of solutions")
+        library = load_dir(warm_from)
     t0 = time.perf_counter()
     with ProgressBar() as bar:
         answer = study.run(
-            spec, out, options=solver_options(starts, linear_solver), jobs=job_count(jobs), progress=bar, force=force
+            spec,
+            out,
+            options=solver_options(starts, linear_solver),
+            jobs=job_count(jobs),
+            progress=bar,
+            force=force,
+            robustness_samples=robustness_samples,
+            library=library,
         )
     report = design_report.write(out, answer, media=media)
     for r in answer.recommendations:

@@ -117,6 +117,10 @@ def markdown(answer: DesignAnswer, media_lines: list[str] = ()) -> str:
         "the best design found, and a recommendation resting on it says so. (bound): the value sits at an end of "
         "the design file's range, which then chose it; widen the range to see the optimum.",
         "",
+        "## Robustness under the LQR",
+        "",
+        *_robustness_lines(answer),
+        "",
         "## Which input to measure carefully",
         "",
         *_sensitivity_lines(answer),
@@ -158,4 +162,37 @@ def _sensitivity_lines(answer: DesignAnswer) -> list[str]:
             if math.isfinite(e.flip_at) and abs(e.flip_at) < 10
         ]
         lines.append(f"- {c}: " + (", ".join(shown) if shown else "no input within 1000 % flips it"))
+    return lines
+
+
+def _robustness_lines(answer: DesignAnswer) -> list[str]:
+    """Each optimum's Monte Carlo under the periodic hybrid LQR, against the requirement `verdicts.ROBUSTNESS`."""
+    if not answer.robustness:
+        return ["(not measured: `mjhop design --robustness-samples 0`)"]
+    b = verdicts.ROBUSTNESS
+    runs = next(iter(answer.robustness.values()))["runs"]
+    lines = [
+        f"{runs} draws of 5 % normal errors on k, zeta, m1, m2, j_rot and T_f (seed 0), 20 hops each, in MuJoCo under "
+        "the periodic hybrid LQR (`mjhop.sim.lqr`). Survival: every hop made; on target: every apex of hops 3-20 "
+        "within 5 % of the fall height; steady p95: the 95th percentile of the apex error over hops 3-20; cost: "
+        "the median cost per unit of fall energy against the optimum's. Requirement (`verdicts.ROBUSTNESS`): "
+        f"survival {b['survival']:.0%}, on target {b['on_target']:.0%}, steady p95 {b['steady_p95']:.0%}.",
+        "",
+        "| optimum | survival | on target | steady p95 | cost | meets the requirement |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, r in answer.robustness.items():
+        if "error" in r:
+            lines.append(f"| {answer.optima[key].problem} | not measured: {r['error']} | | | | |")
+            continue
+        meets = (
+            r["survival"] >= b["survival"]
+            and r["on_target_fall_steady"] >= b["on_target"]
+            and r["apex_error_p95_steady"] <= b["steady_p95"]
+        )
+        lines.append(
+            f"| {answer.optima[key].problem} | {r['survival']:.0%} | {r['on_target_fall_steady']:.0%} | "
+            f"{r['apex_error_p95_steady']:.2%} | {r['cost_per_energy_increase_median']:+.1%} | "
+            f"{'yes' if meets else '**no**'} |"
+        )
     return lines

@@ -2,7 +2,8 @@
 chain, accuracy check and refinement, MuJoCo validation), and the answer in SI units (`DesignAnswer`): per cost
 function the cheaper actuator and by what margin, each optimum's spring stiffness [N/m], gear ratio, energy per
 hop [J] and mean power [W], its loss breakdown [J], and its peak motor torque and speed against the datasheet's
-limits; which inputs, if off by 10 %, could flip each recommendation (`recommendation_sensitivity`); the MJCF model of
+limits; its robustness under the periodic hybrid LQR (a Monte Carlo of parameter errors); which inputs, if off by
+10 %, could flip each recommendation (`recommendation_sensitivity`); the MJCF model of
 every optimum.
 
 Layout under OUT (resumable: a problem whose saved solution solves the same problem is not solved again):
@@ -24,18 +25,25 @@ import numpy as np
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.design import Design, design_to_toml
 from mjhop.model.dynamics import HybridModel, param_vector
-from mjhop.model.params import ACTUATORS, Units
+from mjhop.model.params import ACTUATORS, ParameterError, Units
 from mjhop.model.problem import Problem
+from mjhop.model.trajectory import Origin, Step, Trajectory
 from mjhop.ocp.options import SolverOptions
-from mjhop.ocp.search import warm_guesses
+from mjhop.ocp.search import adapt, warm_guesses
 from mjhop.ocp.sensitivity import NLP_PARAMETERS, SensitivityError, cost_gradient
 from mjhop.ocp.solver import transcription
 from mjhop.ocp.tasks import Progress, open_pool
+from mjhop.sim.batch import StudyOptions
 from mjhop.solution import Solution, cheaper
 from mjhop.studies import pipeline
+from mjhop.studies import robustness as rb
 from mjhop.studies.pipeline import Workers
 from mjhop.studies.store import Store
 from mjhop.verify import accuracy, verdicts
+
+ROBUSTNESS_SAMPLES = 100  # Monte Carlo draws per optimum under the LQR
+ROBUSTNESS_HOPS = 20
+ROBUSTNESS_NUMBERS = ("survival", "on_target_fall_steady", "apex_error_p95_steady", "cost_per_energy_increase_median")
 
 
 @dataclass(frozen=True)
@@ -82,13 +90,15 @@ class Recommendation:
 class DesignAnswer:
     """The answer for a design: its optima in SI (by "<actuator>-<cost>"), the recommendation per cost function,
     the solutions they come from (normalised units), and per cost function which inputs could flip the
-    recommendation (`recommendation_sensitivity`; or why that is not known)."""
+    recommendation (`recommendation_sensitivity`; or why that is not known), and each optimum's robustness
+    under the LQR (`robustness_of`)."""
 
     design: Design
     optima: dict[str, OptimumSI]
     recommendations: tuple[Recommendation, ...]
     solutions: dict[str, Solution]
     sensitivity: dict[str, list[InputEffect] | str] = field(default_factory=dict)
+    robustness: dict[str, dict] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -113,8 +123,16 @@ def run(
     jobs: int = 1,
     progress: Progress | None = None,
     force: bool = False,
+    robustness_samples: int = ROBUSTNESS_SAMPLES,
+    library: dict[str, Solution] | None = None,
 ) -> DesignAnswer:
-    """Solve (or resume) the design's problems in OUT, validate them and write the answer (module docstring)."""
+    """Solve (or resume) the design's problems in OUT, validate them, measure their robustness under the LQR
+    (`robustness_samples` Monte Carlo draws; 0: none) and write the answer (module docstring).
+
+    library: converged optima of other hoppers (normalised units, e.g. `models/optima`) whose motions start the
+    multistart too (`library_guesses`): the basins an expensive study found carry over to another hopper."""
+    if robustness_samples < 0:
+        raise ParameterError(f"robustness_samples = {robustness_samples}: use 0 (none) or more")
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,18 +143,33 @@ def run(
         workers = Workers(pool, progress)
         existing = {} if force else store.load_all(problems)
         todo = {key: p for key, p in problems.items() if key not in existing}
-        warm = {p.name: warm_guesses(p, existing, related_only=True) for p in todo.values()}
+        warm = {
+            p.name: warm_guesses(p, existing, related_only=True) + library_guesses(p, library or {})
+            for p in todo.values()
+        }
         solutions = pipeline.solve(store, todo, existing, options, workers, warm=warm)
         solutions = pipeline.chain(store, solutions, [k for k in todo if k in solutions], options, workers)
         solutions = pipeline.feasible(store, solutions, solutions.values())
         solutions, checks = pipeline.accurate(store, solutions, options, workers, force=force)
         validation = pipeline.validate(store, solutions, workers, force=force)
     answer = replace(
-        answer_of(design, solutions, checks, validation), sensitivity=recommendation_sensitivity(design, solutions)
+        answer_of(design, solutions, checks, validation),
+        sensitivity=recommendation_sensitivity(design, solutions),
+        robustness=robustness_of(store, solutions, robustness_samples, progress),
     )
     _write_models(out / "models", solutions)
     atomic_write_text(out / "design.json", dumps(_jsonable(answer), indent=1))
     return answer
+
+
+def library_guesses(problem: Problem, library: dict[str, Solution]) -> list[Trajectory]:
+    """The library's converged optima of the problem's actuator and cost function, adapted as its guesses (the
+    same overall ratio n where the gear ratio range allows, the motor's output force kept: `search.adapt`)."""
+    return [
+        adapt(s.trajectory, s.problem.params.transmission.n_l, problem, Origin(Step.WARM, f"library:{name}"))
+        for name, s in sorted(library.items())
+        if s.converged and s.problem.actuator == problem.actuator and s.problem.cost_fn == problem.cost_fn
+    ]
 
 
 def answer_of(
@@ -305,6 +338,33 @@ def recommendation_sensitivity(design: Design, solutions: dict[str, Solution]) -
     return out
 
 
+def robustness_of(
+    store: Store, solutions: dict[str, Solution], samples: int, progress: Progress | None = None
+) -> dict[str, dict]:
+    """{key: the Monte Carlo's numbers (`robustness.summary`: ROBUSTNESS_NUMBERS)} of each converged optimum under
+    the periodic hybrid LQR, `samples` draws of the default 5 % errors on k, zeta, m1, m2, j_rot, T_f (seed 0),
+    ROBUSTNESS_HOPS hops; {"runs", "error"} where a draw leaves the parameters' allowed ranges. The runs are cached
+    under OUT/robustness/<key> (fingerprinted by the optimum's content and the study's settings), so a resumed
+    design does not run them again."""
+    if samples == 0:
+        return {}
+    options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
+    out = {}
+    for key, sol in solutions.items():
+        if not sol.converged:
+            continue
+        cache = store.folder / "robustness" / key
+        try:
+            runs = rb.run_study(store.path(sol.problem), errors, options, cache, progress=progress)
+        except ParameterError as exc:  # a draw outside what the model allows (a k at the top of its range, + 5 %)
+            out[key] = {"runs": samples, "error": str(exc)}
+            continue
+        numbers = rb.summary(runs, sol, ROBUSTNESS_HOPS)
+        out[key] = {name: numbers[name] for name in ROBUSTNESS_NUMBERS} | {"runs": samples}
+    return out
+
+
 def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:
     from mjhop.sim.mjcf import build_spec
 
@@ -324,5 +384,6 @@ def _jsonable(answer: DesignAnswer) -> dict:
             c: effs if isinstance(effs, str) else [{**asdict(e), "could_flip": e.could_flip} for e in effs]
             for c, effs in answer.sensitivity.items()
         },
+        "robustness": answer.robustness,
         "complete": answer.complete,
     }
