@@ -159,13 +159,32 @@ def _corrupt_json(meta: dict, how: str, key: str, data) -> dict:
     elif how == "nan":
         meta[key] = float("nan")
     elif how == "swap":
-        other = {
-            "actuator": {"pea": "sea", "sea": "pea"},
-            "transmission": {"frictionless": "knee"},
-            "cost_fn": {"therm": "mech"},
-        }
-        meta[key] = other.get(key, {}).get(meta[key], meta[key] * 2 if isinstance(meta[key], float) else "x")
+        meta[key] = _swapped(key, meta[key])
     return meta
+
+
+def _swapped(key: str, value):
+    """A plausible value of the right type that is not the file's: another actuator, transmission or cost
+    function; a number, every number of a list, or a dict's first numeric member doubled; a flag flipped."""
+    other = {
+        "actuator": {"pea": "sea", "sea": "pea"},
+        "transmission": {"frictionless": "knee"},
+        "cost_fn": {"therm": "mech"},
+    }
+    if isinstance(value, str):
+        return other.get(key, {}).get(value, "x")
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int | float):
+        return value * 2 if value else 1.0
+    if isinstance(value, list):
+        return [_swapped(key, v) for v in value]
+    if isinstance(value, dict):
+        first = next(
+            k for k in sorted(value) if isinstance(value[k], int | float | list) and not isinstance(value[k], bool)
+        )
+        return {**value, first: _swapped(first, value[first])}
+    return "x"
 
 
 def _corrupt_npz(arrays: dict, how: str, key: str, data) -> dict:
