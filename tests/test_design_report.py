@@ -19,6 +19,7 @@ def test_the_report_shows_the_recommended_optimum_with_its_media(coarse_solution
     assert "| el (positive electrical energy) | PEA | +25.0% | optima |" in text
     assert f"{optimum.energy_per_hop_j:.4g}" in text
     assert (tmp_path / "media" / f"{coarse_solution.name}.rrd").stat().st_size > 0
+    assert (tmp_path / "figures" / "motions.png").stat().st_size > 0 and "](figures/motions.png)" in text
     video = tmp_path / "media" / f"{coarse_solution.name}.mp4"
     assert (video.exists() and video.stat().st_size > 0 and f"]({'media/' + video.name})" in text) or (
         "videos skipped" in text

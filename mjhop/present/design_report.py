@@ -18,10 +18,11 @@ COST_NAMES = {"mech": "positive motor work", "therm": "copper loss", "el": "posi
 
 
 def write(out: Path, answer: DesignAnswer, *, media: bool = True, hops: int = 3) -> Path:
-    """Write OUT/design.md (and, with `media`, OUT/media/: a video of each recommended optimum over `hops` hops and
-    a Rerun recording of the first); returns its path."""
+    """Write OUT/design.md and OUT/figures/motions.png (and, with `media`, OUT/media/: a video of each recommended
+    optimum over `hops` hops and a Rerun recording of the first); returns its path."""
     out = Path(out)
-    lines = _media(out, answer, hops) if media else []
+    lines = [_motions(out, answer)]
+    lines += _media(out, answer, hops) if media else []
     path = out / "design.md"
     atomic_write_text(path, markdown(answer, lines))
     return path
@@ -30,6 +31,33 @@ def write(out: Path, answer: DesignAnswer, *, media: bool = True, hops: int = 3)
 def recommended(answer: DesignAnswer) -> list[str]:
     """The keys ("<actuator>-<cost>") of the recommended optimum of each cost function that has one."""
     return [f"{r.actuator.lower()}-{r.cost_fn}" for r in answer.recommendations if r.actuator is not None]
+
+
+def _motions(out: Path, answer: DesignAnswer) -> str:
+    """OUT/figures/motions.png: y, l, u and T_m over one hop of PEA and SEA, a column per cost function."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mjhop.present import figures
+
+    by_name = {s.name: s for s in answer.solutions.values()}
+    costs = answer.design.cost_functions
+    quantities = ("y", "l", "u", "T_m")
+    fig, axes = plt.subplots(len(quantities), len(costs), figsize=(4 * len(costs), 9), sharex="col", squeeze=False)
+    for j, c in enumerate(costs):
+        for i, q in enumerate(quantities):
+            figures.motion(axes[i, j], by_name, c, answer.design.name, q)
+        axes[0, j].set_title(f"{COST_NAMES[c]}")
+        axes[-1, j].set_xlabel("time from apex [sqrt(l0/g)]")
+    labelled = [ax for ax in axes[0] if ax.get_legend_handles_labels()[0]]
+    if labelled:
+        labelled[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = figures.save(fig, out / "figures" / "motions.png")
+    scale = f"normalised units: l0 = {answer.design.leg_length_m:g} m"
+    return f"- The optimal hops, PEA and SEA ({scale}): ![motions](figures/{path.name})"
 
 
 def _media(out: Path, answer: DesignAnswer, hops: int) -> list[str]:
