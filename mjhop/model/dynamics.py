@@ -138,6 +138,11 @@ class Layout:
     def si(self, name: str) -> int:
         return self.stance.index(name)
 
+    @property
+    def nq(self) -> int:
+        """Generalised coordinates in flight (the flight state is those positions, then their velocities)."""
+        return len(self.flight) // 2
+
 
 LAYOUTS = {
     "pea": Layout(flight=("y", "l", "yd", "ld"), stance=("y", "yd")),

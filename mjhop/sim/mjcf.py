@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import ACTUATORS, HopperParams, ParameterError, check_choice
 
 FOOT_RADIUS = 0.02  # [l0]; the sphere is offset so its lowest point is the foot point
@@ -182,14 +183,14 @@ def motor_dof(model: mujoco.MjModel) -> int:
 
 def set_state(model: mujoco.MjModel, data: mujoco.MjData, actuator: str, x: np.ndarray) -> None:
     """Write a flight-layout state (y, l, yd, ld) or (y, l, u, yd, ld, ud) into MuJoCo's qpos/qvel."""
-    nq = 2 if actuator == "pea" else 3
+    nq = LAYOUTS[actuator].nq
     data.qpos[:nq] = x[:nq]
     data.qvel[:nq] = x[nq : 2 * nq]
     mujoco.mj_forward(model, data)
 
 
 def get_state(data: mujoco.MjData, actuator: str) -> np.ndarray:
-    nq = 2 if actuator == "pea" else 3
+    nq = LAYOUTS[actuator].nq
     return np.concatenate([data.qpos[:nq], data.qvel[:nq]])
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from mjhop.executor import dask_client
 from mjhop.fileio import atomic_write
+from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import COST_FUNCTIONS, ParameterError
 from mjhop.sim.batch import MODES, PARAMETERS, TIMESTEP_MAX, Runs, StudyOptions, errors_matrix, simulate
 from mjhop.solution import Solution, load
@@ -61,7 +62,7 @@ MEMORY_SHARE = 0.5  # a study may hold at most this share of the machine's memor
 def study_bytes(runs: int, hops: int, actuator: str) -> int:
     """Memory the results of a study hold [bytes]: per run its errors, and per hop its apex, three costs and
     apex state (float64)."""
-    nstate = 4 if actuator == "pea" else 6
+    nstate = len(LAYOUTS[actuator].flight)
     return 8 * runs * (len(PARAMETERS) + 3 + hops * (1 + 3 + nstate))
 
 
