@@ -155,6 +155,31 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
         SolverOptions(linear_solver="ma99")
 
 
+def test_the_stage_tolerance_applies_to_every_stage_but_the_last(monkeypatch):
+    """With stage_tol set, the intermediate continuation stages run at that tolerance and the last at tol (the
+    optimum reported is solved to tol); without it every stage runs at tol."""
+    from tests.conftest import COARSE
+
+    tols: list[float] = []
+    fake = _StepLimitedSolver([], max_ratio=1e9)
+
+    def solver_for(actuator, grid, kind, budget, options):
+        tols.append(options.tol)
+        return fake
+
+    monkeypatch.setattr(solver, "ipopt_solver", solver_for)
+    problem = make_problem("pea", "el", "knee")
+    guess = search.cold_guesses(problem, 1)[0]
+    schedule = [(1e-3, 1.0), (1e-3, 10.0), (1e-3, 100.0)]
+    solver.solve_start(problem, guess, replace(COARSE, stage_tol=1e-4), schedule=schedule)
+    assert tols == [1e-4, 1e-4, COARSE.tol]
+    tols.clear()
+    solver.solve_start(problem, guess, COARSE, schedule=schedule)
+    assert tols == [COARSE.tol] * 3
+    with pytest.raises(ValueError, match="stage_tol"):
+        SolverOptions(stage_tol=0.0)
+
+
 def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):
     record, tried = _run_schedule(
         monkeypatch, [(1e-3, 10.0), (1e-3, 100.0)], max_ratio=4.0, max_splits=3, split_cpu_s=0.0

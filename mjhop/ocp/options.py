@@ -120,6 +120,7 @@ class SolverOptions:
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
     tol: float = 1e-8
+    stage_tol: float | None = None  # IPOPT's tol on every continuation stage but the last (None: tol)
     starts: int = 8
     polish_candidates: int = 2
     extra_polishes: int = 3  # further candidates polished where the polish lost its coarse basin (_rounds)
@@ -146,6 +147,8 @@ class SolverOptions:
         for name, value in limits.items():
             if not value > 0:
                 raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
+        if not self.tol > 0 or (self.stage_tol is not None and not self.stage_tol > 0):
+            raise ParameterError(f"SolverOptions: tol = {self.tol!r}, stage_tol = {self.stage_tol!r}: need above 0")
         if not self.split_cpu_s >= 0:
             raise ParameterError(f"SolverOptions.split_cpu_s = {self.split_cpu_s!r}: use 0 (no halving) or more")
         if not 0.0 <= self.sharp_min_efficiency <= 1.0:

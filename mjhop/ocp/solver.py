@@ -184,8 +184,9 @@ def solve_start(
             budget=budget,
             options=options,
         )
+        stage_options = options if not pending or options.stage_tol is None else replace(options, tol=options.stage_tol)
         for kind, call_budget in attempts:
-            solver = ipopt_solver(problem.actuator, grid, kind, call_budget, options)
+            solver = ipopt_solver(problem.actuator, grid, kind, call_budget, stage_options)
             warm = {"lam_x0": lam[0], "lam_g0": lam[1]} if kind == "warm" else {}
             res = solver(x0=w, p=par, lbx=lbx, ubx=ubx, lbg=nlp["lbg"], ubg=nlp["ubg"], **warm)
             stats = solver.stats()
