@@ -62,6 +62,8 @@ from mjhop.model.params import (
     ParameterError,
     Transmission,
     Units,
+    friction_torque,
+    overall_ratio,
 )
 
 FRICTION_LAWS = ("none", "paper", "efficiency", "coulomb")
@@ -110,7 +112,7 @@ class Design:
         unknown = set(self.cost_functions) - set(COST_FUNCTIONS)
         if unknown or not self.cost_functions:
             raise DesignError(f"[hop] cost_functions = {list(self.cost_functions)}: use some of {list(COST_FUNCTIONS)}")
-        self.params()  # every range, and the motor's strength, checked once here
+        object.__setattr__(self, "_params", self._normalised())  # every range and the motor's strength, checked here
 
     @property
     def units(self) -> Units:
@@ -119,7 +121,10 @@ class Design:
 
     def params(self) -> HopperParams:
         """The design in the paper's normalised units (its k and n_r only defaults inside their ranges: the
-        optimiser chooses them)."""
+        optimiser chooses them), converted once, when the design is made."""
+        return self._params
+
+    def _normalised(self) -> HopperParams:
         u = self.units
         bounds = self._bounds(u)
         transmission = Transmission(self.name, self.leg_ratio_rad_per_m * u.l0, self.friction != "none")
@@ -223,8 +228,11 @@ def lifting_force(params: HopperParams) -> tuple[float, float]:
     n T_mmax - n_l T_f over the gear ratio range (the friction opposes the motion; with the paper's law it grows
     with n_r, so the best ratio can lie inside the range)."""
     ratios = np.geomspace(*params.bounds.n_r, 400)
-    forces = [(q.n * q.T_mmax - q.friction_force, n_r) for n_r in ratios if (q := params.with_design(params.k, n_r))]
-    return max(forces)
+    t, friction = params.transmission, float(params.transmission.friction)
+    T_f = friction_torque(ratios, params.T_mmax, params.gamma, friction, params.eta0, params.T_c)
+    forces = overall_ratio(ratios, t.n_l) * params.T_mmax - t.n_l * T_f
+    best = int(np.argmax(forces))
+    return float(forces[best]), float(ratios[best])
 
 
 def _check_strength(params: HopperParams) -> None:
