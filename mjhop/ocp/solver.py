@@ -256,41 +256,28 @@ def release(
     problem on `grid` with its k and n_r held (one more such call) and released from there; the record sums
     both calls.
 
-    Why (measured before the SEA's motor-side velocity was scaled in the NLP, see
-    `collocation.MOTOR_VELOCITY_SCALE`; since then both SEA C_mech problems converge in their own multistart
-    and the release stays as the fallback for a problem that does not): every polish of ballscrew SEA C_mech
+    Why: it is the fallback for a problem whose own multistart does not converge. The case that needs it is
+    ballscrew SEA C_mech without the motor-side velocity scaling of the NLP (`collocation.MOTOR_VELOCITY_SCALE`;
+    with it, both SEA C_mech problems converge in their multistart): every polish of ballscrew SEA C_mech
     stopped at its CPU limit (the alpha continuation on the fine grid lost the branch where the motor sticks
     and slips), while the same problem with the design held at the paper's (k, n) converged; set free from
     that optimum it converged in about 1400 iterations (0.0903, against 0.0971 held). Released from the SEA
     C_el optimum directly it did not converge; held at the SEA C_el design first (0.0893, by the L-BFGS
     restart: the exact-Hessian call alone stopped at its CPU limit after 356 iterations), then released, it
     did (0.0880)."""
-    budget = options.release
-    schedule = [(options.sigma, options.alpha)]
+
+    def one_call(p: Problem, start: Trajectory, step: Step) -> StartOutcome:
+        schedule = [(options.sigma, options.alpha)]
+        start = replace(start, origin=start.origin.then(step))
+        return solve_start(p, start, options, options.release, grid=grid, schedule=schedule, near=True)
+
     first = None
     if hold:
-        held = replace(problem, fix_k=design.k, fix_nr=design.n_r)
-        first = solve_start(
-            held,
-            replace(design, origin=design.origin.then(Step.HOLD)),
-            options,
-            budget,
-            grid=grid,
-            schedule=schedule,
-            near=True,
-        )
+        first = one_call(replace(problem, fix_k=design.k, fix_nr=design.n_r), design, Step.HOLD)
         if not first.record.converged or first.trajectory is None:
             return StartOutcome(problem.name, first.record, None)
         design = first.trajectory
-    out = solve_start(
-        problem,
-        replace(design, origin=design.origin.then(Step.RELEASE)),
-        options,
-        budget,
-        grid=grid,
-        schedule=schedule,
-        near=True,
-    )
+    out = one_call(problem, design, Step.RELEASE)
     if first is None:
         return out
     r, f = out.record, first.record
