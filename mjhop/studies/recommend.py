@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mjhop.fileio import atomic_write_text, dumps
-from mjhop.model.design import Design, design_to_toml
+from mjhop.model.design import Design, design_to_dict, design_to_toml
 from mjhop.model.dynamics import HybridModel, param_vector
 from mjhop.model.params import ACTUATORS, ParameterError, Units
 from mjhop.model.problem import Problem
@@ -374,8 +374,6 @@ def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:
 
 
 def _jsonable(answer: DesignAnswer) -> dict:
-    from mjhop.model.design import design_to_dict
-
     return {
         "design": design_to_dict(answer.design),
         "optima": {k: asdict(o) for k, o in answer.optima.items()},
