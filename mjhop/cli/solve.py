@@ -244,15 +244,17 @@ def design(
     from mjhop.present import design_report
     from mjhop.studies import recommend as study
 
+    if robustness_samples < 0:
+        fail(f"--robustness-samples {robustness_samples}: use 0 (no robustness study) or more")
     spec = load_design(file)
     check_output_folder(out)
     library = {}
     if warm_from is not None:
         from mjhop.solution import load_dir
 
-        if not warm_from.is_dir():
-            fail(f"--warm-from {warm_from}: not a folder of solutions")
-        library = load_dir(warm_from)
+        library = load_dir(warm_from) if warm_from.is_dir() else {}
+        if not library:
+            fail(f"--warm-from {warm_from}: no mjhop solutions there; give a folder of optima such as models/optima")
     t0 = time.perf_counter()
     with ProgressBar() as bar:
         answer = study.run(
