@@ -12,6 +12,7 @@ from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import solve
 
 OPTIMA = Path(__file__).resolve().parent.parent / "models" / "optima"  # the solutions behind models/
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"  # the design files that ship
 COARSE = SolverOptions(grid=Grid((10, 8, 10)), fine_grid=Grid((16, 12, 16)), starts=2, polish_candidates=2)
 
 

@@ -3,14 +3,12 @@ the paper's hopper written in SI is the paper's hopper, and a bad file gets one 
 
 import math
 from dataclasses import fields, replace
-from pathlib import Path
 
 import pytest
 
 from mjhop.model.design import Design, DesignError, design_from_dict, design_to_dict, design_to_toml, load_design
 from mjhop.model.params import TRANSMISSIONS, HopperParams, Units
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+from tests.conftest import EXAMPLES
 
 
 def _close(a, b, rel=1e-12):

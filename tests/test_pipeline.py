@@ -10,7 +10,7 @@ from mjhop.studies import pipeline
 from mjhop.studies.pipeline import Workers
 from mjhop.studies.store import Store
 from mjhop.verify import accuracy, verdicts
-from tests.conftest import COARSE
+from tests.conftest import COARSE, EXAMPLES, OPTIMA
 
 
 def test_an_inaccurate_optimum_is_refined_saved_and_its_check_cached(coarse_solution, tmp_path, monkeypatch):
@@ -31,3 +31,32 @@ def test_an_inaccurate_optimum_is_refined_saved_and_its_check_cached(coarse_solu
     assert cached == checks[name] and cached["fingerprint"].startswith(got.content_sha256())
     monkeypatch.setattr(accuracy, "check_file", lambda path: 1 / 0)  # a second pass reads the cache
     assert pipeline.checks(store, solutions, Workers()) == checks
+
+
+def test_a_library_optimum_of_the_same_problem_is_solved_again_on_its_own_grid(tmp_path):
+    """The paper's knee hopper written in SI units states the same NLPs as `models/optima`'s knee problems
+    (`Problem.same_nlp`), so their optimum, solved again for the design's problem on its own grid, is the
+    design's optimum: converged, the same cost to 1e-6, saved under the design's problem, its origin naming
+    the library. An optimum of another hopper is not taken, and one the design already matches is not
+    solved again."""
+    from mjhop.model.design import load_design
+    from mjhop.studies.recommend import problems_of
+
+    problems = {"sea-el": problems_of(load_design(EXAMPLES / "paper-knee.toml"))["sea-el"]}
+    library = {n: load(OPTIMA / f"{n}.json") for n in ("knee-sea-el", "frictionless-sea-el")}
+    store = Store(tmp_path)
+    got = pipeline.from_library(store, problems, {}, library, COARSE, Workers())["sea-el"]
+    shipped = library["knee-sea-el"]
+    assert got.converged and got.problem == problems["sea-el"] and got.grid == shipped.grid
+    assert abs(got.cost / shipped.cost - 1) < 1e-6
+    assert got.trajectory.label.endswith("[warm[library:knee-sea-el]]")
+    assert store.load(problems["sea-el"]).content_sha256() == got.content_sha256()
+    again = pipeline.from_library(store, problems, {"sea-el": got}, library, COARSE, Workers(pool=_NoPool()))
+    assert again["sea-el"] is got
+
+
+class _NoPool:
+    """A pool that fails the test if a stage hands it any work."""
+
+    def map(self, fn, items):
+        raise AssertionError(f"nothing should be solved, was asked for {list(items)}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from mjhop.model.params import ParameterError
@@ -24,3 +26,14 @@ def test_a_fixed_design_is_in_the_name_and_must_lie_in_the_bounds():
         make_problem("sea", "speed", "ballscrew")
     with pytest.raises(ParameterError):
         make_problem("hydraulic", "mech", "ballscrew")
+
+
+def test_the_same_nlp_is_told_apart_from_another_by_its_parameters_not_its_guesses():
+    """`Problem.same_nlp`: rounding of a parameter and the default k, n_r (guess seeds of a free design) leave
+    the NLP the same; a parameter changed by 1e-6, another cost function, or a held design make another."""
+    p = make_problem("sea", "therm", "knee")
+    rounded = replace(p, params=p.params.replace(j_rot=p.params.j_rot * (1 + 1e-13), k=3.0, n_r=77.0))
+    assert p.same_nlp(rounded) and rounded.same_nlp(p)
+    assert not p.same_nlp(replace(p, params=p.params.replace(m1=p.params.m1 * (1 + 1e-6))))
+    assert not p.same_nlp(replace(p, cost_fn="el"))
+    assert not p.same_nlp(replace(p, fix_k=p.params.k))

@@ -232,7 +232,11 @@ def design(
         int, typer.Option(help="Monte Carlo draws per optimum under the LQR (0: no robustness study)")
     ] = 100,
     warm_from: Annotated[
-        Path | None, typer.Option(help="a folder of optima (e.g. models/optima) whose motions start the search too")
+        Path | None,
+        typer.Option(
+            help="a folder of optima (e.g. models/optima) whose motions start the search too; one of the same "
+            "problem is solved again on its own grid"
+        ),
     ] = None,
 ) -> None:
     """PEA or SEA for your own hopper: solve a design file's problems and answer in SI units (design.md).

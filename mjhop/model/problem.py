@@ -55,6 +55,30 @@ class Problem:
     def is_fixed(self) -> bool:
         return self.fix_k is not None or self.fix_nr is not None
 
+    def same_nlp(self, other: Problem, rtol: float = 1e-9) -> bool:
+        """Whether `other` states the same optimisation up to rounding: the same actuator, cost function and
+        fixed design, and every parameter equal to `rtol` (relative) but the default k and n_r, which only seed
+        guesses of a free design. A hopper converted from SI units differs from its normalised original by
+        rounding only, so its problems are the same NLPs."""
+        if (self.actuator, self.cost_fn) != (other.actuator, other.cost_fn):
+            return False
+        if not _close((self.fix_k, self.fix_nr), (other.fix_k, other.fix_nr), rtol):
+            return False
+        a, b = (p.replace(k=1.0, n_r=1.0).to_dict() for p in (self.params, other.params))
+        return _close(a, b, rtol)
+
+
+def _close(a, b, rtol: float) -> bool:
+    """Nested dicts, lists and tuples with equal structure and numbers equal to `rtol`; other values equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k], rtol) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_close(x, y, rtol) for x, y in zip(a, b, strict=True))
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        return math.isclose(a, b, rel_tol=rtol, abs_tol=0.0)
+    return a == b
+
 
 def make_problem(
     actuator: str,

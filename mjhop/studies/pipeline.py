@@ -1,6 +1,7 @@
 """The stages a study runs over one `Store`, shared by `mjhop reproduce` (over the 18 problems and their
 fixed-design twins) and `mjhop sweep` (over each point's problems): solve what is missing, chain, release, let a
-feasible design stand in for an unconverged problem, check the accuracy and refine what misses it, validate in
+feasible design stand in for an unconverged problem, solve again a library's optimum of the same problem on its
+own grid, check the accuracy and refine what misses it, validate in
 MuJoCo.
 
 Each stage takes the solutions so far (by the caller's keys: problem names, or a sweep point's
@@ -13,10 +14,11 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from mjhop.model.problem import Problem
-from mjhop.model.trajectory import Trajectory
+from mjhop.model.trajectory import Grid, Origin, Step, Trajectory
+from mjhop.ocp import solver
 from mjhop.ocp.fallbacks import chain_many, release_many
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
@@ -172,3 +174,50 @@ def _validate_file(path: str) -> dict:
         summary.pop("hops")
         out[form] = summary
     return out
+
+
+def from_library(
+    store: Store,
+    problems: dict[str, Problem],
+    solutions: dict[str, Solution],
+    library: dict[str, Solution],
+    options: SolverOptions,
+    workers: Workers,
+) -> dict[str, Solution]:
+    """`solutions` with each problem's cheaper optimum where a converged library optimum of the same NLP
+    (`Problem.same_nlp`: an SI design of a hopper the library holds) beats the one found so far: that optimum
+    solved again for this problem from its own trajectory on its own grid (one IPOPT call, `solver.release`),
+    saved here. Why: the multistart runs on its own grids, and an optimum that a study reached only on a
+    refined mesh (the paper's knee SEA C_therm, 72/60/72) falls into another basin when interpolated onto
+    them."""
+    todo = []
+    for key, problem in problems.items():
+        current = solutions.get(key)
+        for name, lib in sorted(library.items()):
+            beats = current is None or not current.converged or lib.cost < current.cost * (1 - SAME_COST_RTOL)
+            if lib.converged and beats and problem.same_nlp(lib.problem):
+                todo.append((key, problem, name, lib))
+    if not todo:
+        return dict(solutions)
+    args = [(problem, lib.trajectory, lib.grid, name, options) for _, problem, name, lib in todo]
+    runs = workers.pool.map(_resolve_one, args) if workers.pool else map(_resolve_one, args)
+    out = dict(solutions)
+    for (key, *_), sol in zip(todo, runs, strict=True):
+        current = out.get(key)
+        if sol is not None and sol.converged and (current is None or not current.converged or sol.cost < current.cost):
+            store.save([sol])
+            out[key] = sol
+    return out
+
+
+SAME_COST_RTOL = 1e-6  # a library optimum this close to the one found is the same optimum: not solved again
+
+
+def _resolve_one(args: tuple[Problem, Trajectory, Grid, str, SolverOptions]) -> Solution | None:
+    """The library optimum `name` solved again for `problem` on `grid` (None when IPOPT returned nothing)."""
+    problem, trajectory, grid, name, options = args
+    start = replace(trajectory, origin=Origin(Step.WARM, f"library:{name}"))
+    outcome = solver.release(problem, start, grid, options)
+    if outcome.trajectory is None:
+        return None
+    return solver.finish(problem, outcome, options, (outcome.record,), outcome.record.wall_s)

@@ -130,7 +130,9 @@ def run(
     (`robustness_samples` Monte Carlo draws; 0: none) and write the answer (module docstring).
 
     library: converged optima of other hoppers (normalised units, e.g. `models/optima`) whose motions start the
-    multistart too (`library_guesses`): the basins an expensive study found carry over to another hopper."""
+    multistart too (`library_guesses`): the basins an expensive study found carry over to another hopper; a
+    library optimum of the very problem (`Problem.same_nlp`) is also solved again on its own grid
+    (`pipeline.from_library`)."""
     if robustness_samples < 0:
         raise ParameterError(f"robustness_samples = {robustness_samples}: use 0 (none) or more")
     options = options or SolverOptions()
@@ -150,6 +152,7 @@ def run(
         solutions = pipeline.solve(store, todo, existing, options, workers, warm=warm)
         solutions = pipeline.chain(store, solutions, [k for k in todo if k in solutions], options, workers)
         solutions = pipeline.feasible(store, solutions, solutions.values())
+        solutions = pipeline.from_library(store, problems, solutions, library or {}, options, workers)
         solutions, checks = pipeline.accurate(store, solutions, options, workers, force=force)
         validation = pipeline.validate(store, solutions, workers, force=force)
     answer = replace(
