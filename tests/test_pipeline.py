@@ -60,3 +60,35 @@ class _NoPool:
 
     def map(self, fn, items):
         raise AssertionError(f"nothing should be solved, was asked for {list(items)}")
+
+
+def test_a_resumed_study_does_not_refine_again_what_it_refined(coarse_solution, tmp_path, monkeypatch):
+    """refinements.json records each refinement by the solution it started from and the one it gave: a second
+    pass neither refines the refined optimum on the same mesh nor retries a refinement that did not help."""
+    store = Store(tmp_path)
+    coarse_solution.save(tmp_path)
+    name = coarse_solution.name
+    before = accuracy.check(coarse_solution)
+    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", abs(before["apex_error"]) / 2)
+    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    asked: list[set[str]] = []
+    real = accuracy.refine
+
+    def refine(todo, records, options, **kw):
+        asked.append({k for k, s in todo.items() if s.converged and accuracy.miss(records.get(k, {})) >= 1})
+        return real(todo, records, options, **kw)
+
+    monkeypatch.setattr(accuracy, "refine", refine)
+    solutions, _ = pipeline.accurate(store, {name: coarse_solution}, options, Workers())
+    assert solutions[name].grid == Grid((24, 20, 24))
+    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-12)  # the refined optimum misses too now
+    pipeline.accurate(store, solutions, options, Workers())
+    assert asked == [{name}, set()]
+
+    monkeypatch.setattr(accuracy, "refine", lambda todo, records, options, **kw: asked.append(set(todo)) or {})
+    asked.clear()
+    other = Store(tmp_path / "other")
+    coarse_solution.save(other.folder)
+    for _ in range(2):
+        pipeline.accurate(other, {name: coarse_solution}, options, Workers())
+    assert asked == [{name}, set()], "a refinement that did not help is not retried"

@@ -16,6 +16,7 @@ import concurrent.futures as cf
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
+from mjhop.fileio import read_json_record
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Origin, Step, Trajectory
 from mjhop.ocp import solver
@@ -26,7 +27,7 @@ from mjhop.ocp.search import solve_many
 from mjhop.ocp.tasks import Progress
 from mjhop.sim.replay import ReplayOptions
 from mjhop.solution import Solution, load
-from mjhop.studies.store import Store
+from mjhop.studies.store import Store, fingerprint
 from mjhop.verify import accuracy
 
 CHECKS = "checks.json"
@@ -135,10 +136,27 @@ def accurate(
     """(solutions, checks): every solution re-integrated (`checks`), and each converged optimum that misses the
     accuracy requirement refined on the finer mesh (`accuracy.refine`; with `among`, only those keys): the
     refined optimum replaces it (saved) where its own re-integration misses by less, and that record replaces
-    its check in the cache (so it is not computed again)."""
+    its check in the cache (so it is not computed again). Each refinement is recorded in refinements.json,
+    fingerprinted by the solution it started from and the refinement's settings, with the solution it gave:
+    a resumed study does not refine again what it refined already (nor refine a refinement's result on the
+    same mesh), whether or not that helped."""
     records = checks(store, solutions, workers, force=force)
-    todo = solutions if among is None else {key: solutions[key] for key in among}
+    computation = refinement_computation(options)
+    tried = {} if force else read_json_record(store.folder / REFINEMENTS)
+    done = {r.get("fingerprint") for r in tried.values() if isinstance(r, dict)}
+    done |= {r.get("result") for r in tried.values() if isinstance(r, dict)}
+    keys = solutions if among is None else among
+    todo = {key: solutions[key] for key in keys if fingerprint(solutions[key], computation) not in done}
     refined = accuracy.refine(todo, records, options, pool=workers.pool, progress=workers.progress)
+    for key, sol in todo.items():
+        if sol.converged and accuracy.miss(records.get(key, {})) >= 1:
+            new = refined.get(key, (None,))[0]
+            tried[key] = {
+                "fingerprint": fingerprint(sol, computation),
+                "improved": new is not None,
+                "result": fingerprint(new, computation) if new is not None else None,
+            }
+    store.write_cache(REFINEMENTS, tried)
     if not refined:
         return dict(solutions), records
     store.save(new for new, _ in refined.values())
@@ -148,6 +166,14 @@ def accurate(
     }
     store.write_cache(CHECKS, records)
     return {**solutions, **{key: new for key, (new, _) in refined.items()}}, records
+
+
+REFINEMENTS = "refinements.json"
+
+
+def refinement_computation(options: SolverOptions) -> str:
+    """What a refinement is computed by (part of its record's fingerprint): the mesh and the release budget."""
+    return f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r})"
 
 
 def validate(store: Store, solutions: dict[str, Solution], workers: Workers, *, force: bool = False) -> dict[str, dict]:
