@@ -10,6 +10,7 @@ Layout under OUT (resumable: a problem whose saved solution solves the same prob
     design.toml                          the design as read (the motor by K = k_T^2 / R and its speed in rad/s)
     <name>-<actuator>-<cost>.npz/.json   the optima (normalised units, `mjhop.solution`)
     checks.json, validation.json         their re-integration and one-hop MuJoCo replay (`studies.pipeline`)
+    refinements.json                     the accuracy refinements tried, so a resume does not retry them
     models/<name>-<actuator>-<cost>.xml  the MJCF of each optimum
     design.json                          the answer in SI units (`mjhop.present.design_report` writes design.md)
 """

@@ -7,6 +7,7 @@ Directory layout under OUT:
     <transmission>-<actuator>-<cost>.npz/.json   free optima
     fixed/<...>-k<k>-nr<n_r>.npz/.json          the 12 published problems at the paper's (k, n_r)
     checks.json                                  re-integration of every optimum
+    refinements.json                             each accuracy refinement: what it started from, what it gave
     validation.json                              one-hop MuJoCo replay of every optimum, callback and native
     summary.csv, summary.md
 """
