@@ -4,9 +4,9 @@
     python tools/bench_reproduce.py --records DIR     # only read the records of a study already run
 
 Solves everything from scratch (--force) into DIR (default: a temporary folder), then reads the
-per-start records back from the solution files (free optima and fixed-design checks; a record on the
-multistart's coarse grid counts as a start, any other as a fine-grid solve: polish, chain, release,
-refinement). Prints a markdown block for BENCHMARKS.md.
+per-start records back from the solution files (free optima and fixed-design checks), grouped by the step
+that made each solve (cold start, warm start or chain, polish, hold, release, refinement: `Origin.step`).
+Prints a markdown block for BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjhop.ocp.options import SolverOptions
 from mjhop.solution import load_dir
 
 
@@ -49,24 +48,32 @@ def main() -> None:
 
 
 def print_records(out: Path) -> None:
-    """Convergence and per-start solve times over a study folder's solution files."""
+    """Convergence, and the solves by step (`Origin.step` of each record: cold starts, warm starts and chains,
+    polishes, holds, releases, refinements) with their count, share converged and solve time, over a study
+    folder's solution files (free optima and fixed-design checks apart). The solve times are each IPOPT call's
+    wall time in its worker process, so their sum over both is the study's CPU in IPOPT."""
     free = load_dir(out)
     fixed = load_dir(out / "fixed")
-    records = [r for s in [*free.values(), *fixed.values()] for r in s.starts]
-    coarse_grid = tuple(SolverOptions().grid.intervals)
-    coarse = [r for r in records if tuple(r.grid) == coarse_grid]
-    fine = [r for r in records if tuple(r.grid) != coarse_grid]
     print(
         f"- free optima converged: {sum(s.converged for s in free.values())}/{len(free)}; "
         f"fixed-design: {sum(s.converged for s in fixed.values())}/{len(fixed)}"
     )
-    for name, recs in (("coarse-grid starts", coarse), ("fine-grid solves", fine)):
-        if recs:
+    print("\n| problems | step | solves | converged | solve s median | max | sum |")
+    print("|---|---|---|---|---|---|---|")
+    total = 0.0
+    for kind, sols in (("free", free), ("fixed design", fixed)):
+        by_step: dict[str, list] = {}
+        for sol in sols.values():
+            for r in sol.starts:
+                by_step.setdefault(str(r.origin.step), []).append(r)
+        for step, recs in sorted(by_step.items(), key=lambda kv: -sum(r.wall_s for r in kv[1])):
             times = [r.wall_s for r in recs]
+            total += sum(times)
             print(
-                f"- {name}: {len(recs)}, converged {sum(r.converged for r in recs)}, "
-                f"solve time median {statistics.median(times):.2f} s, max {max(times):.1f} s"
+                f"| {kind} | {step} | {len(recs)} | {sum(r.converged for r in recs)} | "
+                f"{statistics.median(times):.2f} | {max(times):.1f} | {sum(times):.0f} |"
             )
+    print(f"\nIPOPT calls in all: {total:.0f} s of worker time.")
 
 
 if __name__ == "__main__":
