@@ -95,8 +95,9 @@ def test_mujoco_carries_the_correction_out_as_the_design_model_predicts():
 
 
 def test_a_study_designs_the_law_once_per_optimum_weight_and_step():
-    """The batch law depends on the optimum, the weights and the time step only: asked again with the same
-    three (another chunk, another hop count) it is the same law; another weight gets its own."""
+    """The batch law depends on the optimum, the weights, the time step and the update period only: asked
+    again with the same four (another chunk, another hop count) it is the same law; another weight or update
+    period gets its own (the rise it measures is the plant's under that period)."""
     from dataclasses import replace
 
     sol = load(OPTIMA / "frictionless-sea-el.json")
@@ -105,3 +106,4 @@ def test_a_study_designs_the_law_once_per_optimum_weight_and_step():
     assert batch.lqr_law(sol, replace(opts, hops=20, chunk_runs=7)) is law
     stiffer = batch.lqr_law(sol, replace(opts, weights=lqr.Weights(scale=1.0)))
     assert stiffer is not law and not np.allclose(stiffer.K[1], law.K[1])
+    assert batch.lqr_law(sol, replace(opts, control_steps=2)) is not law

@@ -98,6 +98,16 @@ def test_monte_carlo_is_seeded_and_bad_input_is_refused():
         rb.parse_grid("k=0.1")
     with pytest.raises(ValueError, match="above -1"):
         rb.errors_matrix([{"k": -1.5}])
+    with pytest.raises(ValueError, match="control_steps = 0"):
+        rb.StudyOptions(control_steps=0)
+
+
+def test_a_saved_chunk_records_the_controllers_update_period():
+    """Runs made with another update period are other runs: the chunk fingerprint changes with it."""
+    from dataclasses import replace
+
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    assert rb.study_fingerprint(sol, SMALL) != rb.study_fingerprint(sol, replace(SMALL, control_steps=2))
 
 
 @pytest.mark.parametrize("name", ["frictionless-pea-el", "frictionless-pea-therm"])

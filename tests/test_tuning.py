@@ -11,26 +11,48 @@ from mjhop.studies.tuning import WeightTuning, tune_weights
 from tests.conftest import OPTIMA
 
 
-def test_the_weight_tuning_keeps_the_default_unless_another_scale_does_clearly_better():
-    """The rule of `WeightTuning`: the chosen scale is the default, or one whose nominal hop stays within the
-    cost limit and whose share on target beats the default's by at least the margin; the row records the
-    settings it was tuned with."""
+def test_the_weight_tuning_picks_the_first_scale_that_meets_the_goals():
+    """The rule of `WeightTuning`: the chosen scale is the first that puts enough runs on target, keeps the
+    nominal hop within the cost limit and the closed loop's largest multiplier within its bound; where none
+    does, the default or one within the cost limit whose share on target beats the default's by the margin.
+    The row records the settings it was tuned with and every measurement the choice rests on."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
     tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3)
     tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
-    shares = tuned["on_target"]
     assert tuned["scale"] in tuning.scales and tuned.items() >= tuning.record().items()
-    ratios = tuned["nominal_cost_ratio"]
-    allowed = [s for s in shares if s == "0.1" or ratios[s] <= tuning.cost_limit]
-    if tuned["scale"] != 0.1:
-        chosen = f"{tuned['scale']:g}"
-        assert chosen in allowed and shares[chosen] >= shares["0.1"] + tuning.margin
+    shares, ratios, mults = tuned["on_target"], tuned["nominal_cost_ratio"], tuned["multiplier"]
+    assert set(shares) == set(ratios) == set(mults)
+
+    def meets(s: str) -> bool:
+        ok = shares[s] >= rb.ON_TARGET_GOAL and ratios[s] <= tuning.cost_limit
+        return ok and mults[s] is not None and mults[s] <= tuning.max_multiplier
+
+    tried = [f"{s:g}" for s in tuning.scales][: len(shares)]
+    chosen = f"{tuned['scale']:g}"
+    if any(meets(s) for s in tried):
+        assert meets(chosen) and not any(meets(s) for s in tried[: tried.index(chosen)])
+        assert chosen == tried[-1], "the tuning stops at the first scale that meets the goals"
     else:
-        assert shares["0.1"] >= rb.ON_TARGET_GOAL or max(shares[s] for s in allowed) < shares["0.1"] + tuning.margin
+        allowed = [s for s in shares if s == "0.1" or ratios[s] <= tuning.cost_limit]
+        assert chosen in allowed
+        assert chosen == "0.1" or shares[chosen] >= shares["0.1"] + tuning.margin
+
+
+def test_a_scale_whose_closed_loop_is_too_slow_is_passed_over():
+    """The multiplier goal acts: with a bound no closed loop can meet, no scale meets the goals and the
+    multiplier is measured for every scale that met the other two."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3, max_multiplier=1e-9)
+    tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
+    assert set(tuned["on_target"]) == {"0.1", "10"}
+    for s, share in tuned["on_target"].items():
+        met_others = share >= rb.ON_TARGET_GOAL and tuned["nominal_cost_ratio"][s] <= tuning.cost_limit
+        assert (tuned["multiplier"][s] is not None) == met_others
 
 
 @pytest.mark.parametrize(
-    "bad", [{"scales": ()}, {"scales": (0.1, -1.0)}, {"samples": 0}, {"hops": 2}, {"margin": -0.1}]
+    "bad",
+    [{"scales": ()}, {"scales": (0.1, -1.0)}, {"samples": 0}, {"hops": 2}, {"margin": -0.1}, {"max_multiplier": 0}],
 )
 def test_tuning_settings_that_cannot_tune_are_refused(bad):
     with pytest.raises(ParameterError, match="WeightTuning"):

@@ -321,22 +321,28 @@ def _reach_section(results: dict) -> list[str]:
         "",
         f"The LQR's weight scale is picked per optimum (`tuning.WeightTuning`: {TUNING.samples} draws with "
         f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
-        f"default {TUNING.scales[0]:g} is kept unless it misses {rb.ON_TARGET_GOAL:.0%} on target and another "
-        f"scale whose nominal hop costs at most {TUNING.cost_limit:g}x the optimiser's beats it by "
-        f"{TUNING.margin:.0%}). Misses: runs of the Monte Carlo above that survive off target, by the sign of "
+        f"first scale that meets the goals the weight decides is kept: at least {rb.ON_TARGET_GOAL:.0%} on target, "
+        f"the nominal hop at most {TUNING.cost_limit:g}x the optimiser's cost, the closed loop's largest "
+        f"multiplier at most {TUNING.max_multiplier:g}; where none does, the default {TUNING.scales[0]:g} unless "
+        f"a scale within the cost limit beats it on target by {TUNING.margin:.0%}). Misses: runs of the Monte "
+        "Carlo above that survive off target, by the sign of "
         "their worst steady apex error. Reach: how far the per-hop correction at its "
         "bound moves the apex, raising and lowering, in MuJoCo; band: 5 % of the fall height. A direction "
         "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
         "share of stance shown).",
         "",
-        "| optimum | weight scale (tuning: on target / nominal cost ratio per scale) | misses low / high | "
+        "| optimum | weight scale (tuning: on target / nominal cost ratio / multiplier per scale) | "
+        "misses low / high | "
         "reach raise / lower [l0] | "
         "band [l0] | stance at T_mmax | verdict |",
         "|---|---|---|---|---|---|---|",
     ]
     for name, row in results.items():
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
-        tuning = ", ".join(f"{s}: {_pct(v)} / {w['nominal_cost_ratio'][s]:.3f}" for s, v in w["on_target"].items())
+        tuning = ", ".join(
+            f"{s}: {_pct(v)} / {w['nominal_cost_ratio'][s]:.3f} / {_m(w['multiplier'][s])}"
+            for s, v in w["on_target"].items()
+        )
         lines.append(
             f"| {name} | {w['scale']:g} ({tuning}) | {_pct(mc.get('missed_low_steady'))} / "
             f"{_pct(mc.get('missed_high_steady'))} | {r['raise']['mujoco']:.4f} / {r['lower']['mujoco']:.4f} | "

@@ -4,8 +4,8 @@ A run is the optimum's hopper with relative errors e on its parameters (value x 
 m1, m2, j_rot, T_f, K (the thermal cost only), contact (the floor's time constant; MuJoCo clamps it to at
 least 2 time steps, so only softer has an effect), timestep, apex (initial apex height)), started from its
 apex state and driven for H hops open loop, by a baseline of `mjhop.sim.control`, or by the periodic hybrid
-LQR of `mjhop.sim.lqr` (MODES). All runs go through one `mujoco.batch` in chunks of CHUNK_STEPS steps (threads,
-no Python per simulation per step); between chunks the controller acts and the books are kept: hops
+LQR of `mjhop.sim.lqr` (MODES). All runs go through one `mujoco.batch` in chunks of `StudyOptions.control_steps`
+steps (threads, no Python per simulation per step); between chunks the controller acts and the books are kept: hops
 sustained, apex height per hop (interpolated between steps), C_mech, C_therm and C_el per hop, time at the
 torque limit. Studies over many such runs, their files and summaries are `mjhop.studies.robustness`.
 """
@@ -30,7 +30,15 @@ MODES = ("open-loop", "tracking", "lqr")
 """open-loop: T_m(t) on the clock; tracking: the baselines of `mjhop.sim.control` (SEA: PD with re-indexing,
 PEA: feed-forward on the clock with the stance energy pump); lqr: `mjhop.sim.lqr`'s periodic hybrid LQR."""
 TIMESTEP_MAX = 0.005  # [time]: the largest step that still resolves a stance
-CHUNK_STEPS = 10  # substeps per batch call; events re-index the reference at this resolution at worst
+CHUNK_STEPS = 10
+"""Steps per batch call by default: the controllers' update period (the LQR's feedback on the states other
+than the motor coordinate, the references' re-indexing at an event) is this many time steps, 0.01 time units at
+dt 1e-3. Measured (`tools/lqr_sample_rate.py`, 20 nominal hops): at 2 steps the LQR's nominal hop costs the
+same within 0.01 on 15 of the 18 optima; frictionless-pea-therm costs less (1.51x the optimiser's against
+1.88x), and ballscrew-pea-el and -mech, whose flight clamps hold the leg at rest with T_mmax, cost 1.85x and
+2.86x (1.02x and 1.08x at 10 steps): the design model's smoothed friction creeps where MuJoCo's native
+friction sticks, and the faster loop fights the difference. The study's LQR numbers are those of this update
+period."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +50,7 @@ class StudyOptions:
     weights: lqr.Weights = field(default_factory=lqr.Weights)  # the LQR's (mode "lqr")
     chunk_runs: int = 250
     threads: int = 0  # 0: one per core
+    control_steps: int = CHUNK_STEPS  # time steps per controller update (CHUNK_STEPS)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -52,6 +61,8 @@ class StudyOptions:
             raise ParameterError(f"timestep = {self.timestep}: use (0, {TIMESTEP_MAX:g}] time units")
         if self.chunk_runs < 1:
             raise ParameterError(f"chunk_runs = {self.chunk_runs}: need at least 1")
+        if self.control_steps < 1:
+            raise ParameterError(f"control_steps = {self.control_steps}: need at least 1 time step per update")
 
 
 @dataclass(frozen=True)
@@ -117,7 +128,7 @@ def lqr_law(solution: Solution, options: StudyOptions) -> lqr.BatchLaw:
     the correction's gain is set on the plant it acts on rather than on the design model. The law depends on
     the optimum, the weights and the time step only, so a process keeps the last few it made (a study
     simulates one optimum in many chunks and calls)."""
-    key = (solution.content_sha256(), options.weights, options.timestep)
+    key = (solution.content_sha256(), options.weights, options.timestep, options.control_steps)
     if key not in _LAWS:
         if len(_LAWS) >= LAWS_KEPT:
             _LAWS.pop(next(iter(_LAWS)))
@@ -193,11 +204,11 @@ def _simulate(solution, errors, options, law, state_offsets, clock_offsets, cont
 
     on_apex = law.correction_step if law is not None else pump
     t0 = time.perf_counter()
-    steps, max_time = 0, 3.0 * H * ref.period
+    steps, max_time, chunk = 0, 3.0 * H * ref.period, options.control_steps
     control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
     while state.alive.any():
         ids = np.flatnonzero(state.alive)
-        sim_t = b.bind("time")[ids][:, None] + dt[ids, None] * np.arange(CHUNK_STEPS)[None, :]
+        sim_t = b.bind("time")[ids][:, None] + dt[ids, None] * np.arange(chunk)[None, :]
         if law is not None:
             x_now = np.hstack([qpos[ids, :nq], qvel[ids, :nq]])
             tau = law.clock(state.phase[ids], sim_t, state.t_event[ids], x_now)
@@ -212,13 +223,13 @@ def _simulate(solution, errors, options, law, state_offsets, clock_offsets, cont
             bias[ids, 0, 1], bias[ids, 0, 2] = -kp * on, -kd * on + state.pump[ids] * stance
             ctrl = control.composite_ctrl(rq, rqd, ff, gear, kp * on[:, None], kd * on[:, None])[..., None]
         rec = b.rollout(
-            CHUNK_STEPS,
+            chunk,
             control=ctrl,
             control_spec=control_spec,
             record=("qpos", "qvel", "actuator_force", TIME),
             ids=ids,
         )
-        steps += len(ids) * CHUNK_STEPS
+        steps += len(ids) * chunk
         state.advance(ids, rec, dof, gear, tmax, K[ids], dt[ids], ref, on_apex)
         state.stop_failed(ids, rec, b.warning[ids], max_time, ref.period)
     wall = time.perf_counter() - t0

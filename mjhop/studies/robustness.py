@@ -170,8 +170,8 @@ def _chunk_path(out: Path, i: int) -> Path:
 
 def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     """What a chunk's runs were computed from, besides their errors: the solution's content hash, the mode,
-    hops, time step, gains and weights, and the controller's code (`controller_fingerprint`). A saved chunk
-    with another fingerprint (or other errors) is computed again."""
+    hops, time step, control update period, gains and weights, and the controller's code
+    (`controller_fingerprint`). A saved chunk with another fingerprint (or other errors) is computed again."""
     import hashlib
     import json
     from dataclasses import asdict
@@ -181,6 +181,7 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
         "mode": options.mode,
         "hops": options.hops,
         "timestep": options.timestep,
+        "control_steps": options.control_steps,
         "gains": asdict(options.gains),
         "weights": asdict(options.weights),
         "controller": controller_fingerprint(options.mode),

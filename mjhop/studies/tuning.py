@@ -10,9 +10,11 @@ from mjhop.model.params import ParameterError
 from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
 from mjhop.studies.robustness import DEFAULT_SPREAD, ON_TARGET_GOAL, monte_carlo, nominal, summary
+from mjhop.studies.stability import closed_loop_map
 from mjhop.verify.verdicts import ROBUSTNESS
 
 NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
+MAX_MULTIPLIER = ROBUSTNESS["multiplier"]  # the closed loop's largest return-map multiplier, at most
 
 
 @dataclass(frozen=True)
@@ -20,20 +22,27 @@ class WeightTuning:
     """How a study picks the LQR's weight scale (`lqr.Weights.scale`) per optimum: a Monte Carlo of `samples`
     draws of DEFAULT_SPREAD with its own `seed` (not the reported study's, so the reported numbers are not
     fitted to the draws they report), `hops` hops, per scale in `scales` (the first is the default). The
-    default is kept when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 % of the fall
-    height); otherwise the scale with the most runs on target among those whose nominal hop costs at most
-    `cost_limit` times the optimiser's, if it beats the default by at least `margin`. The weight trades cost
-    for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the apex closer where the
-    proportional LQR leaves it off target (the per-hop correction is off for PEA, `lqr.DEFAULT_APEX_GAIN`),
-    and fights the feed-forward harder wherever the simulation differs from the design model, which the
-    cost limit keeps from eating the optimum's saving."""
+    draws must tell a share on target of 95 % from one of 100 %: on 40 draws frictionless-sea-mech at scale 1
+    was 100 % on target and 94 % on the study's 1000; 200 draws put the standard error near 1.5 points.
+
+    A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 %
+    of the fall height), its nominal hop costs at most `cost_limit` times the optimiser's, and the closed
+    loop's largest return-map multiplier (MuJoCo, nominal) is at most `max_multiplier`: the three checks of
+    `verdicts.ROBUSTNESS` that the weight decides. The default is kept when it meets them; otherwise the first
+    scale in `scales` that does; where none does, the scale with the most runs on target among those whose
+    nominal hop costs at most `cost_limit` times the optimiser's, if it beats the default by at least
+    `margin`. The weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the
+    apex closer and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights
+    the feed-forward harder wherever the simulation differs from the design model, which the cost limit keeps
+    from eating the optimum's saving."""
 
     scales: tuple[float, ...] = (0.1, 1.0, 10.0)
     seed: int = 1
-    samples: int = 40
+    samples: int = 200
     hops: int = 20
     margin: float = 0.05
     cost_limit: float = NOMINAL_COST_RATIO
+    max_multiplier: float = MAX_MULTIPLIER
 
     def __post_init__(self) -> None:
         if not self.scales or not all(math.isfinite(x) and x > 0 for x in self.scales):
@@ -43,12 +52,15 @@ class WeightTuning:
                 f"WeightTuning: samples = {self.samples} (need at least 1), hops = {self.hops} (need at least 3: "
                 "on target counts hops 3 on)"
             )
-        if not (self.margin >= 0 and self.cost_limit > 0):
-            raise ParameterError(f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit a positive ratio")
+        if not (self.margin >= 0 and self.cost_limit > 0 and self.max_multiplier > 0):
+            raise ParameterError(
+                f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit {self.cost_limit!r} and "
+                f"max_multiplier {self.max_multiplier!r} positive numbers"
+            )
 
     def record(self) -> dict:
         """The settings, as a study's row records them (so a row tuned otherwise is tuned again)."""
-        names = ("seed", "samples", "hops", "margin", "cost_limit")
+        names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier")
         return {f: getattr(self, f) for f in names} | {"scales": list(self.scales)}
 
 
@@ -63,27 +75,49 @@ def tune_weights(
     solution: Solution, tuning: WeightTuning = WeightTuning(), options: StudyOptions | None = None
 ) -> dict:
     """{"scale": the chosen scale, "on_target": {scale: share on target}, "nominal_cost_ratio": {scale:
-    ratio}, **tuning.record()} (`WeightTuning`). `options`: the study's other settings (time step, threads);
-    its mode is the LQR's."""
+    ratio}, "multiplier": {scale: the closed loop's largest multiplier, None where not measured},
+    **tuning.record()} (`WeightTuning`). Scales are tried in order until one meets the goals; a multiplier is
+    measured only for a scale that meets the other two. `options`: the study's other settings (time step,
+    threads); its mode is the LQR's."""
     from mjhop.sim.lqr import Weights
 
     base = replace(options or StudyOptions(), mode="lqr", hops=tuning.hops)
     errors = monte_carlo(tuning.samples, tuning.seed, DEFAULT_SPREAD)
     shares: dict[float, float] = {}
     ratios: dict[float, float] = {}
+    multipliers: dict[float, float | None] = {}
+    met = None
     for scale in tuning.scales:
         opts = replace(base, weights=replace(Weights(), scale=scale))
         shares[scale] = summary(simulate(solution, errors, opts), solution, tuning.hops)["on_target_fall_steady"]
         ratios[scale] = nominal_cost_ratio(solution, opts)
-        if scale == tuning.scales[0] and shares[scale] >= ON_TARGET_GOAL:
-            break
+        multipliers[scale] = None
+        if shares[scale] >= ON_TARGET_GOAL and ratios[scale] <= tuning.cost_limit:
+            multipliers[scale] = _largest_multiplier(solution, opts)
+            if multipliers[scale] is not None and multipliers[scale] <= tuning.max_multiplier:
+                met = scale
+                break
+    return {
+        "scale": met if met is not None else _most_on_target(shares, ratios, tuning),
+        "on_target": {f"{s:g}": v for s, v in shares.items()},
+        "nominal_cost_ratio": {f"{s:g}": v for s, v in ratios.items()},
+        "multiplier": {f"{s:g}": v for s, v in multipliers.items()},
+        **tuning.record(),
+    }
+
+
+def _largest_multiplier(solution: Solution, options: StudyOptions) -> float | None:
+    """The closed loop's largest return-map multiplier in MuJoCo (None when a perturbed hop fails)."""
+    try:
+        return closed_loop_map(solution, options).largest
+    except RuntimeError:
+        return None
+
+
+def _most_on_target(shares: dict[float, float], ratios: dict[float, float], tuning: WeightTuning) -> float:
+    """Where no scale meets the goals: the one with the most runs on target among those whose nominal hop
+    stays within the cost limit, if it beats the default by the margin; else the default."""
     default = tuning.scales[0]
     allowed = [s for s in shares if s == default or ratios[s] <= tuning.cost_limit]
     best = max(allowed, key=lambda s: (shares[s], -abs(math.log(s / default))))
-    chosen = best if shares[best] >= shares[default] + tuning.margin else default
-    return {
-        "scale": chosen,
-        "on_target": {f"{s:g}": v for s, v in shares.items()},
-        "nominal_cost_ratio": {f"{s:g}": v for s, v in ratios.items()},
-        **tuning.record(),
-    }
+    return best if shares[best] >= shares[default] + tuning.margin else default
