@@ -17,12 +17,7 @@ def test_an_inaccurate_optimum_is_refined_saved_and_its_check_cached(coarse_solu
     """With an apex requirement the coarse optimum misses, the accuracy stage re-solves it on `refine_grid`: the
     refined optimum (its re-integration misses by less) replaces it in the result and on disk, and its own
     check replaces the old one in checks.json, fingerprinted with the new content, so it is not computed again."""
-    store = Store(tmp_path)
-    coarse_solution.save(tmp_path)
-    name = coarse_solution.name
-    before = accuracy.check(coarse_solution)
-    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", abs(before["apex_error"]) / 2)
-    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    store, name, before, options = _inaccurate(coarse_solution, tmp_path, monkeypatch)
     solutions, checks = pipeline.accurate(store, {name: coarse_solution}, options, Workers())
     got = solutions[name]
     assert got.grid == Grid((24, 20, 24)) and accuracy.miss(checks[name]) < accuracy.miss(before)
@@ -65,12 +60,7 @@ class _NoPool:
 def test_a_resumed_study_does_not_refine_again_what_it_refined(coarse_solution, tmp_path, monkeypatch):
     """refinements.json records each refinement by the solution it started from and the one it gave: a second
     pass neither refines the refined optimum on the same mesh nor retries a refinement that did not help."""
-    store = Store(tmp_path)
-    coarse_solution.save(tmp_path)
-    name = coarse_solution.name
-    before = accuracy.check(coarse_solution)
-    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", abs(before["apex_error"]) / 2)
-    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    store, name, _, options = _inaccurate(coarse_solution, tmp_path, monkeypatch)
     asked: list[set[str]] = []
     real = accuracy.refine
 
@@ -92,3 +82,12 @@ def test_a_resumed_study_does_not_refine_again_what_it_refined(coarse_solution, 
     for _ in range(2):
         pipeline.accurate(other, {name: coarse_solution}, options, Workers())
     assert asked == [{name}, set()], "a refinement that did not help is not retried"
+
+
+def _inaccurate(solution, folder, monkeypatch):
+    """A store holding `solution` under an apex requirement it misses by 2x, and options that refine on a
+    24/20/24 mesh: (store, its key, its check, options)."""
+    solution.save(folder)
+    before = accuracy.check(solution)
+    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", abs(before["apex_error"]) / 2)
+    return Store(folder), solution.name, before, replace(COARSE, refine_grid=Grid((24, 20, 24)))
