@@ -1,8 +1,7 @@
 """The stages a study runs over one `Store`, shared by `mjhop reproduce` (over the 18 problems and their
 fixed-design twins) and `mjhop sweep` (over each point's problems): solve what is missing, chain, release, let a
 feasible design stand in for an unconverged problem, solve again a library's optimum of the same problem on its
-own grid, check the accuracy and refine what misses it, validate in
-MuJoCo.
+own grid, check the accuracy and refine what misses it, validate in MuJoCo.
 
 Each stage takes the solutions so far (by the caller's keys: problem names, or a sweep point's
 "<actuator>-<cost>") and returns them with its results, having saved every solution it changed and cached every
@@ -149,7 +148,7 @@ def accurate(
     todo = {key: solutions[key] for key in keys if fingerprint(solutions[key], computation) not in done}
     refined = accuracy.refine(todo, records, options, pool=workers.pool, progress=workers.progress)
     for key, sol in todo.items():
-        if sol.converged and accuracy.miss(records.get(key, {})) >= 1:
+        if accuracy.needs_refinement(sol, records.get(key, {})):
             new = refined.get(key, (None,))[0]
             tried[key] = {
                 "fingerprint": fingerprint(sol, computation),

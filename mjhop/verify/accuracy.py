@@ -40,6 +40,11 @@ def miss(record: dict) -> float:
     return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"])
 
 
+def needs_refinement(solution: Solution, record: dict) -> bool:
+    """Whether a solution is a converged optimum whose re-integration `record` misses the requirement."""
+    return solution.converged and miss(record) >= 1
+
+
 def refine(
     solutions: dict[str, Solution],
     checks: dict[str, dict],
@@ -52,7 +57,7 @@ def refine(
     """{key: (refined optimum, its re-integration)} for each converged optimum of `solutions` whose check misses
     the accuracy requirement (`miss` of at least 1), solved again on the finer mesh (`fallbacks.refine_many`),
     where the refined optimum converged and its own re-integration misses by less."""
-    todo = [s for key, s in solutions.items() if s.converged and miss(checks.get(key, {})) >= 1]
+    todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     out = {}
     for problem_name, new in refine_many(todo, options, jobs=jobs, pool=pool, progress=progress).items():
