@@ -99,7 +99,6 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, budget: Budget, options: 
     "cold" (adaptive barrier from scratch), "warm" (primal-dual warm start), "near" (primal point close to
     an optimum, e.g. interpolated from a coarser grid: small initial barrier) or "near-lbfgs" (the same with
     a limited-memory Hessian approximation)."""
-    warm = kind == "warm"
     key = (
         actuator,
         grid,
@@ -111,36 +110,43 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, budget: Budget, options: 
         options.mumps_permuting_scaling,
     )
     if key not in _SOLVERS:
-        opts = {
-            "ipopt.print_level": 0,
-            "print_time": False,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": budget.max_iter,
-            "ipopt.tol": options.tol,
-            "ipopt.max_cpu_time": budget.max_cpu_s,
-            "ipopt.linear_solver": options.linear_solver,
-            # near an optimum with the exact Hessian, the adaptive barrier raises mu and leaves the basin (knee
-            # PEA C_el: 1 s per iteration, unconverged after 30 s; monotone: 0.27 s); with L-BFGS it is the
-            # other way round (12 s unconverged vs 1.7 s)
-            "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
-        }
-        if options.linear_solver == "mumps" and not options.mumps_permuting_scaling:
-            opts["ipopt.mumps_permuting_scaling"] = 0
-        if warm:
-            opts.update(
-                {
-                    "ipopt.warm_start_init_point": "yes",
-                    "ipopt.mu_init": 1e-5,
-                    "ipopt.warm_start_bound_push": 1e-6,
-                    "ipopt.warm_start_mult_bound_push": 1e-6,
-                }
-            )
-        elif kind.startswith("near"):
-            opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
-        if kind == "near-lbfgs":
-            opts["ipopt.hessian_approximation"] = "limited-memory"
+        opts = ipopt_options(kind, budget, options)
         _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
     return _SOLVERS[key]
+
+
+def ipopt_options(kind: str, budget: Budget, options: SolverOptions) -> dict:
+    """nlpsol options of one kind of IPOPT call (`ipopt_solver`)."""
+    warm = kind == "warm"
+    opts = {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": budget.max_iter,
+        "ipopt.tol": options.tol,
+        "ipopt.max_cpu_time": budget.max_cpu_s,
+        "ipopt.linear_solver": options.linear_solver,
+        # near an optimum with the exact Hessian, the adaptive barrier raises mu and leaves the basin (knee
+        # PEA C_el: 1 s per iteration, unconverged after 30 s; monotone: 0.27 s); with L-BFGS it is the
+        # other way round (12 s unconverged vs 1.7 s)
+        "ipopt.mu_strategy": "adaptive" if kind in ("cold", "near-lbfgs") else "monotone",
+    }
+    if options.linear_solver == "mumps" and not options.mumps_permuting_scaling:
+        opts["ipopt.mumps_permuting_scaling"] = 0
+    if warm:
+        opts.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+            }
+        )
+    elif kind.startswith("near"):
+        opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+    if kind == "near-lbfgs":
+        opts["ipopt.hessian_approximation"] = "limited-memory"
+    return opts
 
 
 def solve_start(
