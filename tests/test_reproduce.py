@@ -53,6 +53,11 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
         assert abs(validation[form]["apex_error"]) < 5e-3
     assert "MuJoCo validation" in md and f"| {coarse_solution.name} | yes | native |" in md
 
+    timings = json.loads((tmp_path / "timings.json").read_text())  # what each stage of this run took
+    assert {"solve", "fixed designs", "accuracy", "release", "MuJoCo validation", "summary"} <= set(timings["wall_s"])
+    assert all(w >= 0 for w in timings["wall_s"].values())
+    assert timings["wall_s"]["fixed designs"] > timings["wall_s"]["solve"]  # resumed: nothing solved; fixed: solved
+
 
 def test_the_refinement_runs_beside_the_fixed_design_problems():
     """`_beside` runs its two jobs at once where there is a pool (the side job here can only finish once the

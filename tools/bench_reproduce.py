@@ -5,13 +5,15 @@
 
 Solves everything from scratch (--force) into DIR (default: a temporary folder), then reads the
 per-start records back from the solution files (free optima and fixed-design checks), grouped by the step
-that made each solve (cold start, warm start or chain, polish, hold, release, refinement: `Origin.step`).
+that made each solve (cold start, warm start or chain, polish, hold, release, refinement: `Origin.step`),
+and the run's wall time per stage with its CPU time (OUT/timings.json, `reproduce.StageClock`).
 Prints a markdown block for BENCHMARKS.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -74,6 +76,22 @@ def print_records(out: Path) -> None:
                 f"{statistics.median(times):.2f} | {max(times):.1f} | {sum(times):.0f} |"
             )
     print(f"\nIPOPT calls in all: {total:.0f} s of worker time.")
+    print_timings(out)
+
+
+def print_timings(out: Path) -> None:
+    """The stages' wall time and the run's CPU time from OUT/timings.json (absent before the stage clock)."""
+    path = out / "timings.json"
+    if not path.exists():
+        print(f"\n(no {path}: the stages' times were not recorded)")
+        return
+    record = json.loads(path.read_text())
+    print("\n| stage (wall s; fixed designs and accuracy run beside each other) | wall s |")
+    print("|---|---|")
+    for stage, wall in record["wall_s"].items():
+        print(f"| {stage} | {wall:.0f} |")
+    cpu = record["cpu_s"]
+    print(f"\nCPU: {cpu['workers']:.0f} s in the worker processes, {cpu['this process']:.0f} s in the main one.")
 
 
 if __name__ == "__main__":

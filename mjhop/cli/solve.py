@@ -116,7 +116,9 @@ def reproduce(
     typer.echo(result.summary_markdown)
     from mjhop.present.report import build
 
-    files = build(out)
+    with result.clock.stage("report"):
+        files = build(out)
+    result.clock.write(out)
     for note in files.notes:
         typer.echo(f"note: {note}", err=True)
     typer.echo(

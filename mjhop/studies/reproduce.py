@@ -9,17 +9,23 @@ Directory layout under OUT:
     checks.json                                  re-integration of every optimum
     refinements.json                             each accuracy refinement: what it started from, what it gave
     validation.json                              one-hop MuJoCo replay of every optimum, callback and native
+    timings.json                                 the last run's wall time per stage and its CPU time (`StageClock`)
     summary.csv, summary.md
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-from dataclasses import dataclass
+import resource
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
-from mjhop.fileio import atomic_write_text
+from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.problem import Problem, all_problems, make_problem
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import warm_guesses
@@ -39,6 +45,48 @@ def fixed_problem(problem: Problem, paper: dict) -> Problem:
     )
 
 
+class StageClock:
+    """The wall time [s] of each stage of one run, in the order the stages ran (a stage that runs twice adds
+    up; stages that run beside each other overlap), and the run's CPU time [s]: this process's and, once its
+    pool is closed, the worker processes'. Why whole-run CPU only: a pool's workers outlive every stage, and
+    the operating system reports a child's CPU time once it has exited."""
+
+    def __init__(self) -> None:
+        self.wall: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._cpu0 = time.process_time()
+        self._children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self.wall[name] = round(self.wall.get(name, 0.0) + time.perf_counter() - t0, 3)
+
+    def timed(self, name: str, fn: Callable):
+        """fn, timed as stage `name` when called."""
+
+        def run(*args, **kwargs):
+            with self.stage(name):
+                return fn(*args, **kwargs)
+
+        return run
+
+    def record(self) -> dict:
+        now = resource.getrusage(resource.RUSAGE_CHILDREN)
+        children = (now.ru_utime + now.ru_stime) - (self._children0.ru_utime + self._children0.ru_stime)
+        return {
+            "wall_s": dict(self.wall),
+            "cpu_s": {"this process": round(time.process_time() - self._cpu0, 3), "workers": round(children, 3)},
+        }
+
+    def write(self, out: Path) -> None:
+        atomic_write_text(Path(out) / "timings.json", dumps(self.record(), indent=1))
+
+
 @dataclass(frozen=True)
 class ReproduceResult:
     solutions: dict[str, Solution]
@@ -46,6 +94,7 @@ class ReproduceResult:
     checks: dict[str, dict]
     rows: list[dict]
     summary_markdown: str
+    clock: StageClock = field(default_factory=StageClock, repr=False, compare=False)
 
     @property
     def all_converged(self) -> bool:
@@ -87,6 +136,7 @@ def run(
     problems: list[Problem] | None = None,
     retry_unconverged: bool = True,
     chain: bool = True,
+    clock: StageClock | None = None,
 ) -> ReproduceResult:
     """Solve (or resume) everything and write the summary; see the module docstring.
 
@@ -100,7 +150,10 @@ def run(
     17 s per worker for the coarse and polish kinds). The accuracy refinement of the free optima (one long
     solve where an optimum misses the requirement: 118-264 s on one core) runs beside the fixed-design
     problems instead of after them: neither depends on the other, since both start from the chained free
-    optima."""
+    optima.
+
+    Writes OUT/timings.json (`StageClock`): `clock`, if given, goes on timing what the caller adds (the report)."""
+    clock = clock or StageClock()
     options = options or SolverOptions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,38 +166,48 @@ def run(
         workers = Workers(pool, progress)
         existing = {} if force else store.load_all(named, unconverged=not retry_unconverged)
         existing = pipeline.feasible(store, existing, existing.values())
-        solutions = _solve_missing(store, named, existing, options, workers)
+        with clock.stage("solve"):
+            solutions = _solve_missing(store, named, existing, options, workers)
         if chain:
             targets = [name for name in named if name in solutions and name not in existing]
-            solutions = pipeline.chain(store, solutions, targets, options, workers)
+            with clock.stage("chain"):
+                solutions = pipeline.chain(store, solutions, targets, options, workers)
 
         fixed, (solutions, checks) = _beside(
-            partial(
-                _fixed_designs,
-                out,
-                problems,
-                solutions,
-                pub,
-                options,
-                workers,
-                force=force,
-                retry_unconverged=retry_unconverged,
+            clock.timed(
+                "fixed designs",
+                partial(
+                    _fixed_designs,
+                    out,
+                    problems,
+                    solutions,
+                    pub,
+                    options,
+                    workers,
+                    force=force,
+                    retry_unconverged=retry_unconverged,
+                ),
             ),
-            partial(pipeline.accurate, store, solutions, options, workers, force=force),
+            clock.timed("accuracy", partial(pipeline.accurate, store, solutions, options, workers, force=force)),
             parallel=pool is not None,
         )
         settled = solutions
-        solutions = pipeline.release(store, solutions, [*fixed.values(), *solutions.values()], options, workers)
+        with clock.stage("release"):
+            solutions = pipeline.release(store, solutions, [*fixed.values(), *solutions.values()], options, workers)
         solutions = pipeline.feasible(store, solutions, [*solutions.values(), *fixed.values()])
         changed = {n: s for n, s in solutions.items() if s is not settled[n]}
         if changed:  # released or replaced by a sibling's design: re-integrated (and refined) in turn
-            solutions, checks = pipeline.accurate(store, solutions, options, workers, among=changed)
-        validation = pipeline.validate(store, solutions, workers, force=force)
-    rows = summary_rows(solutions, fixed, checks, pub)
-    md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
-    atomic_write_text(out / "summary.md", md)
-    atomic_write_text(out / "summary.csv", to_csv(rows))
-    return ReproduceResult(solutions, fixed, checks, rows, md)
+            with clock.stage("accuracy"):
+                solutions, checks = pipeline.accurate(store, solutions, options, workers, among=changed)
+        with clock.stage("MuJoCo validation"):
+            validation = pipeline.validate(store, solutions, workers, force=force)
+    with clock.stage("summary"):
+        rows = summary_rows(solutions, fixed, checks, pub)
+        md = summary_markdown(rows, solutions, pub) + validation_markdown(solutions, validation)
+        atomic_write_text(out / "summary.md", md)
+        atomic_write_text(out / "summary.csv", to_csv(rows))
+    clock.write(out)
+    return ReproduceResult(solutions, fixed, checks, rows, md, clock)
 
 
 def _beside(main, side, *, parallel: bool):
