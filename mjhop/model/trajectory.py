@@ -15,14 +15,41 @@ DEGREE = 3  # Radau collocation points per interval
 
 @dataclass(frozen=True)
 class Grid:
-    """Mesh intervals per phase (flight down, stance, flight up) and the Radau degree."""
+    """Mesh intervals per phase (flight down, stance, flight up), the Radau degree, and where the mesh is not
+    uniform, each phase's interval widths as fractions of the phase (`widths`: three tuples of positive
+    numbers summing to 1, one per interval; None: equal intervals)."""
 
     intervals: tuple[int, int, int] = (30, 25, 30)
     degree: int = DEGREE
+    widths: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
 
     def __post_init__(self) -> None:
         if len(self.intervals) != 3 or min(self.intervals) < 2:
             raise ParameterError(f"Grid.intervals = {self.intervals}: need three phases of at least 2 intervals")
+        if self.widths is None:
+            return
+        if len(self.widths) != 3 or any(len(w) != n for w, n in zip(self.widths, self.intervals, strict=False)):
+            raise ParameterError(f"Grid.widths: need one width per interval of each phase ({self.intervals})")
+        for ph, w in enumerate(self.widths):
+            if not (min(w) > 0 and abs(sum(w) - 1.0) < 1e-9):
+                raise ParameterError(f"Grid.widths[{ph}]: need positive fractions of the phase summing to 1")
+
+    @classmethod
+    def with_widths(cls, widths, degree: int = DEGREE) -> Grid:
+        """The grid of these interval widths per phase (any positive numbers: each phase's are normalised)."""
+        fractions = tuple(tuple(float(v) for v in np.asarray(w, float) / np.sum(w)) for w in widths)
+        return cls(tuple(len(w) for w in fractions), degree, fractions)  # type: ignore[arg-type]
+
+    def fractions(self, phase: int) -> np.ndarray:
+        """Each interval's width as a fraction of the phase's duration."""
+        n = self.intervals[phase]
+        return np.full(n, 1.0 / n) if self.widths is None else np.asarray(self.widths[phase])
+
+    def nodes(self, phase: int) -> np.ndarray:
+        """The mesh nodes of a phase in normalised time [0, 1] (N + 1)."""
+        nodes = np.concatenate([[0.0], np.cumsum(self.fractions(phase))])
+        nodes[-1] = 1.0
+        return nodes
 
 
 class Step(StrEnum):

@@ -98,10 +98,17 @@ class Transcription:
     def phase_tau(self, phase: int) -> np.ndarray:
         """Normalised times [0, 1] of a phase's state columns."""
         N = self.N[phase]
-        return np.concatenate([[0.0], ((np.arange(N)[:, None] + self.tau[None, 1:]) / N).ravel()])
+        if self.grid.widths is None:  # the uniform mesh's own arithmetic (see _collocation_points)
+            return np.concatenate([[0.0], ((np.arange(N)[:, None] + self.tau[None, 1:]) / N).ravel()])
+        nodes, width = self.grid.nodes(phase), self.grid.fractions(phase)
+        tau = np.concatenate([[0.0], (nodes[:-1, None] + width[:, None] * self.tau[None, 1:]).ravel()])
+        tau[-1] = 1.0
+        return tau
 
     def control_tau(self, phase: int) -> np.ndarray:
-        return np.linspace(0.0, 1.0, self.N[phase] + 1)
+        if self.grid.widths is None:
+            return np.linspace(0.0, 1.0, self.N[phase] + 1)
+        return self.grid.nodes(phase)
 
     def unpack(self, w):
         """Split a decision vector (numpy or CasADi) into (log_k, log_nr, durations, [X1, X2, X3], U)."""
@@ -173,23 +180,40 @@ class Transcription:
         return slice(start, start + self.N[ph] + 1)
 
     def _collocation_points(self, ph, Xp, T_m, duration):
-        """States (nx x N d) and piecewise-linear controls (1 x N d) at the Radau points; step h."""
+        """States (nx x N d) and piecewise-linear controls (1 x N d) at the Radau points; the uniform mesh's
+        step h = duration / N (one expression for the defects and the costs: IPOPT's path depends on how
+        the NLP's expressions are built, so the uniform mesh keeps them as its optima were found with)."""
         Un = T_m[self._control_nodes(ph)]
         a, b = 1.0 - self.tau[1:], self.tau[1:]
         Uc = ca.vec(ca.DM(a) @ Un[:-1].T + ca.DM(b) @ Un[1:].T).T
         return Xp[:, 1:], Uc, duration / self.N[ph]
 
+    def _relative_widths(self, ph: int) -> np.ndarray:
+        """Each interval's width over the uniform mesh's, duration / N (all 1 on a uniform mesh)."""
+        return self.grid.fractions(ph) * self.N[ph]
+
     def _defects(self, ph, Xp, f, h):
-        """sum_r C[r, j] X_{i, r} - h f_{i, j} for every interval i and Radau point j."""
+        """sum_r C[r, j] X_{i, r} - h_i f_{i, j} for every interval i and Radau point j, h_i = h x the
+        interval's relative width (h: the uniform mesh's step, duration / N)."""
         d = self.grid.degree
+        uniform = self.grid.widths is None
         out = []
-        for i in range(self.N[ph]):
+        for i, rel in enumerate(self._relative_widths(ph)):
             block = Xp[:, i * d : i * d + d + 1]
-            out.append(block @ ca.DM(self.C[:, 1:]) - h * f[:, i * d : (i + 1) * d])
+            step = h if uniform else h * rel
+            out.append(block @ ca.DM(self.C[:, 1:]) - step * f[:, i * d : (i + 1) * d])
         return ca.horzcat(*out)
 
     def _quadrature_weights(self, ph: int) -> ca.DM:
-        return ca.DM(np.tile(self.B[1:], self.N[ph]))
+        """Quadrature weights of the phase's Radau points per uniform step h (see `_defects`)."""
+        weights = np.tile(self.B[1:], self.N[ph])
+        if self.grid.widths is not None:
+            weights = weights * np.repeat(self._relative_widths(ph), self.grid.degree)
+        return ca.DM(weights)
+
+    def point_weights(self, ph: int) -> np.ndarray:
+        """The Radau points' quadrature weights per unit of the phase's duration (N d)."""
+        return np.tile(self.B[1:], self.N[ph]) * np.repeat(self.grid.fractions(ph), self.grid.degree)
 
     # --- numeric bounds and packing -------------------------------------------------------------
     def bounds(self, params: HopperParams, *, fix_k: float | None = None, fix_nr: float | None = None):
@@ -298,7 +322,10 @@ class Transcription:
                 raise ValueError("trajectory is not on this transcription's grid")
             t = start + dur * arr.tau[1:]
             T_m = np.interp(t, traj.control_t, traj.control_T)
-            weights = np.tile(self.B[1:], self.N[ph]) * dur / self.N[ph]
+            if self.grid.widths is None:
+                weights = np.tile(self.B[1:], self.N[ph]) * dur / self.N[ph]
+            else:
+                weights = self.point_weights(ph) * dur
             out.append({"x": arr.x[1:], "T_m": T_m, "t": t, "weights": weights})
             start += dur
         return out

@@ -28,11 +28,13 @@ from mjhop.solution import Solution, StartRecord, Status
 
 @dataclass(frozen=True)
 class StartOutcome:
-    """A start's record and, if IPOPT returned one, its final trajectory (on the grid it ran on)."""
+    """A start's record and, if IPOPT returned one, its final trajectory on `grid`, the grid it ran on (the
+    record keeps only its interval counts, which do not say a non-uniform mesh's widths)."""
 
     problem: str
     record: StartRecord
     trajectory: Trajectory | None
+    grid: Grid | None = None
 
 
 def by_problem(outcomes: list[StartOutcome]) -> dict[str, list[StartOutcome]]:
@@ -225,7 +227,7 @@ def solve_start(
         grid.intervals,
     )
     traj = tc.unpack_numeric(w, params.T_mmax, guess.origin, params.bounds) if np.all(np.isfinite(w)) else None
-    return StartOutcome(problem.name, record, traj)
+    return StartOutcome(problem.name, record, traj, grid)
 
 
 def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long: bool = False) -> StartOutcome:
@@ -295,7 +297,7 @@ def finish(
 ) -> Solution:
     """The Solution of a polished outcome: costs and books evaluated on its own grid."""
     ran_on = tuple(outcome.record.grid)
-    grid = next((g for g in (options.fine_grid, options.grid) if g.intervals == ran_on), Grid(ran_on))
+    grid = outcome.grid or next((g for g in (options.fine_grid, options.grid) if g.intervals == ran_on), Grid(ran_on))
     tc = transcription(problem.actuator, grid)
     traj = outcome.trajectory
     params = problem.params.with_design(traj.k, traj.n_r)

@@ -116,6 +116,7 @@ class Stagewise:
         C, B = ca.DM(tc.C[:, 1:]), ca.DM(tc.B[1:])
         a_w, b_w = ca.DM(1.0 - tc.tau[1:]).T, ca.DM(tc.tau[1:]).T
         stage_rows = []
+        fractions = np.concatenate([tc.grid.fractions(ph) for ph in range(3)])
         for k in range(self.N + 1):
             ph = self.phase_of[k] if k < self.N else 2
             nxp = tc.nx[ph]
@@ -139,7 +140,7 @@ class Stagewise:
             U_next = u[d * nxp]
             tmax = P.of(p).T_mmax
             Uc = (U_k * a_w + U_next * b_w) * tmax
-            h = G[2 + ph] / tc.N[ph]
+            h = G[2 + ph] / tc.N[ph] if tc.grid.widths is None else G[2 + ph] * fractions[k]
             f = tc._rhs(ph).map(d)(Xc, Uc, p)
             own.add(ca.horzcat(s_k, Xc) @ C - h * f, 0.0, 0.0)
             own.add(tc._omega(ph).map(d)(Xc, Uc, p) / omega_max, -1.0, 1.0)

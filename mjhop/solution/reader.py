@@ -185,7 +185,16 @@ def _grid(meta: dict[str, Any]) -> Grid:
     )
     if not (counts_ok and isinstance(degree, int) and not isinstance(degree, bool) and degree >= 1):
         raise _FieldError(f"grid = {g!r}, expected three interval counts of at least 2 and a degree of at least 1")
-    return Grid(tuple(intervals), degree)
+    widths = g.get("widths")
+    if widths is None:
+        return Grid(tuple(intervals), degree)
+    try:
+        fractions = tuple(tuple(float(v) for v in w) for w in widths)
+        return Grid(tuple(intervals), degree, fractions)  # type: ignore[arg-type]
+    except (TypeError, ValueError, ParameterError) as exc:
+        raise _FieldError(
+            f"grid widths: {exc}; expected per phase one positive fraction per interval, summing to 1"
+        ) from None
 
 
 def _durations(meta: dict[str, Any], period: float) -> tuple[float, float, float]:

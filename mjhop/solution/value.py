@@ -187,7 +187,7 @@ class Solution:
             "status": self.status,
             "starts": [s.to_dict() for s in self.starts],
             "solve_s": self.solve_s,
-            "grid": {"intervals": list(self.grid.intervals), "degree": self.grid.degree},
+            "grid": _grid_dict(self.grid),
             "sigma": self.sigma,
             "alpha": self.alpha,
             "fix_k": p.fix_k,
@@ -235,3 +235,11 @@ def cheaper(pea: Solution | None, sea: Solution | None) -> tuple[str | None, str
 
 def solution_path(directory: str | Path, problem: Problem) -> Path:
     return Path(directory) / f"{problem.name}.json"
+
+
+def _grid_dict(grid: Grid) -> dict:
+    """The grid as the solution file holds it; a uniform mesh has no widths entry."""
+    out: dict = {"intervals": list(grid.intervals), "degree": grid.degree}
+    if grid.widths is not None:
+        out["widths"] = [list(w) for w in grid.widths]
+    return out

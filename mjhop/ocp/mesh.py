@@ -1,0 +1,88 @@
+"""Where a collocation mesh is too coarse, and the mesh refined there.
+
+The error estimate of one mesh interval is its collocation residual between the collocation points: the
+interval's state polynomial p (through its start and its Radau points) should satisfy p'(t) = f(p(t), T_m(t))
+everywhere, and collocation makes it so only at the Radau points. Between them (at the midpoints of
+consecutive points) the residual h |p' / h - f| [state units], each state relative to its range over the
+phase, estimates the interval's local error (the mesh-refinement measure of Betts's "Practical Methods for
+Optimal Control", ch. 4.7). It concentrates where the dynamics change fast for the mesh: at the friction
+sign's switch where the motor sticks and slips, at touchdown and lift-off transients.
+
+`refined_grid` splits every interval whose estimate is at least `share` of the hop's largest into `split`
+equal parts; the rest of the mesh stays as it is, so the NLP grows only where it has to. Measured
+(`tools/mesh_refinement.py`, BENCHMARKS.md "Accuracy of the optima"): where the error is the friction's
+stick-slip it cuts the re-integration error by 7x in two rounds for a quarter more intervals.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjhop.model.dynamics import HybridModel, param_vector
+from mjhop.model.trajectory import Grid
+from mjhop.solution import Solution
+
+
+def interval_errors(solution: Solution) -> list[np.ndarray]:
+    """Per phase, each mesh interval's error estimate (module doc) [-]: the largest over the interval's test
+    points and states of h |p'/h - f| / (the state's range over the phase)."""
+    act, grid = solution.problem.actuator, solution.grid
+    model = HybridModel(act)
+    pv = param_vector(solution.params, solution.alpha)
+    d = grid.degree
+    tau = np.asarray(_collocation_points(d))
+    test = 0.5 * (tau[:-1] + tau[1:])  # between consecutive points of [0, Radau points]
+    L, dL = _lagrange(tau, test)
+    traj = solution.trajectory
+    starts = solution.phase_bounds()
+    out = []
+    for ph in range(3):
+        x = traj.phases[ph].x
+        rhs = model.stance_rhs if ph == 1 else model.flight_rhs
+        scale = np.maximum(np.ptp(x, axis=0), 1e-6)
+        dur = traj.durations[ph]
+        nodes = grid.nodes(ph)
+        errors = np.zeros(grid.intervals[ph])
+        for i, width in enumerate(grid.fractions(ph)):
+            block = x[i * d : i * d + d + 1]  # (d + 1, nx)
+            h = dur * width
+            p, dp = L @ block, dL @ block / h
+            t = starts[ph] + dur * (nodes[i] + width * test)
+            T = solution.torque(t)
+            f = np.asarray(rhs.map(len(test))(p.T, T[None, :], pv)).T
+            errors[i] = np.max(h * np.abs(dp - f) / scale)
+        out.append(errors)
+    return out
+
+
+def refined_grid(solution: Solution, *, share: float = 0.1, split: int = 3) -> Grid:
+    """The solution's grid with every interval whose error estimate is at least `share` of the hop's largest
+    split into `split` equal intervals."""
+    errors = interval_errors(solution)
+    worst = max(e.max() for e in errors)
+    widths = []
+    for ph, e in enumerate(errors):
+        w = []
+        for width, err in zip(solution.grid.fractions(ph), e, strict=True):
+            w += [width / split] * split if err >= share * worst else [width]
+        widths.append(w)
+    return Grid.with_widths(widths, solution.grid.degree)
+
+
+def _collocation_points(d: int) -> list[float]:
+    import casadi as ca
+
+    return [0.0, *ca.collocation_points(d, "radau")]
+
+
+def _lagrange(nodes: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(L, dL): the Lagrange basis of `nodes` and its derivative at the points `at` (len(at) x len(nodes))."""
+    n = len(nodes)
+    L, dL = np.zeros((len(at), n)), np.zeros((len(at), n))
+    for r in range(n):
+        coeff = np.poly1d([1.0])
+        for s in range(n):
+            if s != r:
+                coeff *= np.poly1d([1.0, -nodes[s]]) / (nodes[r] - nodes[s])
+        L[:, r], dL[:, r] = coeff(at), np.polyder(coeff)(at)
+    return L, dL

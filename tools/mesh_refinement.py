@@ -1,0 +1,70 @@
+"""Local mesh refinement against the re-integration error: each optimum's mesh split where its collocation
+residual concentrates (`mjhop.ocp.mesh.refined_grid`), the optimum solved again there from itself (one IPOPT
+call at the paper's smoothing, k and n_r free: `solver.release`), and re-integrated (`accuracy.check`).
+
+python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
+    [--rounds 1]
+
+Prints per optimum and round: the mesh's intervals, the re-integration's apex and cost errors before and after,
+the cost against the optimum's, and the solve's status, iterations and wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from mjhop.ocp import mesh, solver
+from mjhop.ocp.options import SolverOptions
+from mjhop.solution import load_dir
+from mjhop.verify import accuracy
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
+    ap.add_argument("--names", nargs="+", default=None, help="default: every optimum")
+    ap.add_argument("--share", type=float, default=0.01, help="split intervals at this share of the worst estimate")
+    ap.add_argument("--split", type=int, default=4)
+    ap.add_argument("--rounds", type=int, default=1)
+    args = ap.parse_args()
+    if not (0 < args.share <= 1 and args.split >= 2 and args.rounds >= 1):
+        ap.error("--share in (0, 1], --split at least 2, --rounds at least 1")
+    optima = load_dir(args.optima)
+    names = args.names or sorted(optima)
+    unknown = [n for n in names if n not in optima]
+    if unknown:
+        ap.error(f"not in {args.optima}: {', '.join(unknown)}")
+    options = SolverOptions()
+    print("| optimum | round | intervals | apex error | cost error | cost vs optimum | solve |")
+    print("|---|---|---|---|---|---|---|")
+    for name in names:
+        current = optima[name]
+        before = accuracy.check(current)
+        print(
+            f"| {name} | 0 | {'/'.join(map(str, current.grid.intervals))} | {before['apex_error']:+.1e} | "
+            f"{before['cost_rel_error']:+.1e} | | |",
+            flush=True,
+        )
+        for round_ in range(1, args.rounds + 1):
+            grid = mesh.refined_grid(current, share=args.share, split=args.split)
+            t0 = time.perf_counter()
+            out = solver.release(current.problem, current.trajectory, grid, options)
+            wall = time.perf_counter() - t0
+            solve = f"{out.record.status} ({out.record.iterations} it, {wall:.0f} s)"
+            if not (out.record.converged and out.trajectory is not None):
+                print(f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | | | | {solve} |", flush=True)
+                break
+            current = solver.finish(current.problem, out, options, [], wall)
+            rec = accuracy.check(current)
+            change = current.cost / optima[name].cost - 1
+            print(
+                f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | {rec['apex_error']:+.1e} | "
+                f"{rec['cost_rel_error']:+.1e} | {change:+.2e} | {solve} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
