@@ -137,16 +137,16 @@ class Transcription:
         for ph in range(3):
             Xc, Uc, h = self._collocation_points(ph, X[ph], T_m, T[ph])
             n_pts = Xc.shape[1]
-            f = self._rhs(ph).map(n_pts)(Xc, Uc, p)
+            f = self.phase_rhs(ph).map(n_pts)(Xc, Uc, p)
             cons.add(self._defects(ph, X[ph], f, h), 0.0, 0.0)
-            omega = self._omega(ph).map(n_pts)(Xc, Uc, p)
+            omega = self.phase_omega(ph).map(n_pts)(Xc, Uc, p)
             cons.add(omega / omega_max, -1.0, 1.0)
             if ph == 1:
                 cons.add(m.grf.map(n_pts)(Xc, Uc, p), 0.0, np.inf)
             else:
                 cons.add(Xc[0, :] - Xc[1, :], 0.0, np.inf)  # foot above ground
-            powers = self._power(ph).map(n_pts)(Xc, Uc, p)
-            costs += _cost_integrals(powers, sigma, self._quadrature_weights(ph) * h)
+            powers = self.phase_power(ph).map(n_pts)(Xc, Uc, p)
+            costs += cost_integrals(powers, sigma, self._quadrature_weights(ph) * h)
 
         X1, X2, X3 = X
         nq = m.nx_flight // 2
@@ -166,13 +166,16 @@ class Transcription:
             "ubg": cons.upper(),
         }
 
-    def _rhs(self, ph: int) -> ca.Function:
+    def phase_rhs(self, ph: int) -> ca.Function:
+        """The dynamics f(x, T_m, p) of phase ph (0, 2: flight; 1: stance)."""
         return self.model.stance_rhs if ph == 1 else self.model.flight_rhs
 
-    def _omega(self, ph: int) -> ca.Function:
+    def phase_omega(self, ph: int) -> ca.Function:
+        """The motor speed of phase ph's state."""
         return self.model.omega_stance if ph == 1 else self.model.omega_flight
 
-    def _power(self, ph: int) -> ca.Function:
+    def phase_power(self, ph: int) -> ca.Function:
+        """The power rows (motor, thermal, damping, friction) of phase ph."""
         return self.model.power_stance if ph == 1 else self.model.power_flight
 
     def _control_nodes(self, ph: int) -> slice:
@@ -338,7 +341,7 @@ class Transcription:
         exact = dict(smoothed)
         for ph, q in enumerate(self.quadrature(traj)):
             n = len(q["t"])
-            pw = np.asarray(self._power(ph).map(n)(q["x"].T, q["T_m"][None, :], pv))
+            pw = np.asarray(self.phase_power(ph).map(n)(q["x"].T, q["T_m"][None, :], pv))
             mech, therm = pw[0], pw[1]
             w = q["weights"]
             sums["pos"] += w @ np.maximum(mech, 0)
@@ -386,7 +389,7 @@ class _Constraints:
         return np.concatenate(self._hi)
 
 
-def _cost_integrals(powers, sigma, weights):
+def cost_integrals(powers, sigma, weights):
     """(C_mech, C_therm, C_el) smoothed quadratures of the power rows (motor, thermal, ...)."""
     mech, therm = powers[0, :], powers[1, :]
     return ca.vertcat(

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from mjhop.model.dynamics import PARAM_NAMES, P
-from mjhop.ocp.collocation import IDX_K, IDX_NR, N_EXTRA, Transcription, _cost_integrals
+from mjhop.ocp.collocation import IDX_K, IDX_NR, N_EXTRA, Transcription, cost_integrals
 
 GLOBALS = 5  # log k, log n_r, T_1, T_2, T_3
 
@@ -141,9 +141,9 @@ class Stagewise:
             tmax = P.of(p).T_mmax
             Uc = (U_k * a_w + U_next * b_w) * tmax
             h = G[2 + ph] / tc.N[ph] if tc.grid.widths is None else G[2 + ph] * fractions[k]
-            f = tc._rhs(ph).map(d)(Xc, Uc, p)
+            f = tc.phase_rhs(ph).map(d)(Xc, Uc, p)
             own.add(ca.horzcat(s_k, Xc) @ C - h * f, 0.0, 0.0)
-            own.add(tc._omega(ph).map(d)(Xc, Uc, p) / omega_max, -1.0, 1.0)
+            own.add(tc.phase_omega(ph).map(d)(Xc, Uc, p) / omega_max, -1.0, 1.0)
             if ph == 1:
                 own.add(m.grf.map(d)(Xc, Uc, p), 0.0, np.inf)
             else:
@@ -157,8 +157,8 @@ class Stagewise:
                 landed = m.liftoff(end)
             else:
                 landed = end
-            powers = tc._power(ph).map(d)(Xc, Uc, p)
-            costs += _cost_integrals(powers, sigma, B * h)
+            powers = tc.phase_power(ph).map(d)(Xc, Uc, p)
+            costs += cost_integrals(powers, sigma, B * h)
             nxt = slice(offsets[k + 1], offsets[k + 1] + self.nx[k + 1])
             gap = x[nxt] - ca.vertcat(landed, U_next, G, Z) / ca.DM(self.scale[nxt])  # FATROP: unit x_k+1
             stage_rows.append((gap, own))
