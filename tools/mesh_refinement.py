@@ -3,10 +3,12 @@ residual concentrates (`mjhop.ocp.mesh.refined_grid`), the optimum solved again 
 call at the paper's smoothing, k and n_r free: `solver.release`), and re-integrated (`accuracy.check`).
 
 python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
-    [--rounds 1]
+    [--rounds 1] [--target 1e-4 1e-3]
 
-Prints per optimum and round: the mesh's intervals, the re-integration's apex and cost errors before and after,
-the cost against the optimum's, and the solve's status, iterations and wall time.
+Only the optima whose re-integration misses the target (apex error, cost error: default 1e-4 and 1e-3, the
+tighter accuracy the study aims at) are refined, each until it meets it or the rounds are used up. Prints per
+optimum and round: the mesh's intervals, the re-integration's apex and cost errors, the cost against the
+optimum's, and the solve's status, iterations and wall time.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ def main() -> None:
     ap.add_argument("--share", type=float, default=0.01, help="split intervals at this share of the worst estimate")
     ap.add_argument("--split", type=int, default=4)
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--target", type=float, nargs=2, default=[1e-4, 1e-3], metavar=("APEX", "COST"))
     args = ap.parse_args()
     if not (0 < args.share <= 1 and args.split >= 2 and args.rounds >= 1):
         ap.error("--share in (0, 1], --split at least 2, --rounds at least 1")
@@ -39,14 +42,21 @@ def main() -> None:
     options = SolverOptions()
     print("| optimum | round | intervals | apex error | cost error | cost vs optimum | solve |")
     print("|---|---|---|---|---|---|---|")
+    apex_target, cost_target = args.target
+
+    def met(record: dict) -> bool:
+        return abs(record["apex_error"]) <= apex_target and abs(record["cost_rel_error"]) <= cost_target
+
     for name in names:
         current = optima[name]
         before = accuracy.check(current)
         print(
             f"| {name} | 0 | {'/'.join(map(str, current.grid.intervals))} | {before['apex_error']:+.1e} | "
-            f"{before['cost_rel_error']:+.1e} | | |",
+            f"{before['cost_rel_error']:+.1e} | | {'meets the target' if met(before) else ''} |",
             flush=True,
         )
+        if met(before):
+            continue
         for round_ in range(1, args.rounds + 1):
             grid = mesh.refined_grid(current, share=args.share, split=args.split)
             t0 = time.perf_counter()
@@ -64,6 +74,8 @@ def main() -> None:
                 f"{rec['cost_rel_error']:+.1e} | {change:+.2e} | {solve} |",
                 flush=True,
             )
+            if met(rec):
+                break
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ sign's switch where the motor sticks and slips, at touchdown and lift-off transi
 `refined_grid` splits every interval whose estimate is at least `share` of the hop's largest into `split`
 equal parts; the rest of the mesh stays as it is, so the NLP grows only where it has to. Measured
 (`tools/mesh_refinement.py`, BENCHMARKS.md "Accuracy of the optima"): where the error is the friction's
-stick-slip it cuts the re-integration error by 7x in two rounds for a quarter more intervals.
+stick-slip it cut ballscrew SEA C_mech's re-integrated cost error 6x (4.4e-3 to 7.4e-4) with 18 % more
+intervals, at the same optimum.
 """
 
 from __future__ import annotations
