@@ -23,6 +23,18 @@ def _evaluate(nlp: dict, x: np.ndarray, par: np.ndarray) -> tuple[float, float]:
     return float(f[0]), float(max(0.0, np.max(nlp["lbg"] - g), np.max(g - nlp["ubg"])))
 
 
+def _staged_inputs(sw: Stagewise, x, par, lbx, ubx) -> dict:
+    """A solver call's inputs for the stage-wise form, from the Transcription's start and bounds."""
+    return {
+        "x0": sw.from_transcription(x),
+        "p": par,
+        "lbx": sw.from_transcription(lbx),
+        "ubx": sw.from_transcription(ubx),
+        "lbg": sw.nlp["lbg"],
+        "ubg": sw.nlp["ubg"],
+    }
+
+
 def _start(name: str, grid: Grid):
     sol = load_solution(OPTIMA / f"{name}.json")
     tc = transcription(sol.problem.actuator, grid)
@@ -80,14 +92,7 @@ def test_fatrop_reaches_ipopts_optimum_on_a_pea_problem():
     r_ref = ref(x0=x, p=par, lbx=lbx, ubx=ubx, lbg=tc.nlp["lbg"], ubg=tc.nlp["ubg"])
     assert ref.stats()["success"]
     fat = fatrop_solver(sw, tol=options.tol, max_iter=3000)
-    r = fat(
-        x0=sw.from_transcription(x),
-        p=par,
-        lbx=sw.from_transcription(lbx),
-        ubx=sw.from_transcription(ubx),
-        lbg=sw.nlp["lbg"],
-        ubg=sw.nlp["ubg"],
-    )
+    r = fat(**_staged_inputs(sw, x, par, lbx, ubx))
     assert fat.stats()["success"]
     assert float(r["f"]) == pytest.approx(float(r_ref["f"]), rel=1e-6)
     traj = tc.unpack_numeric(sw.to_transcription(np.asarray(r["x"]).ravel()), sol.params.T_mmax)
@@ -99,12 +104,5 @@ def test_fatrop_accepts_the_sea_structure():
     requires (it raises "Structure mismatch" otherwise): the call runs and iterates."""
     _, _, sw, x, par, (lbx, ubx) = _start("knee-sea-el", SMALL)
     fat = fatrop_solver(sw, tol=1e-8, max_iter=1)
-    fat(
-        x0=sw.from_transcription(x),
-        p=par,
-        lbx=sw.from_transcription(lbx),
-        ubx=sw.from_transcription(ubx),
-        lbg=sw.nlp["lbg"],
-        ubg=sw.nlp["ubg"],
-    )
+    fat(**_staged_inputs(sw, x, par, lbx, ubx))
     assert fat.stats()["iter_count"] >= 1

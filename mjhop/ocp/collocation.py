@@ -121,17 +121,13 @@ class Transcription:
     def nlp(self) -> dict:
         """{'nlp': CasADi NLP dict, 'lbg', 'ubg'} of this transcription."""
         npm = len(PARAM_NAMES)
-        x = ca.SX.sym("x", self.nw)
-        w = x * ca.DM(self.scale)
-        par = ca.SX.sym("par", npm + N_EXTRA)
-        sigma, weights = par[npm], par[npm + 1 : npm + 4]
-        apex, omega_max = par[npm + 4], par[npm + 5]
+        x, w, par, sigma, weights, apex, omega_max = nlp_symbols(self.nw, self.scale)
         log_k, log_nr, T, X, U = self.unpack(w)
         p = ca.vertcat(*[par[i] for i in range(npm)])
         p[IDX_K], p[IDX_NR] = ca.exp(log_k), ca.exp(log_nr)
         T_m = U * P.of(p).T_mmax
         m = self.model
-        cons = _Constraints()
+        cons = Constraints()
 
         costs = ca.SX.zeros(3)
         for ph in range(3):
@@ -367,11 +363,30 @@ class Transcription:
 N_EXTRA = 6  # sigma, three cost weights, apex height, omega_mmax
 
 
-class _Constraints:
-    """Accumulates constraint expressions with their bounds."""
+def nlp_symbols(nw: int, scale: np.ndarray) -> tuple:
+    """(x, w, par, sigma, cost weights, apex height, omega_mmax): the NLP's variables x, the decision vector
+    w = scale * x, the parameter vector par and its entries after the model parameters (module doc)."""
+    npm = len(PARAM_NAMES)
+    x = ca.SX.sym("x", nw)
+    w = x * ca.DM(scale)
+    par = ca.SX.sym("par", npm + N_EXTRA)
+    return x, w, par, par[npm], par[npm + 1 : npm + 4], par[npm + 4], par[npm + 5]
+
+
+class Constraints:
+    """Accumulates constraint expressions with their bounds, in the order added."""
 
     def __init__(self) -> None:
         self._g, self._lo, self._hi = [], [], []
+
+    @property
+    def size(self) -> int:
+        return int(sum(len(lo) for lo in self._lo))
+
+    def extend(self, other: Constraints) -> None:
+        self._g += other._g
+        self._lo += other._lo
+        self._hi += other._hi
 
     def add(self, expr, lo, hi) -> None:
         expr = ca.vec(expr)

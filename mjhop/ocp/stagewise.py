@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from mjhop.model.dynamics import PARAM_NAMES, P
-from mjhop.ocp.collocation import IDX_K, IDX_NR, N_EXTRA, Transcription, cost_integrals
+from mjhop.ocp.collocation import IDX_K, IDX_NR, Constraints, Transcription, cost_integrals, nlp_symbols
 
 GLOBALS = 5  # log k, log n_r, T_1, T_2, T_3
 
@@ -104,14 +104,10 @@ class Stagewise:
         """{'nlp': CasADi NLP dict (same parameters as the Transcription's), 'lbg', 'ubg', 'ng': per stage}."""
         tc, d, m = self.tc, self.d, self.tc.model
         npm = len(PARAM_NAMES)
-        x = ca.SX.sym("x", self.nw)
-        w = x * ca.DM(self.scale)
-        par = ca.SX.sym("par", npm + N_EXTRA)
-        sigma, weights = par[npm], par[npm + 1 : npm + 4]
-        apex, omega_max = par[npm + 4], par[npm + 5]
+        x, w, par, sigma, weights, apex, omega_max = nlp_symbols(self.nw, self.scale)
         offsets = np.concatenate([[0], np.cumsum([a + b for a, b in zip(self.nx, self.nu, strict=True)])])
         ends = np.cumsum(tc.N)
-        rows, ng, costs = _Rows(), [], ca.SX.zeros(3)
+        rows, ng, costs = Constraints(), [], ca.SX.zeros(3)
         nq = m.nx_flight // 2
         C, B = ca.DM(tc.C[:, 1:]), ca.DM(tc.B[1:])
         a_w, b_w = ca.DM(1.0 - tc.tau[1:]).T, ca.DM(tc.tau[1:]).T
@@ -126,7 +122,7 @@ class Stagewise:
             Z = v[nxp + 1 + GLOBALS : nxp + 1 + GLOBALS + self.nx_f]
             p = ca.vertcat(*[par[i] for i in range(npm)])
             p[IDX_K], p[IDX_NR] = ca.exp(G[0]), ca.exp(G[1])
-            own = _Rows()
+            own = Constraints()
             if k == 0:
                 own.add(s_k[0] - apex, 0.0, 0.0)
                 own.add(s_k[nq], 0.0, 0.0)
@@ -182,37 +178,6 @@ class Stagewise:
     def fatrop_options(self) -> dict:
         """nlpsol options giving FATROP this NLP's stage structure."""
         return {"structure_detection": "manual", "N": self.N, "nx": self.nx, "nu": self.nu, "ng": self.nlp["ng"]}
-
-
-class _Rows:
-    """Constraint expressions with their bounds, in the order added."""
-
-    def __init__(self) -> None:
-        self._g, self._lo, self._hi = [], [], []
-
-    @property
-    def size(self) -> int:
-        return int(sum(len(lo) for lo in self._lo))
-
-    def add(self, expr, lo, hi) -> None:
-        expr = ca.vec(expr)
-        self._g.append(expr)
-        self._lo.append(np.full(expr.shape[0], lo, dtype=float))
-        self._hi.append(np.full(expr.shape[0], hi, dtype=float))
-
-    def extend(self, other: _Rows) -> None:
-        self._g += other._g
-        self._lo += other._lo
-        self._hi += other._hi
-
-    def expr(self):
-        return ca.vertcat(*self._g)
-
-    def lower(self) -> np.ndarray:
-        return np.concatenate(self._lo)
-
-    def upper(self) -> np.ndarray:
-        return np.concatenate(self._hi)
 
 
 def fatrop_solver(sw: Stagewise, *, tol: float, max_iter: int) -> ca.Function:
