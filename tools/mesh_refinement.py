@@ -1,6 +1,8 @@
 """Local mesh refinement against the re-integration error: each optimum's mesh split where its collocation
 residual concentrates (`mjhop.ocp.mesh.refined_grid`), the optimum solved again there from itself (one IPOPT
-call at the paper's smoothing, k and n_r free: `solver.release`), and re-integrated (`accuracy.check`).
+call at the paper's smoothing, k and n_r free: `solver.release`; where that does not converge, the polish's
+continuation on the refined mesh, `solver.polish`, which the knee's sharp friction needs), and re-integrated
+(`accuracy.check`).
 
 python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
     [--rounds 1] [--target 1e-4 1e-3]
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mjhop.ocp import mesh, solver
@@ -61,8 +64,12 @@ def main() -> None:
             grid = mesh.refined_grid(current, share=args.share, split=args.split)
             t0 = time.perf_counter()
             out = solver.release(current.problem, current.trajectory, grid, options)
+            how = "release"
+            if not out.record.converged:
+                out = solver.polish(current.problem, current.trajectory, replace(options, fine_grid=grid))
+                how = "release failed; polish"
             wall = time.perf_counter() - t0
-            solve = f"{out.record.status} ({out.record.iterations} it, {wall:.0f} s)"
+            solve = f"{how}: {out.record.status} ({out.record.iterations} it, {wall:.0f} s)"
             if not (out.record.converged and out.trajectory is not None):
                 print(f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | | | | {solve} |", flush=True)
                 break
