@@ -5,12 +5,13 @@ continuation on the refined mesh, `solver.polish`, which the knee's sharp fricti
 (`accuracy.check`).
 
 python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
-    [--rounds 1] [--target 1e-4 1e-3]
+    [--rounds 1] [--target 1e-4 1e-3] [--out DIR]
 
 Only the optima whose re-integration misses the target (apex error, cost error: default 1e-4 and 1e-3, the
 tighter accuracy the study aims at) are refined, each until it meets it or the rounds are used up. Prints per
 optimum and round: the mesh's intervals, the re-integration's apex and cost errors, the cost against the
-optimum's, and the solve's status, iterations and wall time.
+optimum's, and the solve's status, iterations and wall time. --out DIR saves each optimum's last refined
+solution there (its file keeps the non-uniform mesh), for `mjhop check` and `mjhop validate`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def main() -> None:
     ap.add_argument("--split", type=int, default=4)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--target", type=float, nargs=2, default=[1e-4, 1e-3], metavar=("APEX", "COST"))
+    ap.add_argument("--out", type=Path, default=None, help="save the refined solutions in this folder")
     args = ap.parse_args()
     if not (0 < args.share <= 1 and args.split >= 2 and args.rounds >= 1):
         ap.error("--share in (0, 1], --split at least 2, --rounds at least 1")
@@ -81,6 +83,9 @@ def main() -> None:
                 f"{rec['cost_rel_error']:+.1e} | {change:+.2e} | {solve} |",
                 flush=True,
             )
+            if args.out is not None:
+                args.out.mkdir(parents=True, exist_ok=True)
+                current.save(args.out)
             if met(rec):
                 break
 
