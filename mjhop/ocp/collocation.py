@@ -210,10 +210,6 @@ class Transcription:
             weights = weights * np.repeat(self._relative_widths(ph), self.grid.degree)
         return ca.DM(weights)
 
-    def point_weights(self, ph: int) -> np.ndarray:
-        """The Radau points' quadrature weights per unit of the phase's duration (N d)."""
-        return np.tile(self.B[1:], self.N[ph]) * np.repeat(self.grid.fractions(ph), self.grid.degree)
-
     # --- numeric bounds and packing -------------------------------------------------------------
     def bounds(self, params: HopperParams, *, fix_k: float | None = None, fix_nr: float | None = None):
         """Box bounds (lbx, ubx) on the NLP variables x = w / scale from the parameter object's bounds (and
@@ -321,10 +317,7 @@ class Transcription:
                 raise ValueError("trajectory is not on this transcription's grid")
             t = start + dur * arr.tau[1:]
             T_m = np.interp(t, traj.control_t, traj.control_T)
-            if self.grid.widths is None:
-                weights = np.tile(self.B[1:], self.N[ph]) * dur / self.N[ph]
-            else:
-                weights = self.point_weights(ph) * dur
+            weights = np.asarray(self._quadrature_weights(ph)).ravel() * dur / self.N[ph]
             out.append({"x": arr.x[1:], "T_m": T_m, "t": t, "weights": weights})
             start += dur
         return out
@@ -426,16 +419,24 @@ def _state_bounds(names, bd, apex_height):
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
+def lagrange_polynomials(nodes: np.ndarray) -> list[np.poly1d]:
+    """The Lagrange basis of `nodes`: L_r(nodes[s]) = 1 where r = s, else 0."""
+    out = []
+    for r in range(len(nodes)):
+        coeff = np.poly1d([1.0])
+        for s in range(len(nodes)):
+            if s != r:
+                coeff *= np.poly1d([1.0, -nodes[s]]) / (nodes[r] - nodes[s])
+        out.append(coeff)
+    return out
+
+
 def _radau_matrices(tau: np.ndarray):
     """Lagrange-basis derivative matrix C[r, j] = dL_r/dtau(tau_j) and quadrature weights B[r]."""
     d = len(tau) - 1
     C = np.zeros((d + 1, d + 1))
     B = np.zeros(d + 1)
-    for r in range(d + 1):
-        coeff = np.poly1d([1.0])
-        for s in range(d + 1):
-            if s != r:
-                coeff *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+    for r, coeff in enumerate(lagrange_polynomials(tau)):
         deriv = np.polyder(coeff)
         C[r, :] = deriv(tau)
         B[r] = np.polyint(coeff)(1.0)

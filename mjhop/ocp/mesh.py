@@ -19,27 +19,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjhop.model.dynamics import HybridModel, param_vector
+from mjhop.model.dynamics import param_vector
 from mjhop.model.trajectory import Grid
+from mjhop.ocp.collocation import lagrange_polynomials
+from mjhop.ocp.solver import transcription
 from mjhop.solution import Solution
 
 
 def interval_errors(solution: Solution) -> list[np.ndarray]:
     """Per phase, each mesh interval's error estimate (module doc) [-]: the largest over the interval's test
     points and states of h |p'/h - f| / (the state's range over the phase)."""
-    act, grid = solution.problem.actuator, solution.grid
-    model = HybridModel(act)
+    grid = solution.grid
+    tc = transcription(solution.problem.actuator, grid)
     pv = param_vector(solution.params, solution.alpha)
     d = grid.degree
-    tau = np.asarray(_collocation_points(d))
-    test = 0.5 * (tau[:-1] + tau[1:])  # between consecutive points of [0, Radau points]
-    L, dL = _lagrange(tau, test)
+    test = 0.5 * (tc.tau[:-1] + tc.tau[1:])  # between consecutive points of [0, Radau points]
+    basis = lagrange_polynomials(tc.tau)
+    L = np.column_stack([poly(test) for poly in basis])
+    dL = np.column_stack([np.polyder(poly)(test) for poly in basis])
     traj = solution.trajectory
     starts = solution.phase_bounds()
     out = []
     for ph in range(3):
         x = traj.phases[ph].x
-        rhs = model.stance_rhs if ph == 1 else model.flight_rhs
+        rhs = tc.phase_rhs(ph)
         scale = np.maximum(np.ptp(x, axis=0), 1e-6)
         dur = traj.durations[ph]
         nodes = grid.nodes(ph)
@@ -68,22 +71,3 @@ def refined_grid(solution: Solution, *, share: float = 0.1, split: int = 3) -> G
             w += [width / split] * split if err >= share * worst else [width]
         widths.append(w)
     return Grid.with_widths(widths, solution.grid.degree)
-
-
-def _collocation_points(d: int) -> list[float]:
-    import casadi as ca
-
-    return [0.0, *ca.collocation_points(d, "radau")]
-
-
-def _lagrange(nodes: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(L, dL): the Lagrange basis of `nodes` and its derivative at the points `at` (len(at) x len(nodes))."""
-    n = len(nodes)
-    L, dL = np.zeros((len(at), n)), np.zeros((len(at), n))
-    for r in range(n):
-        coeff = np.poly1d([1.0])
-        for s in range(n):
-            if s != r:
-                coeff *= np.poly1d([1.0, -nodes[s]]) / (nodes[r] - nodes[s])
-        L[:, r], dL[:, r] = coeff(at), np.polyder(coeff)(at)
-    return L, dL

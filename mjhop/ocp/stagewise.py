@@ -50,9 +50,12 @@ class Stagewise:
         self.scale = tc.scale[self.index]
 
     # --- layout ------------------------------------------------------------------------------------------------
+    def _phase(self, k: int) -> int:
+        """The phase of stage k (the last stage, x_N, ends flight up)."""
+        return int(self.phase_of[k]) if k < self.N else 2
+
     def _stage_x(self, k: int) -> int:
-        ph = self.phase_of[k] if k < self.N else 2
-        return self.tc.nx[ph] + 1 + GLOBALS + self.nx_f
+        return self.tc.nx[self._phase(k)] + 1 + GLOBALS + self.nx_f
 
     def _stage_u(self, k: int) -> int:
         return self.d * self.tc.nx[self.phase_of[k]] + 1 if k < self.N else 0
@@ -78,7 +81,7 @@ class Stagewise:
             return [s[2 + ph].start + c * tc.nx[ph] + j for j in range(tc.nx[ph])]
 
         for k in range(self.N + 1):
-            ph = self.phase_of[k] if k < self.N else 2
+            ph = self._phase(k)
             i = k - starts[ph]
             out += [*column(ph, i * d), s[5].start + k, *glob, *apex]
             if k < self.N:
@@ -114,7 +117,7 @@ class Stagewise:
         stage_rows = []
         fractions = np.concatenate([tc.grid.fractions(ph) for ph in range(3)])
         for k in range(self.N + 1):
-            ph = self.phase_of[k] if k < self.N else 2
+            ph = self._phase(k)
             nxp = tc.nx[ph]
             v = w[offsets[k] : offsets[k + 1]]
             s_k, U_k = v[:nxp], v[nxp]
@@ -163,17 +166,12 @@ class Stagewise:
                 rows.add(gap, 0.0, 0.0)
             rows.extend(own)
             ng.append(own.size)
-        self.cost_function = ca.Function("costs", [x, par], [costs], ["x", "par"], ["costs"])
         return {
             "nlp": {"x": x, "p": par, "f": ca.dot(weights, costs), "g": rows.expr()},
             "lbg": rows.lower(),
             "ubg": rows.upper(),
             "ng": ng,
         }
-
-    def bounds(self, lbx: np.ndarray, ubx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stage-wise box bounds from the Transcription's (`Transcription.bounds`)."""
-        return self.from_transcription(lbx), self.from_transcription(ubx)
 
     def fatrop_options(self) -> dict:
         """nlpsol options giving FATROP this NLP's stage structure."""
