@@ -5,13 +5,15 @@ continuation on the refined mesh, `solver.polish`, which the knee's sharp fricti
 (`accuracy.check`).
 
 python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
-    [--rounds 1] [--target 1e-4 1e-3] [--out DIR]
+    [--rounds 1] [--target 1e-4 1e-3] [--out DIR] [--uniform 48/40/48 72/60/72]
 
 Only the optima whose re-integration misses the target (apex error, cost error: default 1e-4 and 1e-3, the
 tighter accuracy the study aims at) are refined, each until it meets it or the rounds are used up. Prints per
 optimum and round: the mesh's intervals, the re-integration's apex and cost errors, the cost against the
 optimum's, and the solve's status, iterations and wall time. --out DIR saves each optimum's last refined
-solution there (its file keeps the non-uniform mesh), for `mjhop check` and `mjhop validate`.
+solution there (its file keeps the non-uniform mesh), for `mjhop check` and `mjhop validate`. --uniform GRID
+... solves each refined optimum again on these uniform meshes (one release each), which says whether the
+optimum it moved to exists there too.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from mjhop.model.params import ParameterError
+from mjhop.model.trajectory import Grid
 from mjhop.ocp import mesh, solver
 from mjhop.ocp.options import SolverOptions
 from mjhop.solution import load_dir
@@ -36,17 +40,22 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--target", type=float, nargs=2, default=[1e-4, 1e-3], metavar=("APEX", "COST"))
     ap.add_argument("--out", type=Path, default=None, help="save the refined solutions in this folder")
+    ap.add_argument("--uniform", nargs="*", default=[], help="uniform meshes N1/N2/N3 to solve the result on")
     args = ap.parse_args()
     if not (0 < args.share <= 1 and args.split >= 2 and args.rounds >= 1):
         ap.error("--share in (0, 1], --split at least 2, --rounds at least 1")
+    try:
+        uniform = [Grid(tuple(int(v) for v in g.split("/"))) for g in args.uniform]
+    except (ValueError, ParameterError) as exc:
+        ap.error(f"--uniform: give meshes as N1/N2/N3 with at least 2 intervals each ({exc})")
     optima = load_dir(args.optima)
     names = args.names or sorted(optima)
     unknown = [n for n in names if n not in optima]
     if unknown:
         ap.error(f"not in {args.optima}: {', '.join(unknown)}")
     options = SolverOptions()
-    print("| optimum | round | intervals | apex error | cost error | cost vs optimum | solve |")
-    print("|---|---|---|---|---|---|---|")
+    print("| optimum | round | intervals | apex error | cost error | cost vs optimum | k | solve |")
+    print("|---|---|---|---|---|---|---|---|")
     apex_target, cost_target = args.target
 
     def met(record: dict) -> bool:
@@ -57,7 +66,7 @@ def main() -> None:
         before = accuracy.check(current)
         print(
             f"| {name} | 0 | {'/'.join(map(str, current.grid.intervals))} | {before['apex_error']:+.1e} | "
-            f"{before['cost_rel_error']:+.1e} | | {'meets the target' if met(before) else ''} |",
+            f"{before['cost_rel_error']:+.1e} | | {current.k:.1f} | {'meets the target' if met(before) else ''} |",
             flush=True,
         )
         if met(before):
@@ -73,21 +82,35 @@ def main() -> None:
             wall = time.perf_counter() - t0
             solve = f"{how}: {out.record.status} ({out.record.iterations} it, {wall:.0f} s)"
             if not (out.record.converged and out.trajectory is not None):
-                print(f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | | | | {solve} |", flush=True)
+                print(f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | | | | | {solve} |", flush=True)
                 break
             current = solver.finish(current.problem, out, options, [], wall)
-            rec = accuracy.check(current)
-            change = current.cost / optima[name].cost - 1
-            print(
-                f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | {rec['apex_error']:+.1e} | "
-                f"{rec['cost_rel_error']:+.1e} | {change:+.2e} | {solve} |",
-                flush=True,
-            )
+            print_row(name, str(round_), current, optima[name], solve)
             if args.out is not None:
                 args.out.mkdir(parents=True, exist_ok=True)
                 current.save(args.out)
-            if met(rec):
+            if met(accuracy.check(current)):
                 break
+        for grid in uniform if current is not optima[name] else []:
+            t0 = time.perf_counter()
+            out = solver.release(current.problem, current.trajectory, grid, options)
+            solve = f"release: {out.record.status} ({out.record.iterations} it, {time.perf_counter() - t0:.0f} s)"
+            if out.record.converged and out.trajectory is not None:
+                again = solver.finish(current.problem, out, options, [], 0.0)
+                print_row(name, "uniform", again, optima[name], solve)
+            else:
+                print(f"| {name} | uniform | {'/'.join(map(str, grid.intervals))} | | | | | {solve} |", flush=True)
+
+
+def print_row(name: str, label: str, solution, optimum, solve: str) -> None:
+    """One table row: the solution's mesh, re-integration errors, cost against the optimum's, k, the solve."""
+    rec = accuracy.check(solution)
+    change = solution.cost / optimum.cost - 1
+    print(
+        f"| {name} | {label} | {'/'.join(map(str, solution.grid.intervals))} | {rec['apex_error']:+.1e} | "
+        f"{rec['cost_rel_error']:+.1e} | {change:+.2e} | {solution.k:.1f} | {solve} |",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":
