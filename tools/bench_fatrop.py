@@ -13,7 +13,8 @@ smoothing, k and n_r free. Three solves from it:
 - FATROP on the stage-wise form (`stagewise.fatrop_solver`).
 
 Prints per solve: whether it converged, iterations, wall seconds, milliseconds per iteration, the objective
-reached; and FATROP's ratios to the reference per iteration and per solve.
+reached; FATROP's ratios to the reference per iteration and per solve; and per grid the two forms' sizes
+(variables, and per stage the states, controls and own constraints).
 """
 
 from __future__ import annotations
@@ -104,6 +105,13 @@ def main() -> None:
                     f"| {r['iterations']} | {r['wall']:.2f} | {per:.2f} | {r['f']:.6f} |",
                     flush=True,
                 )
+            sw = Stagewise(transcription(optima[name].problem.actuator, grid))
+            print(
+                f"|  |  | sizes | variables {sw.tc.nw} compact, {sw.nw} stage-wise; per stage "
+                f"{min(sw.nx)}-{max(sw.nx)} states, {min(sw.nu[:-1])}-{max(sw.nu)} controls, "
+                f"{min(sw.nlp['ng'])}-{max(sw.nlp['ng'])} constraints | | | | |",
+                flush=True,
+            )
             ref, fat = runs["IPOPT"], runs["FATROP stage-wise"]
             per_iter = (fat["wall"] / max(fat["iterations"], 1)) / (ref["wall"] / max(ref["iterations"], 1))
             print(f"|  |  | FATROP / IPOPT | | | {fat['wall'] / ref['wall']:.2f}x | {per_iter:.2f}x | |", flush=True)
