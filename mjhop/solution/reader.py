@@ -190,11 +190,12 @@ def _grid(meta: dict[str, Any]) -> Grid:
         return Grid(tuple(intervals), degree)
     try:
         fractions = tuple(tuple(float(v) for v in w) for w in widths)
+    except (TypeError, ValueError):
+        raise _FieldError("grid widths: expected three lists of numbers, one fraction per interval") from None
+    try:
         return Grid(tuple(intervals), degree, fractions)  # type: ignore[arg-type]
-    except (TypeError, ValueError, ParameterError) as exc:
-        raise _FieldError(
-            f"grid widths: {exc}; expected per phase one positive fraction per interval, summing to 1"
-        ) from None
+    except ParameterError as exc:
+        raise _FieldError(f"grid widths: {exc}") from None
 
 
 def _durations(meta: dict[str, Any], period: float) -> tuple[float, float, float]:
