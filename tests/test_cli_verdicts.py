@@ -97,9 +97,42 @@ def test_an_unconverged_solution_never_passes(tmp_path):
         assert res.returncode == 1 and "NOT CONVERGED" in res.stdout and "not an optimum" in res.stdout
 
 
+def test_compare_passes_the_reference_against_itself_and_fails_a_dearer_or_missing_optimum(tmp_path):
+    """`mjhop compare`: models/optima against itself exits 0 (every difference 0); a study whose optimum of one
+    problem is 1 % dearer than the reference's, or that lacks a problem, exits 1 and names it."""
+    same = run("compare", str(OPTIMA), str(OPTIMA))
+    assert same.returncode == 0 and "18 equal to 1e-6" in same.stdout, same.stdout + same.stderr
+    ref = tmp_path / "ref"
+    study = tmp_path / "study"
+    ref.mkdir()
+    study.mkdir()
+    for name in (CHEAP, "knee-pea-mech"):
+        copy_optimum(name, ref)
+    sol = load(OPTIMA / f"{CHEAP}.json")
+
+    def with_cost(factor: float):
+        costs = {**sol.costs_smoothed, sol.problem.cost_fn: sol.cost * factor}
+        return replace(sol, costs_smoothed=costs)
+
+    with_cost(1.01).save(study)
+    res = run("compare", str(study), str(ref))
+    assert res.returncode == 1, res.stdout + res.stderr
+    lines = {line.split(":")[0]: line for line in res.stdout.splitlines()}
+    assert "FAIL" in lines[CHEAP] and "+1.00e-02" in lines[CHEAP]
+    assert "FAIL" in lines["knee-pea-mech"] and "no knee-pea-mech.json" in lines["knee-pea-mech"]
+    cheaper = tmp_path / "cheaper"
+    cheaper.mkdir()
+    with_cost(0.99).save(cheaper)
+    assert run("compare", str(cheaper), str(ref)).returncode == 1  # the reference's knee-pea-mech is missing
+    (ref / "knee-pea-mech.json").unlink()
+    assert run("compare", str(cheaper), str(ref)).returncode == 0
+
+
 @pytest.mark.parametrize(
     "args",
     [
+        ["compare", "{tmp}/nowhere"],
+        ["compare", "{tmp}", "{tmp}/locked"],
         ["check", "nowhere.json"],
         ["check", "{tmp}/X.json"],  # a folder named like a file
         ["validate", "{optimum}", "--timestep", "0.5"],

@@ -210,3 +210,46 @@ def _pct(value: float, spec: str = ".2%") -> str:
     import math
 
     return format(value, spec) if isinstance(value, float) and math.isfinite(value) else "–"
+
+
+@app.command()
+def compare(
+    study: Annotated[Path, typer.Argument(help="a folder of optima to judge, e.g. a `mjhop reproduce` folder")],
+    reference: Annotated[Path, typer.Argument(help="a folder of reference optima")] = Path("models/optima"),
+) -> None:
+    """Judge a study's optima against reference optima of the same problems; exit 1 unless every reference
+    problem has a converged optimum in STUDY of the same problem at most `verdicts.AS_GOOD` dearer (cheaper
+    passes). Prints each one's cost, the reference's, the relative difference, k and n."""
+    from mjhop.solution import load
+    from mjhop.verify import verdicts
+
+    refs = sorted(reference.glob("*.json")) if reference.is_dir() else []
+    if not refs:
+        fail(f"{reference}: no solution .json files there; give a folder of optima such as models/optima")
+    if not study.is_dir():
+        fail(f"{study}: not a folder; give the folder a study wrote its optima to (mjhop reproduce --out)")
+    failed = 0
+    tally = {"equal": 0, "cheaper": 0, "dearer": 0}
+    for path in refs:
+        ref = load(path)
+        mine_path = study / path.name
+        if not mine_path.exists():
+            failed += 1
+            typer.echo(f"{ref.name}: FAIL: no {path.name} in {study}")
+            continue
+        mine = load(mine_path)
+        same = mine.problem.same_nlp(ref.problem) and (mine.sigma, mine.alpha) == (ref.sigma, ref.alpha)
+        verdict = verdicts.as_good(mine.cost, ref.cost, converged=mine.converged, same_problem=same)
+        failed += not verdict.passes
+        excess = verdict.measured["cost"]
+        tally["equal" if abs(excess) <= 1e-6 else "cheaper" if excess < 0 else "dearer"] += 1
+        typer.echo(
+            f"{ref.name}{not_optimum_note(mine)}: cost {mine.cost:.6g} vs {ref.cost:.6g} ({excess:+.2e}), "
+            f"k {mine.k:.4g} ({ref.k:.4g}), n {mine.n:.4g} ({ref.n:.4g}); {verdict.line()}"
+        )
+    typer.echo(
+        f"{len(refs)} reference optima: {tally['equal']} equal to 1e-6, {tally['cheaper']} cheaper, "
+        f"{tally['dearer']} dearer; {failed} failing"
+    )
+    if failed:
+        raise typer.Exit(1)

@@ -8,6 +8,9 @@ Two checks stand between an optimum and a reader:
   within REPLAY["cost"] of the optimiser's exact costs, and the energy books closed to
   REPLAY["energy_residual"] of the positive motor work; every requested hop completed.
 
+A study's optima are also judged against a reference set of optima of the same problems (`models/optima`, the
+best each problem is known to reach): AS_GOOD["cost"] is how much dearer than its reference an optimum may be.
+
 All bounds are relative. A solution that did not converge is not an optimum: its verdict never passes,
 whatever the numbers, so nothing downstream can mistake it for one.
 """
@@ -25,6 +28,10 @@ REINTEGRATION: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
 REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e-3}
 """MuJoCo, one open-loop hop: |apex error|, the largest |cost error| of the three costs, and |energy residual|
 relative to the positive motor work."""
+
+AS_GOOD: Mapping[str, float] = {"cost": 1e-4}
+"""Against a reference optimum of the same problem: the cost at most this much dearer, relative (any cheaper
+optimum passes)."""
 
 ROBUSTNESS: Mapping[str, float] = {
     "nominal_hops": 100,
@@ -125,6 +132,19 @@ def replay(summary: Mapping[str, Any] | None, *, converged: bool) -> Verdict:
     if summary.get("failure"):
         misses = (f"replay failed: {summary['failure']}", *misses)
     return Verdict("MuJoCo one hop", converged, misses, REPLAY, measured)
+
+
+def as_good(cost: float, reference_cost: float, *, converged: bool, same_problem: bool = True) -> Verdict:
+    """The verdict of an optimum against the reference optimum of its problem (AS_GOOD): its cost's excess
+    over the reference's, relative. A solution of another problem (other parameters) misses whatever its cost."""
+    excess = (cost - reference_cost) / abs(reference_cost)
+    measured = {"cost": float(excess)}
+    misses = []
+    if not same_problem:
+        misses.append("not the reference's problem (other parameters or smoothing)")
+    if not (math.isfinite(excess) and excess <= AS_GOOD["cost"]):
+        misses.append(f"cost {excess:+.2e} above the reference's (at most {AS_GOOD['cost']:+g})")
+    return Verdict("as good as the reference", converged, tuple(misses), AS_GOOD, measured)
 
 
 def cost_errors(summary: Mapping[str, Any]) -> dict[str, float]:
