@@ -140,11 +140,28 @@ def test_the_polish_has_the_fallbacks_and_the_multistart_not():
     short = _attempts(first="near", warm=True, splittable=True, budget=polish, options=opts)
     assert [k for k, _ in short] == ["warm", "near"]
     assert all(b.max_cpu_s == opts.step_max_cpu_s < polish.max_cpu_s for _, b in short)
+    assert all(b.max_iter == polish.max_iter for _, b in short)
+    capped = replace(polish, max_step_iter=100)
+    short = _attempts(first="near", warm=True, splittable=True, budget=capped, options=opts)
+    assert all(b.max_iter == 100 < polish.max_iter and b.max_cpu_s == opts.step_max_cpu_s for _, b in short)
+    assert all(
+        b.max_iter == polish.max_iter
+        for _, b in _attempts(first="near", warm=True, splittable=False, budget=capped, options=opts)
+    )
     assert polish.max_splits > 0 == opts.start.max_splits
     assert polish.lbfgs_fallback and opts.long_polish.lbfgs_fallback and not opts.start.lbfgs_fallback
     with pytest.raises(ValueError, match="max_splits"):
         Budget(800, 15.0, max_splits=-1)
-    for bad in ({"step_max_cpu_s": 0.0}, {"split_cpu_s": float("nan")}, {"cold_max_cpu_s": 0}):
+    with pytest.raises(ValueError, match="max_step_iter"):
+        Budget(800, 15.0, max_step_iter=0)
+    with pytest.raises(ValueError, match="unscaled_polish"):
+        SolverOptions(unscaled_polish=("pae",))
+    for bad in (
+        {"step_max_cpu_s": 0.0},
+        {"split_cpu_s": float("nan")},
+        {"cold_max_cpu_s": 0},
+        {"unscaled_step_max_iter": 0},
+    ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             SolverOptions(**bad)
     with pytest.raises(ValueError, match=r"start\.max_cpu_s"):
@@ -178,6 +195,40 @@ def test_the_stage_tolerance_applies_to_every_stage_but_the_last(monkeypatch):
     assert tols == [COARSE.tol] * 3
     with pytest.raises(ValueError, match="stage_tol"):
         SolverOptions(stage_tol=0.0)
+
+
+def test_a_pea_polish_runs_unscaled_with_capped_steps_and_the_rest_as_ipopt_defaults(monkeypatch):
+    """Starts and SEA polishes keep MUMPS's permuting scaling and uncapped halvable steps; a PEA polish
+    (`SolverOptions.unscaled_polish`) runs without the scaling, its halvable steps' calls capped at
+    `unscaled_step_max_iter` iterations; IPOPT is told about the scaling only where it is off."""
+    from tests.conftest import COARSE
+
+    seen: list[tuple[str, tuple[int, ...], bool, int]] = []
+    fake = _StepLimitedSolver([], max_ratio=2.0)  # the polish's alpha steps (x3.2) are halved
+
+    def solver_for(actuator, grid, kind, budget, options):
+        seen.append((actuator, grid.intervals, options.mumps_permuting_scaling, budget.max_iter))
+        return fake
+
+    monkeypatch.setattr(solver, "ipopt_solver", solver_for)
+    schedule_opts = replace(COARSE, polish_stages=3)
+    for actuator in ("pea", "sea"):
+        problem = make_problem(actuator, "el", "knee")
+        guess = search.cold_guesses(problem, 1)[0]
+        fake.last = None
+        solver.solve_start(problem, guess, schedule_opts, schedule=[(1e-3, 1.0)])
+        fake.last = None
+        solver.polish(problem, guess, schedule_opts)
+    fine = COARSE.fine_grid.intervals
+    assert {s for a, g, s, _ in seen if g != fine} == {True}
+    assert {s for a, g, s, _ in seen if g == fine and a == "sea"} == {True}
+    assert {s for a, g, s, _ in seen if g == fine and a == "pea"} == {False}
+    pea_iters = {i for a, g, _, i in seen if g == fine and a == "pea"}
+    assert COARSE.unscaled_step_max_iter in pea_iters  # the halved steps' calls
+    assert COARSE.unscaled_step_max_iter not in {i for a, g, _, i in seen if g == fine and a == "sea"}
+    assert "ipopt.mumps_permuting_scaling" not in solver.ipopt_options("warm", COARSE.polish, COARSE)
+    off = replace(COARSE, mumps_permuting_scaling=False)
+    assert solver.ipopt_options("warm", COARSE.polish, off)["ipopt.mumps_permuting_scaling"] == 0
 
 
 def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):

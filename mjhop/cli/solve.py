@@ -79,7 +79,7 @@ def reproduce(
         ),
     ] = True,
     chain: Annotated[
-        bool, typer.Option(help="solve each new optimum once more from its neighbours' optima (about 16 min)")
+        bool, typer.Option(help="solve each new optimum once more from its neighbours' optima (about 2 min on 2 cores)")
     ] = True,
     release_siblings: Annotated[
         bool,

@@ -47,18 +47,27 @@ class Budget:
     loaded machine a wall-clock limit cut the same start short that converges on an idle one; 0: this kind of
     solve is not run, where `SolverOptions` allows that); lbfgs_fallback: a failed stage is restarted once
     more with a limited-memory Hessian (`solver._attempts`); max_splits: a failed continuation step is halved
-    from the last solved stage at most this often per solve."""
+    from the last solved stage at most this often per solve; max_step_iter: IPOPT iterations of a call of a step
+    that may still be halved (None: max_iter), so that where such a call stops does not depend on the machine's
+    speed."""
 
     max_iter: int
     max_cpu_s: float
     lbfgs_fallback: bool = False
     max_splits: int = 0
+    max_step_iter: int | None = None
 
     def __post_init__(self) -> None:
-        if self.max_iter < 1 or not self.max_cpu_s >= 0 or self.max_splits < 0:
+        if (
+            self.max_iter < 1
+            or not self.max_cpu_s >= 0
+            or self.max_splits < 0
+            or (self.max_step_iter is not None and self.max_step_iter < 1)
+        ):
             raise ParameterError(
-                f"Budget(max_iter={self.max_iter!r}, max_cpu_s={self.max_cpu_s!r}, max_splits={self.max_splits!r}):"
-                " need at least 1 iteration, a CPU-time limit of 0 s or more and 0 or more splits"
+                f"Budget(max_iter={self.max_iter!r}, max_cpu_s={self.max_cpu_s!r}, max_splits={self.max_splits!r}, "
+                f"max_step_iter={self.max_step_iter!r}): need at least 1 iteration (and step iteration), a CPU-time "
+                "limit of 0 s or more and 0 or more splits"
             )
 
     @property
@@ -66,9 +75,15 @@ class Budget:
         """Whether this kind of solve is run at all (a CPU-time limit above 0 s)."""
         return self.max_cpu_s > 0
 
-    def capped(self, cpu_s: float) -> Budget:
-        """The same budget with at most `cpu_s` CPU seconds per call."""
-        return replace(self, max_cpu_s=min(self.max_cpu_s, cpu_s))
+    def capped(self, cpu_s: float, max_iter: int | None = None) -> Budget:
+        """The same budget with at most `cpu_s` CPU seconds (and `max_iter` iterations, if given) per call."""
+        iters = self.max_iter if max_iter is None else min(self.max_iter, max_iter)
+        return replace(self, max_cpu_s=min(self.max_cpu_s, cpu_s), max_iter=iters)
+
+    def step(self, cpu_s: float) -> Budget:
+        """The budget of a warm-started step that may still be halved: at most `cpu_s` CPU seconds and
+        `max_step_iter` iterations."""
+        return self.capped(cpu_s, self.max_step_iter)
 
 
 @dataclass(frozen=True)
@@ -95,9 +110,15 @@ class SolverOptions:
     grid: frictionless SEA C_mech at apex 1.6 reached 0.204 at k = 1000 on the coarse grid and 1.098 on the
     fine one, from either of its two candidates). mumps_permuting_scaling: MUMPS's permuting scaling, which
     IPOPT computes once per call from the first KKT matrix and which goes stale as the barrier terms change
-    within the call (factorisations then delay thousands of pivots). Off, the whole study ran faster and
-    found three optima cheaper but two dearer (BENCHMARKS.md, `mjhop reproduce`), so it stays on: the
-    default search keeps finding the optima it ships.
+    within the call (factorisations then delay thousands of pivots). Off everywhere, the whole study ran
+    faster and found three optima cheaper but two dearer (BENCHMARKS.md, `mjhop reproduce`), so it stays on,
+    but for the polish of the actuators in `unscaled_polish` (PEA by default), which runs without it, on the
+    polish budget with each halvable step's calls capped at `unscaled_step_max_iter` iterations. Why PEA: there
+    the stale scaling stalls the sharp-friction stages (knee PEA C_el: calls at 75-146 ms per iteration against
+    8 ms healthy, 63 of the polish's 69 s CPU in five calls cut at their CPU limit; unscaled and capped, 10 s to
+    the same optimum), and a whole study found the same nine PEA optima in a fraction of the time; the SEA's
+    polishes (its motor sticking and slipping on the knee) reached other optima that way, knee SEA C_therm
+    0.607 against 0.604, and stay as they are.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -129,8 +150,15 @@ class SolverOptions:
     sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
     mumps_permuting_scaling: bool = True  # IPOPT's default; see the class doc
+    unscaled_polish: tuple[str, ...] = ("pea",)  # actuators polished without the permuting scaling; class doc
+    unscaled_step_max_iter: int = 100  # iterations of their polish's halvable steps' calls (`Budget.max_step_iter`)
 
     def __post_init__(self) -> None:
+        if not set(self.unscaled_polish) <= {"pea", "sea"} or self.unscaled_step_max_iter < 1:
+            raise ParameterError(
+                f"SolverOptions: unscaled_polish = {self.unscaled_polish!r}, unscaled_step_max_iter = "
+                f"{self.unscaled_step_max_iter!r}: name actuators among 'pea' and 'sea', and at least 1 iteration"
+            )
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
             raise ParameterError("SolverOptions: starts, stages and polish_stages must be at least 1")
         if self.linear_solver not in LINEAR_SOLVERS:

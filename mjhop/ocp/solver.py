@@ -70,14 +70,15 @@ def _attempts(
 
     A primal-dual warm start from the previous stage, then a restart from its primal point (which may jump to
     another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may still be halved
-    (`splittable`), that is all, on the short `step_max_cpu_s` budget: halving a step and warm-starting again costs
-    a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's polish: 6 failed attempts
-    of 15-22 s each, every success under 2 s). Otherwise, at the full budget, a third restart uses a quasi-Newton
-    (L-BFGS) Hessian where the budget has that fallback (`Budget.lbfgs_fallback`). It exists for the sharp friction
-    sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where the motor creeps) is so
-    indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56: unconverged after 16 s CPU) while
-    L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute: from the first fine stage on it
-    needs hundreds of iterations per stage.
+    (`splittable`), that is all, on the short budget (`step_max_cpu_s`, `Budget.max_step_iter`): halving a step and
+    warm-starting again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's
+    polish: 6 failed attempts of 15-22 s each, every success under 2 s, in 7-23 iterations). The iteration cap
+    makes where such an attempt stops independent of the machine's speed. Otherwise, at the full budget, a third
+    restart uses a quasi-Newton (L-BFGS) Hessian where the budget has that fallback (`Budget.lbfgs_fallback`). It
+    exists for the sharp friction sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where
+    the motor creeps) is so indefinite that IPOPT's inertia correction stalls (knee PEA C_el at alpha 56:
+    unconverged after 16 s CPU) while L-BFGS converges from the same point in 1.8 s. L-BFGS alone is no substitute:
+    from the first fine stage on it needs hundreds of iterations per stage.
 
     The first call of a cold start gets at most `cold_max_cpu_s`. Where a cold start fails, it fails there, stalled
     (every one of the 23 failed cold starts of the six knee problems: 22-305 iterations in the 10 s of the start's
@@ -89,7 +90,7 @@ def _attempts(
         budget = budget.capped(options.cold_max_cpu_s)
     kinds = ["warm", "near"] if warm else [first]
     if warm and splittable:
-        short = budget.capped(options.step_max_cpu_s)
+        short = budget.step(options.step_max_cpu_s)
         return [(kind, short) for kind in kinds]
     if budget.lbfgs_fallback:
         kinds.append("near-lbfgs")
@@ -241,11 +242,15 @@ def polish(problem: Problem, coarse: Trajectory, options: SolverOptions, *, long
     """
     schedule = options.polish_schedule(friction=problem.params.transmission.friction)
     step = Step.LONG_POLISH if long else Step.POLISH
+    budget = options.long_polish if long else options.polish
+    if problem.actuator in options.unscaled_polish:  # see SolverOptions
+        options = replace(options, mumps_permuting_scaling=False)
+        budget = replace(budget, max_step_iter=options.unscaled_step_max_iter)
     return solve_start(
         problem,
         replace(coarse, origin=coarse.origin.then(step)),
         options,
-        options.long_polish if long else options.polish,
+        budget,
         grid=options.fine_grid,
         schedule=schedule,
         near=True,
