@@ -14,7 +14,7 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
     """An optimum whose check misses (here a check that says apex error 1 %) is solved again on `refine_grid`;
     the refined optimum comes back with its own re-integration, which misses by less. An optimum that meets the
     requirement is left alone, and a failed check misses without bound."""
-    options = replace(COARSE, refine_grid=Grid((24, 20, 24)))
+    options = replace(COARSE, refine_grid=Grid((24, 20, 24)), local_refine_rounds=0)  # the uniform mesh alone
     name = coarse_solution.name
     refined = refine({name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options)
     got, record = refined[name]
@@ -51,3 +51,32 @@ def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeyp
     assert not got.starts[-2].converged and got.starts[-1].converged
     monkeypatch.setattr(ocp_tasks, "release", lambda *a, **k: free_fails(*a, **{**k, "hold": False}))
     assert fallbacks.refine_many([coarse_solution], options) == {}
+
+
+def test_where_the_finer_mesh_still_misses_the_mesh_is_refined_where_the_residual_concentrates(
+    coarse_solution, monkeypatch
+):
+    """An optimum whose uniformly refined solve still misses (a check that says so of every uniform mesh) is
+    solved again on its own mesh split where its collocation residual concentrates: a non-uniform mesh with
+    more intervals, one local round since that one meets the requirement. The law behind it: the locally
+    refined mesh's own re-integration error is smaller than the coarse optimum's."""
+    from mjhop.ocp import fallbacks
+    from mjhop.verify import accuracy
+
+    monkeypatch.setattr(
+        accuracy,
+        "check",
+        lambda sol: {"apex_error": 1e-2 if sol.grid.widths is None else 1e-5, "cost_rel_error": 0.0},
+    )
+    rounds = []
+    real = fallbacks.refine_locally_many
+    monkeypatch.setattr(
+        accuracy, "refine_locally_many", lambda sols, *a, **kw: rounds.append(1) or real(sols, *a, **kw)
+    )
+    name = coarse_solution.name
+    options = replace(COARSE, refine_grid=Grid((12, 10, 12)))
+    got, record = refine({name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options)[name]
+    assert got.converged and got.grid.widths is not None and len(rounds) == 1
+    assert sum(got.grid.intervals) > sum(coarse_solution.grid.intervals)
+    assert got.starts[-1].label.startswith("release[refine[") and miss(record) < 1
+    assert reintegrate(got).miss < reintegrate(coarse_solution).miss

@@ -208,8 +208,9 @@ def test_a_saved_unconverged_attempt_loads_as_the_points_feasible_design(coarse_
 
 def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_sweep, tmp_path, monkeypatch):
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
-    misses the accuracy requirement is re-solved on `refine_grid`; no optimum's miss grows. The coarse test
-    grid's optima meet the re-integration requirement, so the test asks for an apex within 1e-5 instead."""
+    misses the accuracy requirement is re-solved on `refine_grid` (and, where that still misses, on its mesh
+    refined locally); no optimum's miss grows. The coarse test grid's optima meet the re-integration
+    requirement, so the test asks for an apex within 1e-5 instead."""
     from mjhop.model.trajectory import Grid
     from mjhop.studies import pipeline
     from mjhop.studies.pipeline import Workers
@@ -230,7 +231,7 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
         checks = json.loads((sweep._folder(tmp_path, "n_l", p.value) / "checks.json").read_text())
         for key, s in p.solutions.items():
             assert accuracy.miss(checks[key]) <= old[key] and checks[key]["fingerprint"].startswith(s.content_sha256())
-            refined += s.grid == Grid((24, 20, 24))
+            refined += s.grid == Grid((24, 20, 24)) or s.grid.widths is not None
     assert refined > 0 and any(m >= 1 for old in misses for m in old.values())
 
 

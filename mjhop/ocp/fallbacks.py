@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from dataclasses import replace
 
 from mjhop.model.trajectory import Step
+from mjhop.ocp import mesh
 from mjhop.ocp.feasible import admissible
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.search import polished_coarse_costs, solve_many, warm_guesses
@@ -112,6 +113,62 @@ def refine_many(
         held = [replace(tasks[i], hold=True) for i in failed]
         for i, o in zip(
             failed, map_tasks(held, workers, "accuracy refinement, held first", progress) if held else [], strict=True
+        ):
+            outcomes[i].append(o)
+    out = {}
+    for old, got in zip(solutions, outcomes, strict=True):
+        last = got[-1]
+        if last.record.converged and last.trajectory is not None:
+            solve_s = old.solve_s + time.perf_counter() - t0
+            out[old.name] = finish(old.problem, last, options, (*old.starts, *(o.record for o in got)), solve_s)
+    return out
+
+
+LOCAL_SHARE = 0.01
+"""Local refinement: an interval is split where its error estimate is at least this share of the hop's worst."""
+LOCAL_SPLIT = 4
+"""Local refinement: into this many equal intervals. With LOCAL_SHARE, ballscrew SEA C_mech's re-integrated cost
+error went from -5.6e-3 (72/60/72) to -1.1e-3 on 84/63/87 in one 5 s release, its cost +5e-5
+(`tools/mesh_refinement.py`)."""
+
+
+def refine_locally_many(
+    solutions: Iterable[Solution],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Solution]:
+    """Each converged solution solved again from itself on its own mesh refined where its collocation residual
+    concentrates (`mesh.refined_grid` with LOCAL_SHARE and LOCAL_SPLIT): one IPOPT call at the paper's
+    smoothing on the release budget (`release`), and where that fails the polish's continuation on that mesh
+    (which the knee's sharp friction needs). Returns {name: refined solution, its record grown by the
+    attempts} for those that converged there.
+
+    Why: where an optimum still misses the accuracy requirement on the uniformly finer mesh (`refine_many`),
+    its error sits in a few intervals (the friction's stick-slip, the touchdown transient); refining only
+    those keeps the NLP small."""
+    solutions = [s for s in solutions if s.converged]
+    if not solutions or not options.release.runs:
+        return {}
+    grids = [mesh.refined_grid(s, share=LOCAL_SHARE, split=LOCAL_SPLIT) for s in solutions]
+    starts = [replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)) for s in solutions]
+    tasks = [
+        Task(Kind.RELEASE, s.problem, start, options, grid=grid)
+        for s, start, grid in zip(solutions, starts, grids, strict=True)
+    ]
+    t0 = time.perf_counter()
+    with open_pool(min(jobs, len(tasks)), pool) as workers:
+        outcomes = [[o] for o in map_tasks(tasks, workers, "local mesh refinement", progress)]
+        failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
+        polishes = [
+            Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i])) for i in failed
+        ]
+        for i, o in zip(
+            failed,
+            map_tasks(polishes, workers, "local mesh refinement, polish", progress) if polishes else [],
+            strict=True,
         ):
             outcomes[i].append(o)
     out = {}

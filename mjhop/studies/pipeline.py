@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from mjhop.fileio import read_json_record
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Origin, Step, Trajectory
-from mjhop.ocp import solver
+from mjhop.ocp import fallbacks, solver
 from mjhop.ocp.fallbacks import chain_many, release_many
 from mjhop.ocp.feasible import best_feasible
 from mjhop.ocp.options import SolverOptions
@@ -171,8 +171,12 @@ REFINEMENTS = "refinements.json"
 
 
 def refinement_computation(options: SolverOptions) -> str:
-    """What a refinement is computed by (part of its record's fingerprint): the mesh and the release budget."""
-    return f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r})"
+    """What a refinement is computed by (part of its record's fingerprint): the mesh, the release budget and the
+    local refinement's settings."""
+    return (
+        f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r}, local rounds "
+        f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT})"
+    )
 
 
 def validate(store: Store, solutions: dict[str, Solution], workers: Workers, *, force: bool = False) -> dict[str, dict]:

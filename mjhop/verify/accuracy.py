@@ -9,7 +9,7 @@ import concurrent.futures as cf
 import math
 from dataclasses import asdict
 
-from mjhop.ocp.fallbacks import refine_many
+from mjhop.ocp.fallbacks import refine_locally_many, refine_many
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.tasks import Progress
 from mjhop.solution import Solution, load
@@ -55,14 +55,26 @@ def refine(
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for each converged optimum of `solutions` whose check misses
-    the accuracy requirement (`miss` of at least 1), solved again on the finer mesh (`fallbacks.refine_many`),
-    where the refined optimum converged and its own re-integration misses by less."""
+    the accuracy requirement (`miss` of at least 1), solved again on the finer mesh (`fallbacks.refine_many`)
+    and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
+    to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
+    misses by less than the best so far."""
     todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
+    best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
     out = {}
-    for problem_name, new in refine_many(todo, options, jobs=jobs, pool=pool, progress=progress).items():
-        key = key_of[problem_name]
-        record = check(new)
-        if miss(record) < miss(checks.get(key, {})):
-            out[key] = (new, record)
+
+    def keep_better(refined: dict[str, Solution]) -> None:
+        for problem_name, new in refined.items():
+            key = key_of[problem_name]
+            record = check(new)
+            if miss(record) < miss(best[key][1]):
+                best[key] = out[key] = (new, record)
+
+    keep_better(refine_many(todo, options, jobs=jobs, pool=pool, progress=progress))
+    for _ in range(options.local_refine_rounds if options.refine_grid is not None else 0):
+        still = [sol for sol, record in best.values() if miss(record) >= 1]
+        if not still:
+            break
+        keep_better(refine_locally_many(still, options, jobs=jobs, pool=pool, progress=progress))
     return out
