@@ -201,3 +201,24 @@ def test_an_unconverged_free_problem_is_released_from_its_fixed_design_optimum(
     assert got.converged and got.cost < held_solution.cost
     back = load(solution_path(tmp_path, failed.problem))
     assert back.converged and back.cost == pytest.approx(got.cost) and back.starts[-1].label.startswith("release[")
+
+
+def test_the_study_names_each_optimum_that_fails_a_check(coarse_solution):
+    """`ReproduceResult.failed_checks` (what makes `mjhop reproduce` exit 1): none where the re-integration and
+    both MuJoCo replays pass; the re-integration's verdict where it misses or failed; a replay's where it is
+    missing or misses."""
+    name = coarse_solution.name
+    good_replay = {"apex_error": 1e-4, "costs_sim": {"el": 1.0}, "costs_opt": {"el": 1.0}, "energy_residual": 0.0}
+    validation = {name: {"callback": good_replay, "native": good_replay}}
+
+    def result(check: dict, validation: dict) -> reproduce.ReproduceResult:
+        return reproduce.ReproduceResult({name: coarse_solution}, {}, {name: check}, [], "", validation=validation)
+
+    ok = {"apex_error": 1e-5, "cost_rel_error": 1e-4}
+    assert result(ok, validation).failed_checks() == []
+    (line,) = result({"apex_error": 1e-5, "cost_rel_error": -5.6e-3}, validation).failed_checks()
+    assert line.startswith(f"{name}: FAIL (re-integration)") and "cost error" in line
+    (line,) = result({"error": "diverged"}, validation).failed_checks()
+    assert "diverged" in line
+    missing = result(ok, {name: {"callback": good_replay}}).failed_checks()
+    assert len(missing) == 1 and "MuJoCo" in missing[0] and "no hop recorded" in missing[0]

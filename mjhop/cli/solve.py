@@ -94,7 +94,8 @@ def reproduce(
     ] = True,
     linear_solver: Annotated[str, typer.Option(help=LINEAR_SOLVER_HELP)] = "mumps",
 ) -> None:
-    """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary."""
+    """Solve the paper's 18 problems (resuming), the fixed-design checks, and write the summary; exit 1 while a
+    problem is unconverged or an optimum fails its re-integration or MuJoCo check (each failure named on stderr)."""
     from mjhop.fileio import check_output_folder
     from mjhop.studies import reproduce as rep
 
@@ -124,7 +125,10 @@ def reproduce(
     typer.echo(
         f"wrote {out / 'summary.md'}, {out / 'summary.csv'} and {files.report} in {time.perf_counter() - t0:.0f} s"
     )
-    if not result.all_converged:
+    failed = result.failed_checks()
+    for line in failed:
+        typer.echo(f"check failed: {line}", err=True)
+    if not result.all_converged or failed:
         raise typer.Exit(1)
 
 

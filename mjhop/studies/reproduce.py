@@ -35,6 +35,7 @@ from mjhop.studies import pipeline
 from mjhop.studies.pipeline import Workers
 from mjhop.studies.store import Store
 from mjhop.studies.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
+from mjhop.verify import verdicts
 
 
 def fixed_problem(problem: Problem, paper: dict) -> Problem:
@@ -95,10 +96,31 @@ class ReproduceResult:
     rows: list[dict]
     summary_markdown: str
     clock: StageClock = field(default_factory=StageClock, repr=False, compare=False)
+    validation: dict[str, dict] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def all_converged(self) -> bool:
         return len(self.solutions) == 18 and all(s.converged for s in self.solutions.values())
+
+    def failed_checks(self) -> list[str]:
+        """'<name>: <verdict line>' for each free optimum that fails its re-integration (`verdicts.reintegration`)
+        or either MuJoCo replay (`verdicts.replay`, callback and native actuation); empty when all pass."""
+        out = []
+        for name, sol in self.solutions.items():
+            record = self.checks.get(name, {})
+            if "apex_error" in record:
+                verdict = verdicts.reintegration(
+                    record["apex_error"], record["cost_rel_error"], converged=sol.converged
+                )
+            else:
+                miss = (f"re-integration failed: {record.get('error', 'no record')}",)
+                verdict = verdicts.Verdict("re-integration", sol.converged, miss, verdicts.REINTEGRATION)
+            checked = [verdict] + [
+                verdicts.replay(self.validation.get(name, {}).get(form), converged=sol.converged)
+                for form in ("callback", "native")
+            ]
+            out += [f"{name}: {v.line()}" for v in checked if not v.passes]
+        return out
 
 
 def _solve_missing(store: Store, problems: dict[str, Problem], existing, options, workers, warm_from=None):
@@ -207,7 +229,7 @@ def run(
         atomic_write_text(out / "summary.md", md)
         atomic_write_text(out / "summary.csv", to_csv(rows))
     clock.write(out)
-    return ReproduceResult(solutions, fixed, checks, rows, md, clock)
+    return ReproduceResult(solutions, fixed, checks, rows, md, clock, validation)
 
 
 def _beside(main, side, *, parallel: bool):
