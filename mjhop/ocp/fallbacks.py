@@ -106,13 +106,24 @@ def refine_many(
         )
         for s in solutions
     ]
+
+    def held(i: int) -> Task:
+        return replace(tasks[i], hold=True)
+
+    return _solved_again(solutions, tasks, held, options, "accuracy refinement", "held first", jobs, pool, progress)
+
+
+def _solved_again(solutions, tasks, fallback, options, stage, fallback_stage, jobs, pool, progress):
+    """{name: solution solved again} from `tasks` (one per solution, in order), each task that did not converge
+    tried once more as `fallback(i)`; the last attempt counts where it converged (both join the record), a
+    solution whose last attempt failed is left out."""
     t0 = time.perf_counter()
     with open_pool(min(jobs, len(tasks)), pool) as workers:
-        outcomes = [[o] for o in map_tasks(tasks, workers, "accuracy refinement", progress)]
+        outcomes = [[o] for o in map_tasks(tasks, workers, stage, progress)]
         failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
-        held = [replace(tasks[i], hold=True) for i in failed]
+        again = [fallback(i) for i in failed]
         for i, o in zip(
-            failed, map_tasks(held, workers, "accuracy refinement, held first", progress) if held else [], strict=True
+            failed, map_tasks(again, workers, f"{stage}, {fallback_stage}", progress) if again else [], strict=True
         ):
             outcomes[i].append(o)
     out = {}
@@ -158,26 +169,11 @@ def refine_locally_many(
         Task(Kind.RELEASE, s.problem, start, options, grid=grid)
         for s, start, grid in zip(solutions, starts, grids, strict=True)
     ]
-    t0 = time.perf_counter()
-    with open_pool(min(jobs, len(tasks)), pool) as workers:
-        outcomes = [[o] for o in map_tasks(tasks, workers, "local mesh refinement", progress)]
-        failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
-        polishes = [
-            Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i])) for i in failed
-        ]
-        for i, o in zip(
-            failed,
-            map_tasks(polishes, workers, "local mesh refinement, polish", progress) if polishes else [],
-            strict=True,
-        ):
-            outcomes[i].append(o)
-    out = {}
-    for old, got in zip(solutions, outcomes, strict=True):
-        last = got[-1]
-        if last.record.converged and last.trajectory is not None:
-            solve_s = old.solve_s + time.perf_counter() - t0
-            out[old.name] = finish(old.problem, last, options, (*old.starts, *(o.record for o in got)), solve_s)
-    return out
+
+    def polish(i: int) -> Task:
+        return Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i]))
+
+    return _solved_again(solutions, tasks, polish, options, "local mesh refinement", "polish", jobs, pool, progress)
 
 
 def chain_many(
