@@ -1,8 +1,8 @@
 """Local mesh refinement against the re-integration error: each optimum's mesh split where its collocation
-residual concentrates (`mjhop.ocp.mesh.refined_grid`), the optimum solved again there from itself (one IPOPT
-call at the paper's smoothing, k and n_r free: `solver.release`; where that does not converge, the polish's
-continuation on the refined mesh, `solver.polish`, which the knee's sharp friction needs), and re-integrated
-(`accuracy.check`).
+residual concentrates and the optimum solved again there from itself, as the study's accuracy check does
+(`fallbacks.refine_locally_many`: one IPOPT call at the paper's smoothing, k and n_r free; where that does not
+converge, the polish's continuation on the refined mesh, which the knee's sharp friction needs), and
+re-integrated (`accuracy.check`).
 
 python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--share 0.01] [--split 4]
     [--rounds 1] [--target 1e-4 1e-3] [--out DIR] [--uniform 48/40/48 72/60/72]
@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from mjhop.model.params import ParameterError
-from mjhop.model.trajectory import Grid
-from mjhop.ocp import mesh, solver
+from mjhop.model.trajectory import Grid, Step
+from mjhop.ocp import fallbacks, mesh, solver
 from mjhop.ocp.options import SolverOptions
 from mjhop.solution import load_dir
 from mjhop.verify import accuracy
@@ -72,19 +71,18 @@ def main() -> None:
         if met(before):
             continue
         for round_ in range(1, args.rounds + 1):
-            grid = mesh.refined_grid(current, share=args.share, split=args.split)
             t0 = time.perf_counter()
-            out = solver.release(current.problem, current.trajectory, grid, options)
-            how = "release"
-            if not out.record.converged:
-                out = solver.polish(current.problem, current.trajectory, replace(options, fine_grid=grid))
-                how = "release failed; polish"
+            refined = fallbacks.refine_locally_many([current], options, share=args.share, split=args.split)
             wall = time.perf_counter() - t0
-            solve = f"{how}: {out.record.status} ({out.record.iterations} it, {wall:.0f} s)"
-            if not (out.record.converged and out.trajectory is not None):
+            if current.name not in refined:
+                grid = mesh.refined_grid(current, share=args.share, split=args.split)
+                solve = f"release and polish did not converge ({wall:.0f} s)"
                 print(f"| {name} | {round_} | {'/'.join(map(str, grid.intervals))} | | | | | {solve} |", flush=True)
                 break
-            current = solver.finish(current.problem, out, options, [], wall)
+            current = refined[current.name]
+            last = current.starts[-1]
+            how = "release failed; polish" if last.origin.step is Step.POLISH else "release"
+            solve = f"{how}: {last.status} ({last.iterations} it, {wall:.0f} s)"
             print_row(name, str(round_), current, optima[name], solve)
             if args.out is not None:
                 args.out.mkdir(parents=True, exist_ok=True)

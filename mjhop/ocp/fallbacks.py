@@ -150,9 +150,11 @@ def refine_locally_many(
     jobs: int = 1,
     pool: cf.Executor | None = None,
     progress: Progress | None = None,
+    share: float = LOCAL_SHARE,
+    split: int = LOCAL_SPLIT,
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on its own mesh refined where its collocation residual
-    concentrates (`mesh.refined_grid` with LOCAL_SHARE and LOCAL_SPLIT): one IPOPT call at the paper's
+    concentrates (`mesh.refined_grid` with `share` and `split`): one IPOPT call at the paper's
     smoothing on the release budget (`release`), and where that fails the polish's continuation on that mesh
     (which the knee's sharp friction needs). Returns {name: refined solution, its record grown by the
     attempts} for those that converged there.
@@ -163,7 +165,7 @@ def refine_locally_many(
     solutions = [s for s in solutions if s.converged]
     if not solutions or not options.release.runs:
         return {}
-    grids = [mesh.refined_grid(s, share=LOCAL_SHARE, split=LOCAL_SPLIT) for s in solutions]
+    grids = [mesh.refined_grid(s, share=share, split=split) for s in solutions]
     starts = [replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)) for s in solutions]
     tasks = [
         Task(Kind.RELEASE, s.problem, start, options, grid=grid)
