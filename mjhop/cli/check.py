@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated
 
@@ -27,29 +26,23 @@ def check(
     """Re-integrate optima with an adaptive stiff integrator; exit 1 unless each one converged and meets the
     re-integration requirement (`mjhop.verify.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
     from mjhop.fileio import dumps
-    from mjhop.verify import verdicts
-    from mjhop.verify.integrate import reintegrate
+    from mjhop.verify import accuracy
 
     failed = 0
     for path, sol in zip(solutions, load_all(solutions), strict=True):
-        try:
-            res = reintegrate(sol)
-        except RuntimeError as exc:
-            res, verdict = None, verdicts.Verdict("re-integration", sol.converged, (str(exc),), verdicts.REINTEGRATION)
-        else:
-            verdict = verdicts.reintegration(res.apex_error, res.cost_rel_error, converged=sol.converged)
+        record = accuracy.check(sol)
+        verdict = accuracy.verdict(record, converged=sol.converged)
         failed += not verdict.passes
         if as_json:
-            typer.echo(
-                dumps({"name": sol.name, "file": str(path), **(asdict(res) if res else {}), **verdict.to_dict()})
-            )
-        elif res is None:
+            numbers = {k: v for k, v in record.items() if k != "error"}
+            typer.echo(dumps({"name": sol.name, "file": str(path), **numbers, **verdict.to_dict()}))
+        elif "apex_error" not in record:
             typer.echo(f"{sol.name}{not_optimum_note(sol)}: {verdict.line()}")
         else:
-            cost = res.costs_smoothed[sol.problem.cost_fn]
+            cost = record["costs_smoothed"][sol.problem.cost_fn]
             typer.echo(
-                f"{sol.name}{not_optimum_note(sol)}: apex {res.apex_height:.5f} ({res.apex_error:+.2e}), cost "
-                f"{cost:.5f} vs {sol.cost:.5f} ({res.cost_rel_error:+.2e}); {verdict.line()}"
+                f"{sol.name}{not_optimum_note(sol)}: apex {record['apex_height']:.5f} ({record['apex_error']:+.2e}), "
+                f"cost {cost:.5f} vs {sol.cost:.5f} ({record['cost_rel_error']:+.2e}); {verdict.line()}"
             )
     if failed:
         raise typer.Exit(1)

@@ -75,15 +75,17 @@ class Budget:
         """Whether this kind of solve is run at all (a CPU-time limit above 0 s)."""
         return self.max_cpu_s > 0
 
-    def capped(self, cpu_s: float, max_iter: int | None = None) -> Budget:
-        """The same budget with at most `cpu_s` CPU seconds (and `max_iter` iterations, if given) per call."""
-        iters = self.max_iter if max_iter is None else min(self.max_iter, max_iter)
-        return replace(self, max_cpu_s=min(self.max_cpu_s, cpu_s), max_iter=iters)
+    def capped(self, cpu_s: float) -> Budget:
+        """The same budget with at most `cpu_s` CPU seconds per call."""
+        return replace(self, max_cpu_s=min(self.max_cpu_s, cpu_s))
 
     def step(self, cpu_s: float) -> Budget:
         """The budget of a warm-started step that may still be halved: at most `cpu_s` CPU seconds and
         `max_step_iter` iterations."""
-        return self.capped(cpu_s, self.max_step_iter)
+        capped = self.capped(cpu_s)
+        return (
+            capped if self.max_step_iter is None else replace(capped, max_iter=min(self.max_iter, self.max_step_iter))
+        )
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from mjhop.studies import pipeline
 from mjhop.studies.pipeline import Workers
 from mjhop.studies.store import Store
 from mjhop.studies.summary import published, summary_markdown, summary_rows, to_csv, validation_markdown
-from mjhop.verify import verdicts
+from mjhop.verify import accuracy, verdicts
 
 
 def fixed_problem(problem: Problem, paper: dict) -> Problem:
@@ -103,19 +103,11 @@ class ReproduceResult:
         return len(self.solutions) == 18 and all(s.converged for s in self.solutions.values())
 
     def failed_checks(self) -> list[str]:
-        """'<name>: <verdict line>' for each free optimum that fails its re-integration (`verdicts.reintegration`)
+        """'<name>: <verdict line>' for each free optimum that fails its re-integration (`accuracy.verdict`)
         or either MuJoCo replay (`verdicts.replay`, callback and native actuation); empty when all pass."""
         out = []
         for name, sol in self.solutions.items():
-            record = self.checks.get(name, {})
-            if "apex_error" in record:
-                verdict = verdicts.reintegration(
-                    record["apex_error"], record["cost_rel_error"], converged=sol.converged
-                )
-            else:
-                miss = (f"re-integration failed: {record.get('error', 'no record')}",)
-                verdict = verdicts.Verdict("re-integration", sol.converged, miss, verdicts.REINTEGRATION)
-            checked = [verdict] + [
+            checked = [accuracy.verdict(self.checks.get(name, {}), converged=sol.converged)] + [
                 verdicts.replay(self.validation.get(name, {}).get(form), converged=sol.converged)
                 for form in ("callback", "native")
             ]

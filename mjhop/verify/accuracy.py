@@ -40,6 +40,15 @@ def miss(record: dict) -> float:
     return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"])
 
 
+def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
+    """`verdicts.reintegration` of a re-integration record; a record without errors (the re-integration failed,
+    or none was made) misses with its error."""
+    if "apex_error" not in record:
+        failure = (f"re-integration failed: {record.get('error', 'no record')}",)
+        return verdicts.Verdict("re-integration", converged, failure, verdicts.REINTEGRATION)
+    return verdicts.reintegration(record["apex_error"], record["cost_rel_error"], converged=converged)
+
+
 def needs_refinement(solution: Solution, record: dict) -> bool:
     """Whether a solution is a converged optimum whose re-integration `record` misses the requirement."""
     return solution.converged and miss(record) >= 1
