@@ -116,9 +116,9 @@ class SolverOptions:
     faster and found three optima cheaper but two dearer (BENCHMARKS.md, `mjhop reproduce`), so it stays on,
     but for the polish of the actuators in `unscaled_polish` (PEA by default), which runs without it, on the
     polish budget with each halvable step's calls capped at `unscaled_step_max_iter` iterations. Why PEA: there
-    the stale scaling stalls the sharp-friction stages (knee PEA C_el: calls at 75-146 ms per iteration against
-    8 ms healthy, 63 of the polish's 69 s CPU in five calls cut at their CPU limit; unscaled and capped, 10 s to
-    the same optimum), and a whole study found the same nine PEA optima in a fraction of the time; the SEA's
+    the stale scaling stalls the sharp-friction stages, whose calls run out their CPU limit (in a whole study
+    knee PEA C_el's polish took 66 s with the scaling, 6.4 s without it and capped, to the same optimum), and
+    the study found the same nine PEA optima with a quarter of the PEA polishes' time; the SEA's
     polishes (its motor sticking and slipping on the knee) reached other optima that way, knee SEA C_therm
     0.607 against 0.604, and stay as they are.
     """

@@ -72,7 +72,7 @@ def _attempts(
     another branch: ballscrew SEA C_el's polish reached its optimum that way). While the step may still be halved
     (`splittable`), that is all, on the short budget (`step_max_cpu_s`, `Budget.max_step_iter`): halving a step and
     warm-starting again costs a fraction of a second, waiting out a failing attempt up to max_cpu_s (knee PEA C_el's
-    polish: 6 failed attempts of 15-22 s each, every success under 2 s, in 7-23 iterations). The iteration cap
+    polish: 6 failed attempts of 15-22 s each, every success under 2 s). The iteration cap
     makes where such an attempt stops independent of the machine's speed. Otherwise, at the full budget, a third
     restart uses a quasi-Newton (L-BFGS) Hessian where the budget has that fallback (`Budget.lbfgs_fallback`). It
     exists for the sharp friction sign: at alpha >= 30 on the knee the exact Hessian (alpha^2 n^2 curvature where
