@@ -27,45 +27,6 @@ def test_the_design_stabilises_its_own_linear_model(name):
         assert np.all(np.isfinite(table.K)) and table.K.shape == table.x.shape
 
 
-@pytest.mark.parametrize("name", ["ballscrew-pea-mech", "knee-sea-el"])
-def test_each_phase_reference_runs_on_past_its_end_along_its_own_dynamics(name):
-    """The continuation past a phase's end starts where the phase ends, on the phase's grid spacing, and
-    moves as the phase's dynamics say with the end's torque held: it matches an independent adaptive
-    integration (scipy's solve_ivp, rtol 1e-10) of dx/dt = f(x, T_end) from the end state, and it is not
-    frozen. Gains: flight phases keep their last, an overdue stance runs on the feed-forward alone."""
-    from scipy.integrate import solve_ivp
-
-    from mjhop.model.dynamics import dense, linearisation, param_vector
-
-    sol = load(OPTIMA / f"{name}.json")
-    design = lqr.design(sol)
-    fns = linearisation(sol.problem.actuator)
-    pv = param_vector(sol.params, sol.alpha)
-    for ph, phase in enumerate(("flight", "stance", "flight")):
-        table, past = design.phases[ph], design.past[ph]
-        h = table.tau[1] - table.tau[0]
-        assert np.allclose(np.diff(np.concatenate([table.tau, past.tau])), h)
-        assert past.tau[-1] - table.tau[-1] >= lqr.EXTENSION * (table.tau[-1] - table.tau[0]) - 1e-12
-
-        def rhs(_t, x, phase=phase, T=table.T[-1]):
-            return dense(fns[phase](x, T, pv)[0])[0][:, 0]
-
-        exact = solve_ivp(
-            rhs,
-            (0.0, past.tau[-1] - table.tau[-1]),
-            table.x[-1],
-            t_eval=past.tau - table.tau[-1],
-            method="DOP853",
-            rtol=1e-10,
-            atol=1e-12,
-        ).y.T
-        assert np.abs(past.x - exact).max() < 1e-6
-        assert np.abs(past.x[-1] - table.x[-1]).max() > 1e-3
-        assert np.all(np.isclose(past.T, table.T[-1], rtol=0, atol=0))
-        expected = table.K[-1] if phase == "flight" else np.zeros_like(table.K[-1])
-        assert np.array_equal(past.K, np.repeat(expected[None], len(past.tau), axis=0))
-
-
 def test_the_jump_at_touchdown_absorbs_a_timing_error():
     """A deviation along the flow just before touchdown is only a timing error: the re-indexed reference
     restarts at the actual touchdown, so the deviation after the jump is zero (J f- = 0)."""

@@ -5,14 +5,7 @@ linearised along the optimum on a uniform grid of each phase (flight down, stanc
 discretised exactly (matrix exponential, zero-order hold on T_m). The reference is indexed by phase, not
 by the clock: stance by the time since touchdown, flight up by the time since lift-off, flight down by the
 predicted time to touchdown (a ballistic fall of the centre of mass to its touchdown height, recomputed as
-it falls). Each phase's reference runs on past its nominal end (`EXTENSION`: the phase's own dynamics from
-its end state with the feed-forward held), so a phase that lasts longer in the simulation than in the optimum
-(a late lift-off, a late touchdown) is tracked along where it is going rather than pulled back to a reference
-frozen at the end state. Past its end a flight phase keeps its last gains; an overdue stance runs on the
-feed-forward alone, since the stance gains of the last few intervals are one-step corrections of the lift-off
-state (measured: 2.7-4.6 against 0.1-0.4 in mid stance for PEA) that, held over an overdue stance, drive the
-motor to its limit for nothing (frictionless-pea-therm's nominal hop 2.04x the optimiser's cost held, 1.60x
-without). So at touchdown and lift-off the deviation jumps by the reset map's Jacobian applied to the
+it falls). So at touchdown and lift-off the deviation jumps by the reset map's Jacobian applied to the
 deviation slid along the flow onto the guard,
 
     J = DR (I - f- grad(g)^T / (grad(g) . f- + dg/dt)),
@@ -45,7 +38,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from mjhop.model.dynamics import LAYOUTS, HybridModel, dense, linearisation, param_vector
@@ -82,12 +74,6 @@ class PhaseTable:
     K: np.ndarray
 
 
-EXTENSION = 0.2
-"""How far each phase's reference runs past its nominal end, as a share of the phase's duration: a 5 % error
-on k moves the stance duration by about 2.5 %, the soft contact's detection latency a stance's end by a few
-ms, and a grazing touchdown (the foot at rest on arrival) by tens of ms."""
-
-
 @dataclass(frozen=True)
 class Correction:
     """One direction of the per-hop correction, per unit |c|: the stance torque [m0 g l0 / rad] on the stance
@@ -103,9 +89,8 @@ class Correction:
 @dataclass(frozen=True)
 class HybridLQR:
     """The design: per phase its table, the optimum's event times [0, t_td, t_lo, period], the weights, the
-    closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first), the
-    per-hop correction's two directions (raise: c > 0, lower: c < 0; module doc), and per phase the table's
-    continuation past the phase's end (`EXTENSION`; its grid continues the phase's)."""
+    closed loop's linear apex-to-apex multipliers (the design model's prediction, largest first), and the
+    per-hop correction's two directions (raise: c > 0, lower: c < 0; module doc)."""
 
     name: str
     actuator: str
@@ -115,7 +100,6 @@ class HybridLQR:
     multipliers: np.ndarray = field(repr=False)
     raise_: Correction
     lower: Correction
-    past: tuple[PhaseTable, PhaseTable, PhaseTable] = field(repr=False)  # each phase past its end (EXTENSION)
 
     @property
     def largest_multiplier(self) -> float:
@@ -164,29 +148,7 @@ def design(solution: Solution, weights: Weights | None = None, *, step: float = 
     tables = tuple(PhaseTable(grids[ph], refs[ph], solution.torque(grids[ph]), gains[ph]) for ph in range(3))
     mult = _closed_loop_multipliers(steps, gains, jumps, model.nx_flight)
     corrections = [_correction(solution, tables[1], steps, jumps, sign) for sign in (1.0, -1.0)]
-    past = tuple(
-        _past_end(tables[ph], fns[names[ph]], pv, EXTENSION * (events[ph + 1] - events[ph]), keep_gains=ph != 1)
-        for ph in range(3)
-    )
-    return HybridLQR(solution.name, act, tables, events, w, mult, *corrections, past)  # type: ignore[arg-type]
-
-
-def _past_end(table: PhaseTable, rhs, pv, duration: float, *, keep_gains: bool) -> PhaseTable:
-    """The phase's reference continued for `duration` [time] past its end on the same grid spacing: the
-    phase's dynamics `rhs` from the end state with the end's feed-forward held (an implicit integrator: a
-    SEA's motor side is stiff in stance); the end's gains held where `keep_gains`, zero otherwise (module
-    doc)."""
-    h = table.tau[1] - table.tau[0]
-    count = max(1, math.ceil(duration / h))
-    T_end = float(table.T[-1])
-    offsets = h * np.arange(1, count + 1)
-
-    def f(_t, x):
-        return dense(rhs(x, T_end, pv)[0])[0][:, 0]
-
-    states = solve_ivp(f, (0.0, offsets[-1]), table.x[-1], method="Radau", t_eval=offsets, rtol=1e-9, atol=1e-12).y.T
-    K = np.repeat(table.K[-1:] * keep_gains, count, axis=0)
-    return PhaseTable(table.tau[-1] + offsets, states, np.full(count, T_end), K)
+    return HybridLQR(solution.name, act, tables, events, w, mult, *corrections)  # type: ignore[arg-type]
 
 
 def _reference(solution: Solution, phase: int, tau: np.ndarray) -> np.ndarray:
@@ -324,8 +286,7 @@ class BatchLaw:
         self.latency = latency  # how late the simulation sees touchdown and lift-off [time]
         self.rise = (lqr.raise_.rise, lqr.lower.rise)  # apex change per unit c, raising and lowering [l0]
         self.tau, self.X, self.T, self.K = [], [], [], []
-        for ph in range(3):
-            table = _joined(lqr.phases[ph], lqr.past[ph])
+        for ph, table in enumerate(lqr.phases):
             X, K = (table.x, table.K) if ph != 1 else self._embed_stance(act, model, table)
             self.tau.append(table.tau)
             self.X.append(X)
@@ -356,12 +317,12 @@ class BatchLaw:
             if ph == 0:
                 out.append((np.zeros(n), np.zeros((n, nf))))
             elif ph == 1:
+                lift = model.liftoff.map(n)
                 x = lqr.phases[1].x
-                lift = model.liftoff.map(len(x))
                 dX = np.asarray(lift((x + corr.stance).T)).T - np.asarray(lift(x.T)).T
-                out.append((_held(corr.torque, n), _held(dX, n)))
+                out.append((corr.torque, dX))
             else:
-                out.append((np.zeros(n), _held(corr.flight_up, n)))
+                out.append((np.zeros(n), corr.flight_up))
         return out
 
     def replaced(self, **changes) -> BatchLaw:
@@ -388,15 +349,14 @@ class BatchLaw:
 
     def clock(self, phase: np.ndarray, sim_t: np.ndarray, t_event: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Phase time on the optimum's clock (n x steps): since the last event in stance and flight up (plus the
-        simulation's detection latency); in flight down the predicted time to touchdown from the centre of
-        mass's height and velocity (x at the chunk's start, at sim_t[:, 0]). Past a phase's nominal end the
-        clock runs on into the reference's continuation (`EXTENSION`) and is held at its end."""
-        ev, ends = self.events, [tau[-1] for tau in self.tau]
+        simulation's detection latency; held at the phase's end); in flight down the predicted time to
+        touchdown from the centre of mass's height and velocity (x at the chunk's start, at sim_t[:, 0])."""
+        ev = self.events
         since = sim_t - t_event[:, None]
         tau = np.where(
             phase[:, None] == 1,
-            np.clip(ev[1] + self.latency[0] + since, ev[1], ends[1]),
-            np.clip(ev[2] + self.latency[1] + since, ev[2], ends[2]),
+            np.clip(ev[1] + self.latency[0] + since, ev[1], ev[2]),
+            np.clip(ev[2] + self.latency[1] + since, ev[2], ev[3]),
         )
         down = phase == 0
         if down.any():
@@ -405,7 +365,7 @@ class BatchLaw:
             vc = x[down, nq] - self.foot_share * x[down, nq + 1]
             fall = (vc + np.sqrt(np.maximum(vc**2 + 2 * self.g * (yc - self.com_td), 0.0))) / self.g
             start = ev[1] - fall
-            tau[down] = np.clip(start[:, None] + (sim_t[down] - sim_t[down, :1]), 0.0, ends[0])
+            tau[down] = np.clip(start[:, None] + (sim_t[down] - sim_t[down, :1]), 0.0, ev[1])
         return tau
 
     def control(self, phase: np.ndarray, tau: np.ndarray, x: np.ndarray, correction: np.ndarray):
@@ -448,16 +408,6 @@ class BatchLaw:
         grows = np.abs(new) > np.abs(correction)
         new = np.where(saturated & grows, correction, new)
         return np.clip(new, -MAX_CORRECTION, MAX_CORRECTION)
-
-
-def _joined(table: PhaseTable, past: PhaseTable) -> PhaseTable:
-    """A phase's table followed by its continuation past the end."""
-    return PhaseTable(*(np.concatenate([getattr(table, f), getattr(past, f)]) for f in ("tau", "x", "T", "K")))
-
-
-def _held(values: np.ndarray, rows: int) -> np.ndarray:
-    """values (N, ...) continued to `rows` rows by repeating the last."""
-    return np.concatenate([values, np.repeat(values[-1:], rows - len(values), axis=0)])
 
 
 def _interp_rows(grid: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
