@@ -8,6 +8,7 @@ from pathlib import Path
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
+from mjhop.verify.verdicts import ROBUSTNESS
 from tests.conftest import OPTIMA
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -28,6 +29,17 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     tuning = WeightTuning().record()
     retuned = [n for n, row in rows.items() if {k: row.get("lqr_weights", {}).get(k) for k in tuning} != tuning]
     assert not retuned, f"the LQR's weight was picked with other tuning settings: {retuned}"
+
+    def over_cost_bound(name, row):
+        key = "cost_increase_mech" if name.endswith("-mech") else "cost_increase"
+        return not row["monte_carlo"]["lqr"]["cost_per_energy_increase_median"] <= ROBUSTNESS[key]
+
+    floorless = [
+        n
+        for n, row in rows.items()
+        if over_cost_bound(n, row) and (row.get("cost_floor") or {}).get("of", [None])[0] != shipped[n]
+    ]
+    assert not floorless, f"a cost over its bound without the shipped optimum's cost floor: {floorless}"
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100
 
 

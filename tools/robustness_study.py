@@ -1,7 +1,7 @@
 """The robustness study over the 18 optima: nominal hops, Monte Carlo, return-map multipliers, per controller.
 
 python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200]
-    [--lqr-samples N] [--hops 20]
+    [--lqr-samples N] [--hops 20] [--floor-draws 20]
 
 Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.sim.control`: SEA
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
@@ -15,7 +15,10 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
 4. return-map multipliers: open loop from the variational equations and from MuJoCo (`mjhop.studies.stability`),
    and the closed loop in MuJoCo under the baseline and the LQR;
-5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail.
+5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail;
+6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
+   FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
+   the median of their costs against the optimum's: where it is above the bound, no controller meets it.
 
 Each row records the content hash of the optimum it was computed from and the fingerprint of each
 controller's code (`robustness.controller_fingerprint`); a row whose optimum changed is computed again, and
@@ -33,13 +36,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from rich.progress import Progress
 
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.sim import batch, lqr
 from mjhop.solution import load_dir
+from mjhop.studies import floor, stability
 from mjhop.studies import robustness as rb
-from mjhop.studies import stability
 from mjhop.studies.tuning import WeightTuning, tune_weights
 from mjhop.verify import verdicts
 
@@ -48,6 +52,7 @@ NOMINAL_HOPS = 100
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
 NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
+FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-10 s each)
 
 
 def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions]) -> dict:
@@ -146,6 +151,22 @@ def reach(sol, options: rb.StudyOptions) -> dict:
         "lower": {"design": design.lower.rise * lqr.MAX_CORRECTION, "mujoco": law.rise[1] * lqr.MAX_CORRECTION},
         "stance_at_limit": float(np.mean(np.abs(stance_T) >= lqr.SATURATED * sol.params.T_mmax)),
         "band": rb.ON_TARGET * (sol.params.apex_height - float(sol.trajectory.phases[0].x[-1, 0])),
+    }
+
+
+def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
+    """The cost floor (`mjhop.studies.floor`) of the first `draws` of the LQR's Monte Carlo (`samples` draws,
+    seed 0): the perturbed hoppers' own optima at the optimum's design. Keyed by the optimum and the draws."""
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
+    task = progress.add_task(f"{sol.name}: cost floor", total=len(errors))
+    found = floor.floors(sol, errors, progress=lambda done, total: progress.update(task, completed=done))
+    return {
+        "of": [sol.content_sha256(), draws],
+        "draws": len(found),
+        "converged": sum(f.converged for f in found),
+        "median_increase": floor.median_increase(found),
+        "increase": [f.increase for f in found],
+        "wall_s": sum(f.wall_s for f in found),
     }
 
 
@@ -281,6 +302,30 @@ def reach_verdict(row: dict) -> str:
     return "; ".join(parts) or "–"
 
 
+def _cost_bound(cost_fn: str) -> float:
+    return verdicts.ROBUSTNESS["cost_increase_mech" if cost_fn == "mech" else "cost_increase"]
+
+
+def _over_cost_bound(row: dict, cost_fn: str) -> bool:
+    """Whether the LQR's median cost increase misses its bound (nan, a study without it, counts as a miss)."""
+    spent = row["monte_carlo"]["lqr"].get("cost_per_energy_increase_median")
+    return not (spent is not None and spent <= _cost_bound(cost_fn))
+
+
+def cost_verdict(row: dict, cost_fn: str) -> str:
+    """Whether the LQR's median cost increase meets its bound and, where not, whether the cost floor (the
+    perturbed hoppers' own optima) is above the bound already, so that no controller meets it."""
+    bound = _cost_bound(cost_fn)
+    least = (row.get("cost_floor") or {}).get("median_increase")
+    if not _over_cost_bound(row, cost_fn):
+        return "within the bound"
+    if least is None or not np.isfinite(least):
+        return "not shown out of reach (no floor)"
+    if least > bound:
+        return f"out of reach (the floor is above {bound:+.0%})"
+    return "not shown out of reach"
+
+
 def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
     """The robustness requirement (`verdicts.ROBUSTNESS`) applied to a row's LQR numbers."""
     return verdicts.robustness(
@@ -329,16 +374,24 @@ def _reach_section(results: dict) -> list[str]:
         "their worst steady apex error. Reach: how far the per-hop correction at its "
         "bound moves the apex, raising and lowering, in MuJoCo; band: 5 % of the fall height. A direction "
         "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
-        "share of stance shown).",
+        "share of stance shown). Foot at touchdown: the foot's speed as a share of the body's "
+        "(`stability.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
+        "as it arrives, sparing the impact loss) and its timing is ill-conditioned in every error that moves "
+        "the foot. Cost floor: the median cost increase of the first draws of the Monte Carlo above, each "
+        "optimised again as a hopper of its own at the optimum's design (`mjhop.studies.floor`: the best hop "
+        "the optimiser finds for it next to the optimum's motion), against the LQR's median increase per unit "
+        "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
+        "reach.",
         "",
         "| optimum | weight scale (tuning: on target / nominal cost ratio / multiplier per scale) | "
         "misses low / high | "
         "reach raise / lower [l0] | "
-        "band [l0] | stance at T_mmax | verdict |",
-        "|---|---|---|---|---|---|---|",
+        "band [l0] | stance at T_mmax | foot at touchdown | verdict | cost: LQR / floor (draws) | cost verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, row in results.items():
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
+        fl = row.get("cost_floor") or {}
         tuning = ", ".join(
             f"{s}: {_pct(v)} / {w['nominal_cost_ratio'][s]:.3f} / {_m(w['multiplier'][s])}"
             for s, v in w["on_target"].items()
@@ -346,7 +399,10 @@ def _reach_section(results: dict) -> list[str]:
         lines.append(
             f"| {name} | {w['scale']:g} ({tuning}) | {_pct(mc.get('missed_low_steady'))} / "
             f"{_pct(mc.get('missed_high_steady'))} | {r['raise']['mujoco']:.4f} / {r['lower']['mujoco']:.4f} | "
-            f"{r['band']:.4f} | {r['stance_at_limit']:.0%} | {reach_verdict(row)} |"
+            f"{r['band']:.4f} | {r['stance_at_limit']:.0%} | {_pct(row.get('touchdown_foot_speed'), '.1%')} | "
+            f"{reach_verdict(row)} | {_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
+            + (f"{_pct(fl.get('median_increase'), '+.1%')} ({fl['converged']} of {fl['draws']})" if fl else "–")
+            + f" | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
         )
     return lines
 
@@ -379,8 +435,9 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--lqr-samples", type=int, help="draws under the LQR (default: --samples)")
     ap.add_argument("--hops", type=int, default=20)
+    ap.add_argument("--floor-draws", type=int, default=FLOOR_DRAWS, help="draws re-optimised for the cost floor")
     args = ap.parse_args()
-    for name in ("samples", "lqr_samples", "hops"):
+    for name in ("samples", "lqr_samples", "hops", "floor_draws"):
         value = getattr(args, name)
         if value is not None and value < 1:
             ap.error(f"--{name.replace('_', '-')} {value}: need at least 1")
@@ -407,6 +464,15 @@ def main() -> None:
         print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
         atomic_write_text(path, dumps(results, indent=1))
     results = {n: results[n] for n in order if n in results and n in sols}
+    for name, row in results.items():  # a property of the optimum itself: cheap, always from the shipped one
+        row["touchdown_foot_speed"] = stability.touchdown_foot_speed(sols[name])
+    with Progress() as progress:
+        for name, row in results.items():
+            if not _over_cost_bound(row, sols[name].problem.cost_fn):
+                row.pop("cost_floor", None)  # the LQR meets the bound: no floor needed (a ballscrew polish is slow)
+            elif (row.get("cost_floor") or {}).get("of") != [sols[name].content_sha256(), args.floor_draws]:
+                row["cost_floor"] = cost_floor(sols[name], samples["lqr"], args.floor_draws, progress)
+                atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(args.out / "robustness.md", markdown(results, samples, args.hops))
     print(args.out / "robustness.md")

@@ -12,6 +12,7 @@ torque limit. Studies over many such runs, their files and summaries are `mjhop.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from mjhop.model.params import ParameterError
+from mjhop.model.params import HopperParams, ParameterError
 from mjhop.sim import control, lqr
 from mjhop.sim.mjcf import SimOptions, motor_dof
 from mjhop.sim.runstate import TIME, RunState
@@ -101,6 +102,28 @@ def errors_matrix(rows: list[dict[str, float]]) -> np.ndarray:
                 raise ParameterError(f"{name} error {value}: must be above -1 (the value x (1 + error) > 0)")
             out[i, PARAMETERS.index(name)] = value
     return out
+
+
+def perturbed_params(params: HopperParams, errors: np.ndarray) -> HopperParams:
+    """The hopper one run simulates, as parameters: `errors` one row of relative errors on PARAMETERS applied
+    as the batch applies them to MuJoCo's model (`_perturb`), so the optimiser can be run on the same hopper.
+    k, m1, m2 and j_rot scale as given; zeta scales the damping b = 2 zeta sqrt(k m2) itself (MuJoCo's tendon
+    damping), so zeta is set so that b scales by (1 + e_zeta) at the perturbed k and m2; T_f scales the gear
+    friction through the efficiency exponent gamma (eps_max = n_r^gamma, so T_f = n_r T_mmax (1 - eps) / eps
+    moves as required; a gearbox without friction stays without). K, contact, timestep and apex are not
+    parameters of the hopper's dynamics and must be 0."""
+    e = dict(zip(PARAMETERS, np.asarray(errors, dtype=float), strict=True))
+    if any(e[name] for name in ("K", "contact", "timestep", "apex")):
+        raise ParameterError("perturbed_params: K, contact, timestep and apex errors are not the hopper's; give 0")
+    k, m1, m2 = params.k * (1 + e["k"]), params.m1 * (1 + e["m1"]), params.m2 * (1 + e["m2"])
+    zeta = params.b * (1 + e["zeta"]) / (2.0 * math.sqrt(k * m2))
+    changes = {"k": k, "m1": m1, "m2": m2, "j_rot": params.j_rot * (1 + e["j_rot"]), "zeta": zeta}
+    if e["T_f"] and params.T_f > 0:  # no friction (n_r = 1 has eps_max = 1): nothing to scale, as in MuJoCo
+        if params.T_c or params.eta0 != 1.0:
+            raise ParameterError("perturbed_params: a T_f error needs the paper's friction law (T_c = 0, eta0 = 1)")
+        ratio = (1.0 - params.eps_max) / params.eps_max * (1 + e["T_f"])  # (1 - eps') / eps'
+        changes["gamma"] = -math.log1p(ratio) / math.log(params.n_r)
+    return params.replace(**changes)
 
 
 # --- the batch simulation ---------------------------------------------------------------------------------

@@ -5,8 +5,14 @@ linearised along the optimum on a uniform grid of each phase (flight down, stanc
 discretised exactly (matrix exponential, zero-order hold on T_m). The reference is indexed by phase, not
 by the clock: stance by the time since touchdown, flight up by the time since lift-off, flight down by the
 predicted time to touchdown (a ballistic fall of the centre of mass to its touchdown height, recomputed as
-it falls). So at touchdown and lift-off the deviation jumps by the reset map's Jacobian applied to the
-deviation slid along the flow onto the guard,
+it falls). A phase that lasts longer in the simulation than in the optimum holds its reference at the
+phase's end state until the next event. Running the reference on past the end along the phase's own dynamics
+was measured (200 draws of 5 % errors, seed 1, 20 hops): it brought ballscrew-pea-mech's nominal hop from
+1.084x to 1.035x the optimiser's cost (still above 1.02x) and cost frictionless-pea-mech its target (98.5 %
+of the draws on target held, 96 % run on); run on in flight only, nothing measurable changed.
+
+With the reference re-indexed at each event, the deviation jumps at touchdown and lift-off by the reset
+map's Jacobian applied to the deviation slid along the flow onto the guard,
 
     J = DR (I - f- grad(g)^T / (grad(g) . f- + dg/dt)),
 

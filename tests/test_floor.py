@@ -1,0 +1,35 @@
+"""The cost floor of perturbed hoppers (`mjhop.studies.floor`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjhop.sim import batch
+from mjhop.solution import load
+from mjhop.studies import floor
+from tests.conftest import OPTIMA
+
+
+def test_the_floor_of_the_unperturbed_hopper_is_its_optimum():
+    """A draw without errors is the optimum's own problem: the polish from its own trajectory returns it, so
+    its floor is the optimum's cost (increase 0 to the optimiser's tolerance)."""
+    sol = load(OPTIMA / "frictionless-pea-el.json")
+    found = floor.floor(sol, np.zeros(len(batch.PARAMETERS)))
+    assert found.converged
+    assert abs(found.increase) < 1e-5
+
+
+def test_a_heavier_body_costs_more_to_lift_to_the_same_apex():
+    """Energy: a body 10 % heavier falls from the same apex with 10 % more energy, which the damping and the
+    touchdown lose in proportion, so its best hop's mechanical work costs more (C_mech rises)."""
+    sol = load(OPTIMA / "frictionless-pea-mech.json")
+    found = floor.floor(sol, batch.errors_matrix([{"m1": 0.1}])[0])
+    assert found.converged
+    assert found.increase > 0.02
+
+
+def test_the_median_counts_only_converged_draws():
+    draws = [floor.Floor(True, 0.1, 1.0), floor.Floor(False, float("nan"), 1.0), floor.Floor(True, 0.3, 1.0)]
+    assert floor.median_increase(draws) == pytest.approx(0.2)
+    assert np.isnan(floor.median_increase([floor.Floor(False, float("nan"), 1.0)]))
