@@ -72,3 +72,26 @@ def test_the_touchdown_loses_the_foot_speeds_kinetic_energy_in_its_effective_mas
     J = np.array([1.0, -1.0])
     m_eff = 1.0 / (J @ np.linalg.solve(M, J))
     assert sol.breakdown.impact == pytest.approx(0.5 * m_eff * v_foot**2, rel=1e-6)
+
+
+def test_a_piece_of_the_lqr_loop_is_linear_in_its_correction():
+    """`one_sided`: on one piece the correction moves the reference along one family for either sign of c, so
+    the law's torque command is odd in c about c = 0 (T(c) - T(0) = -(T(-c) - T(0))), while the law itself
+    raises along one family and lowers along another (not odd: the kink the pieces are measured apart for)."""
+    from mjhop.sim import batch, lqr
+
+    sol = load(OPTIMA / "knee-sea-el.json")
+    options = batch.StudyOptions(mode="lqr", hops=1)
+    law = batch.lqr_law(sol, options)
+    piece = stability.one_sided(law, lqr.design(sol, options.weights), sol, "lower")
+    x = np.tile(law.X[1][5], (3, 1))  # on the stance reference, the flight layout
+    phase, tau = np.ones(3, int), np.full((3, 4), law.tau[1][5])
+
+    def command(lw):
+        return lw.control(phase, tau, x, np.array([0.2, 0.0, -0.2]))[0][:, 0]
+
+    up, mid, down = command(piece)
+    assert abs(up - mid) > 1e-6
+    assert (up - mid) == pytest.approx(-(down - mid), rel=1e-9, abs=1e-12)
+    up, mid, down = command(law)
+    assert (up - mid) != pytest.approx(-(down - mid), rel=1e-3)

@@ -56,6 +56,8 @@ FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-1
 
 
 def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions]) -> dict:
+    """The largest multipliers: open loop (variational and MuJoCo), and the closed loop under the baseline and
+    the LQR in MuJoCo; those of controllers not in `redo` are taken from `previous`."""
     if "open-loop" in redo:
         out = {"open-loop variational": stability.variational_map(sol).largest}
         out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
@@ -87,8 +89,10 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
     if "missed_low_steady" not in previous["monte_carlo"].get("lqr", {}):
         redo.add("lqr")  # a summary without the misses' directions, which the reach verdict needs
     tuned = previous.get("lqr_weights")
+    remeasure = set()
     if "lqr" in redo or not _tuned_as(previous, TUNING):
         tuned = tune_weights(sol, TUNING)
+        remeasure.add("lqr")  # the tuning's settings include how the multiplier is measured
         if tuned["scale"] != previous.get("lqr_weights", {}).get("scale"):
             redo.add("lqr")
     options = {
@@ -119,7 +123,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         else previous["monte_carlo"][mode]
         for mode in CONTROLLERS
     }
-    out["multipliers"] = multipliers(sol, redo, previous["multipliers"], options)
+    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
         rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
@@ -228,7 +232,9 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "",
         "Open loop: the variational equations of the optimiser's model and central differences in MuJoCo "
         "(callback friction, dt 5e-5); closed loop: central differences in MuJoCo under the controller "
-        "(dt 1e-3). Below 1: the hop returns to the optimum by itself.",
+        "(dt 1e-3), under the LQR piece by piece of its per-hop correction (raising and lowering are two "
+        "families, so the loop is piecewise linear at c = 0; `stability.closed_loop_map`), the largest piece. "
+        "Below 1: the hop returns to the optimum by itself.",
         "",
         "| optimum | open loop (variational) | open loop (MuJoCo) | agree within 5 % | baseline | LQR |",
         "|---|---|---|---|---|---|",

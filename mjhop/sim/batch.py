@@ -135,12 +135,17 @@ def simulate(
     *,
     clock_offsets: np.ndarray | None = None,
     controller_state: np.ndarray | None = None,
+    law: lqr.BatchLaw | None = None,
 ) -> Runs:
     """Run every row of `errors` (see module doc) in one `mujoco.batch`; `state_offsets` (n, 2 nq), if given,
     are added to each run's initial apex state (flight layout), `clock_offsets` (n,) [time] to where each
     run's clock starts (open loop and the clock-driven baseline), `controller_state` (n,) is each run's
-    initial per-hop controller state (the pump's gain, or the LQR's correction)."""
-    law = lqr_law(solution, options) if options.mode == "lqr" else None
+    initial per-hop controller state (the pump's gain, or the LQR's correction). `law`: under the LQR, a
+    variant of the study's law (`lqr_law`) to run instead (a piece of it, `BatchLaw.one_sided`)."""
+    if law is not None and options.mode != "lqr":
+        raise ParameterError(f"a law is the LQR's: mode {options.mode!r} takes none")
+    if options.mode == "lqr" and law is None:
+        law = lqr_law(solution, options)
     return _simulate(solution, errors, options, law, state_offsets, clock_offsets, controller_state)
 
 

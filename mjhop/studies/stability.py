@@ -284,24 +284,60 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
 
     The coordinates: the apex state without yd, the clock phase theta where the controller runs on the clock
     (open loop, the PEA baseline), and the per-hop controller state c where it has one (the baseline's pump,
-    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it. The
-    LQR's correction has a direction for raising and one for lowering the hop, so at c = 0 the central
-    difference averages the two sides' slopes."""
-    from mjhop.sim import control, lqr
-    from mjhop.studies import robustness as rb
+    the LQR's correction), stepped by the change that an apex error of `step` [l0] would make to it.
+
+    The LQR's correction raises the hop along one family and lowers it along another, so its closed loop is
+    piecewise linear with a kink at c = 0, and central differences across the kink average the two pieces'
+    slopes (measured: frictionless-sea-mech 0.87 averaged, 0.43 and 0.36 by piece; knee-sea-therm's lowering
+    piece above its average). So the map is measured piece by piece (`one_sided`; a direction
+    that the torque limit closes keeps c at 0, the LQR without the correction there) and the piece with the
+    largest multiplier is returned, its method naming it."""
+    from mjhop.sim import batch, control, lqr
 
     act, mode = solution.problem.actuator, options.mode
-    gains = options.gains
-    on_clock = mode == "open-loop" or (mode == "tracking" and not gains.reindexes(act))
-    ref = control.reference(solution)
-    apex = solution.problem.params.apex_height
-    if mode == "lqr":
-        law = lqr.BatchLaw(lqr.design(solution, options.weights), solution)
-        c_step = abs(float(law.correction_step(np.array([apex + step]), np.zeros(1), np.zeros(1, bool))[0]))
-    elif mode == "tracking" and gains.pump_gain(act) > 0:
-        c_step = abs(float(control.pump_step(ref, np.array([apex + step]), gains.pump_gain(act))[0]))
-    else:
-        c_step = 0.0
+    if mode != "lqr":
+        ref = control.reference(solution)
+        gains = options.gains
+        on_clock = mode == "open-loop" or (mode == "tracking" and not gains.reindexes(act))
+        pump = mode == "tracking" and gains.pump_gain(act) > 0
+        apex = np.array([solution.problem.params.apex_height + step])
+        c_step = abs(float(control.pump_step(ref, apex, gains.pump_gain(act))[0])) if pump else 0.0
+        jac, names = _central_differences(solution, options, step, on_clock, c_step, None)
+        return ReturnMap(solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", names, jac)
+    law = batch.lqr_law(solution, options)
+    pieces = []
+    for i, direction in enumerate(("raise", "lower")):
+        if law.apex_gain and law.rise[i] * lqr.MAX_CORRECTION >= lqr.REACH:
+            piece = one_sided(law, lqr.design(solution, options.weights), solution, direction)
+            apex = np.array([solution.problem.params.apex_height + step])
+            c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros(1, bool))[0]))
+        else:
+            piece, c_step = law.replaced(apex_gain=0.0), 0.0
+        jac, names = _central_differences(solution, options, step, False, c_step, piece)
+        method = f"MuJoCo finite differences under lqr (dt {options.timestep:g}), the {direction} piece"
+        pieces.append(ReturnMap(solution.name, method, names, jac))
+    return max(pieces, key=lambda m: m.largest)
+
+
+def one_sided(law, design, solution: Solution, direction: str):
+    """The LQR's batch law `law` (of `design`) on one piece of its closed loop: the per-hop correction c moves
+    the reference along `direction`'s family ("raise" or "lower") for either sign of c (c < 0: its mirror
+    image), with that direction's rise as `law` measured it, so the hop-to-hop map is linear around c = 0."""
+    from mjhop.sim import lqr
+
+    kept = design.raise_ if direction == "raise" else design.lower
+    mirror = lqr.Correction(-kept.torque, -kept.stance, -kept.flight_up, kept.rise)
+    sides = (kept, mirror) if direction == "raise" else (mirror, kept)
+    piece = lqr.BatchLaw(replace(design, raise_=sides[0], lower=sides[1]), solution, latency=law.latency)
+    rise = law.rise[0 if direction == "raise" else 1]
+    return piece.replaced(rise=(rise, rise), apex_gain=law.apex_gain)
+
+
+def _central_differences(solution: Solution, options, step: float, on_clock: bool, c_step: float, law):
+    """(Jacobian, coordinate names) of one hop's apex-to-apex map by central differences (`closed_loop_map`)."""
+    from mjhop.studies import robustness as rb
+
+    act = solution.problem.actuator
     nf = len(LAYOUTS[act].flight)
     nq = nf // 2
     state_coords = [i for i in range(nf) if i != nq]
@@ -319,10 +355,16 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
                 cs[r] = sign * steps[k]
     one_hop = replace(options, hops=1)
     runs = rb.simulate(
-        solution, rb.errors_matrix([{}] * (2 * dim)), one_hop, offsets, clock_offsets=clocks, controller_state=cs
+        solution,
+        rb.errors_matrix([{}] * (2 * dim)),
+        one_hop,
+        offsets,
+        clock_offsets=clocks,
+        controller_state=cs,
+        law=law,
     )
     if np.any(runs.hops < 1):
-        raise RuntimeError(f"{solution.name}: a perturbed hop failed under {mode}")
+        raise RuntimeError(f"{solution.name}: a perturbed hop failed under {options.mode}")
     ends = [runs.apex_state[:, 0, state_coords]]
     if on_clock:
         ends.append((runs.apex_time[:, 0] + clocks - solution.period)[:, None])
@@ -330,6 +372,4 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
         ends.append(runs.apex_controller[:, 0, None])
     end = np.hstack(ends)
     jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / (2 * steps[k]) for k in range(dim)])
-    return ReturnMap(
-        solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", tuple(names), jac
-    )
+    return jac, tuple(names)

@@ -59,9 +59,16 @@ class WeightTuning:
             )
 
     def record(self) -> dict:
-        """The settings, as a study's row records them (so a row tuned otherwise is tuned again)."""
+        """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the way
+        the multiplier is measured (`MULTIPLIER_MEASURE`)."""
         names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier")
-        return {f: getattr(self, f) for f in names} | {"scales": list(self.scales)}
+        extra = {"scales": list(self.scales), "multiplier_measure": MULTIPLIER_MEASURE}
+        return {f: getattr(self, f) for f in names} | extra
+
+
+MULTIPLIER_MEASURE = "by piece"
+"""How `stability.closed_loop_map` measures the LQR's closed-loop multiplier: piece by piece of the per-hop
+correction's two directions, the largest (its docstring says why not across the kink)."""
 
 
 def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
