@@ -308,20 +308,16 @@ def reach_verdict(row: dict) -> str:
     return "; ".join(parts) or "–"
 
 
-def _cost_bound(cost_fn: str) -> float:
-    return verdicts.ROBUSTNESS["cost_increase_mech" if cost_fn == "mech" else "cost_increase"]
-
-
 def _over_cost_bound(row: dict, cost_fn: str) -> bool:
     """Whether the LQR's median cost increase misses its bound (nan, a study without it, counts as a miss)."""
     spent = row["monte_carlo"]["lqr"].get("cost_per_energy_increase_median")
-    return not (spent is not None and spent <= _cost_bound(cost_fn))
+    return not (spent is not None and spent <= verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)])
 
 
 def cost_verdict(row: dict, cost_fn: str) -> str:
     """Whether the LQR's median cost increase meets its bound and, where not, whether the cost floor (the
     perturbed hoppers' own optima) is above the bound already, so that no controller meets it."""
-    bound = _cost_bound(cost_fn)
+    bound = verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)]
     least = (row.get("cost_floor") or {}).get("median_increase")
     if not _over_cost_bound(row, cost_fn):
         return "within the bound"

@@ -141,7 +141,7 @@ def simulate(
     are added to each run's initial apex state (flight layout), `clock_offsets` (n,) [time] to where each
     run's clock starts (open loop and the clock-driven baseline), `controller_state` (n,) is each run's
     initial per-hop controller state (the pump's gain, or the LQR's correction). `law`: under the LQR, a
-    variant of the study's law (`lqr_law`) to run instead (a piece of it, `BatchLaw.one_sided`)."""
+    variant of the study's law (`lqr_law`) to run instead (a piece of it, `stability.one_sided`)."""
     if law is not None and options.mode != "lqr":
         raise ParameterError(f"a law is the LQR's: mode {options.mode!r} takes none")
     if options.mode == "lqr" and law is None:

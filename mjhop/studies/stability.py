@@ -305,11 +305,12 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
         jac, names = _central_differences(solution, options, step, on_clock, c_step, None)
         return ReturnMap(solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", names, jac)
     law = batch.lqr_law(solution, options)
+    design = lqr.design(solution, options.weights)
+    apex = np.array([solution.problem.params.apex_height + step])
     pieces = []
     for i, direction in enumerate(("raise", "lower")):
         if law.apex_gain and law.rise[i] * lqr.MAX_CORRECTION >= lqr.REACH:
-            piece = one_sided(law, lqr.design(solution, options.weights), solution, direction)
-            apex = np.array([solution.problem.params.apex_height + step])
+            piece = one_sided(law, design, solution, direction)
             c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros(1, bool))[0]))
         else:
             piece, c_step = law.replaced(apex_gain=0.0), 0.0

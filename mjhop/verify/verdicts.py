@@ -152,6 +152,11 @@ def cost_errors(summary: Mapping[str, Any]) -> dict[str, float]:
     return {k: (summary["costs_sim"][k] - o) / o for k, o in summary["costs_opt"].items() if o}
 
 
+def cost_increase_key(cost_fn: str) -> str:
+    """The ROBUSTNESS key of the median cost increase's bound for an optimum of `cost_fn` (C_mech has its own)."""
+    return "cost_increase_mech" if cost_fn == "mech" else "cost_increase"
+
+
 def robustness(
     nominal: Mapping[str, float],
     monte_carlo: Mapping[str, float],
@@ -163,7 +168,7 @@ def robustness(
     """The robustness verdict of one optimum under one controller (ROBUSTNESS) from its nominal run (hops,
     apex_error_max, cost_ratio), its Monte Carlo summary (`robustness.summary`) and its closed-loop
     multiplier (None: not measured, a miss)."""
-    cost_key = "cost_increase_mech" if cost_fn == "mech" else "cost_increase"
+    cost_key = cost_increase_key(cost_fn)
     b = ROBUSTNESS
     measured = {
         "nominal_hops": float(nominal["hops"]),
