@@ -169,6 +169,7 @@ def _drop_content_hash(meta):
         (_drop_content_hash, lambda a: a.update(control_T=np.array([])), "control_T has shape"),
         (None, lambda a: a.update(x_1=a["x_1"][::-1].copy()), "content_sha256 does not match"),
         (lambda m: m.update(content_sha256="0" * 64), None, "content_sha256 does not match"),
+        (lambda m: m.update(content_sha256=None), None, "content_sha256 does not match"),
         (lambda m: m.pop("content_sha256"), None, "missing keys ['content_sha256']"),
         (lambda m: (_drop_content_hash(m), m.update(status="Done")), None, "status = 'Done' is not a solve status"),
         (lambda m: m["starts"][0].update(status=None), None, "starts[0].status = None is not a solve status"),

@@ -75,8 +75,8 @@ def load(path: str | Path) -> Solution:
         raise SolutionFileError(f"{json_path}: missing key {exc}; re-run the optimiser") from None
     except ParameterError as exc:
         raise SolutionFileError(f"{json_path}: {exc}; re-run the optimiser") from None
-    recorded = meta.get("content_sha256")
-    if recorded is not None and recorded != sol.content_sha256():
+    recorded = meta.get("content_sha256")  # required of the current schema, so null there is a mismatch too
+    if (recorded is not None or meta["schema"] == SCHEMA) and recorded != sol.content_sha256():
         raise SolutionFileError(
             f"{json_path}: content_sha256 does not match the file's content (edited, or its .npz belongs to "
             "another solution); re-run the optimiser"
