@@ -288,8 +288,8 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
 
     The LQR's correction raises the hop along one family and lowers it along another, so its closed loop is
     piecewise linear with a kink at c = 0, and central differences across the kink average the two pieces'
-    slopes (measured: frictionless-sea-mech 0.87 averaged, 0.43 and 0.36 by piece; knee-sea-therm's lowering
-    piece above its average). So the map is measured piece by piece (`one_sided`; a direction
+    slopes (measured: frictionless-sea-mech 0.87 averaged, 0.43 at its largest piece; knee-sea-therm's
+    lowering piece above its average). So the map is measured piece by piece (`one_sided`; a direction
     that the torque limit closes keeps c at 0, the LQR without the correction there) and the piece with the
     largest multiplier is returned, its method naming it."""
     from mjhop.sim import batch, control, lqr
