@@ -40,6 +40,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
         if over_cost_bound(n, row) and (row.get("cost_floor") or {}).get("of", [None])[0] != shipped[n]
     ]
     assert not floorless, f"a cost over its bound without the shipped optimum's cost floor: {floorless}"
+    coarse = [n for n, row in rows.items() if row["nominal"]["lqr"].get("timestep") != rb.NOMINAL_TIMESTEP]
+    assert not coarse, f"a nominal check under the LQR at another step than NOMINAL_TIMESTEP: {coarse}"
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100
 
 

@@ -56,6 +56,43 @@ def test_nominal_lqr_holds_the_optimum_in_mujoco(name):
     assert 0.95 < np.mean(runs.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn] <= 1.02
 
 
+def test_a_stance_past_its_end_above_the_liftoff_height_runs_on_the_flight_up_law():
+    """The stance clock runs on past the stance reference's end; there, with the body at or above its lift-off
+    height, the law is the flight-up law at that time (the stance is over but for the soft floor's late
+    word); below it, still rising, the stance law held at its end state."""
+    sol = load(OPTIMA / "ballscrew-pea-mech.json")
+    law = lqr.BatchLaw(lqr.design(sol), sol)
+    ev = law.events
+    tau = law.clock(np.array([1]), np.array([[0.3, 0.31]]) + ev[2] - ev[1], np.zeros(1), np.zeros((1, 4)))
+    assert tau[0, 0] > ev[2] and tau[0, 1] > tau[0, 0]
+    lift_off = law.X[1][-1]
+    step = np.array([0.01, 0.01, 0.0, 0.0])
+    above, below = lift_off + step, lift_off - step
+    c0 = np.zeros(1)
+
+    def ctrl(phase, x, at=tau):
+        return law.control(np.array([phase]), at, x[None], c0)[0]
+
+    assert np.array_equal(ctrl(1, above), ctrl(2, above))
+    assert np.array_equal(ctrl(1, below), ctrl(1, below, np.full_like(tau, ev[2])))
+    assert not np.allclose(ctrl(1, below), ctrl(2, below))
+
+
+def test_the_nominal_hop_is_not_held_on_the_floor_past_lift_off():
+    """ballscrew-pea-mech, whose soft-floor lift-off comes late: with the stance law held at its end state
+    there, the nominal hop cost 1.62x the optimiser's at dt 5e-4 (the leg pushed against the floor); with the
+    flight-up law past the stance's end, 30 hops at the nominal check's step cost at most 1.02x, every apex of
+    hops 3-30 within 0.5 % of 1.3."""
+    from dataclasses import replace
+
+    sol = load(OPTIMA / "ballscrew-pea-mech.json")
+    options = rb.StudyOptions(mode="lqr", hops=30, timestep=rb.NOMINAL_TIMESTEP)
+    run = rb.nominal(sol, options)
+    assert run["hops"] == 30 and run["apex_error_max"] < 5e-3
+    assert 0.95 < run["cost_ratio"] <= 1.02
+    assert rb.nominal(sol, replace(options, hops=3))["timestep"] == rb.NOMINAL_TIMESTEP
+
+
 def test_the_correction_is_bounded_and_does_not_wind_up():
     """The per-hop correction moves against the apex error (up after a low apex, down after a high one),
     stays within MAX_CORRECTION, and does not grow further while the stance torque sits at its limit."""

@@ -7,8 +7,9 @@ Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock),
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
 (`mjhop.sim.lqr`), all in MuJoCo at dt 1e-3 with native gear friction. Per optimum:
 
-1. nominal: 100 hops under the LQR and the baseline: hops sustained, worst apex error over hops 3-100, mean
-   per-hop cost / the optimiser's;
+1. nominal: 100 hops under the LQR at `robustness.NOMINAL_TIMESTEP` (a quarter of the Monte Carlo's step,
+   which leaves grazing touchdowns unresolved) and at the Monte Carlo's, and under the baseline at the Monte
+   Carlo's: hops sustained, worst apex error over hops 3-100, mean per-hop cost / the optimiser's;
 2. Monte Carlo: SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f; seed 0), HOPS hops, each
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
    and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
@@ -111,10 +112,18 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
             "lqr_weights": tuned,
         }
     )
+    nominal_step = {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}  # see NOMINAL_TIMESTEP
     out["nominal"] = {
-        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS)) if mode in redo else previous["nominal"][mode]
+        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS, timestep=nominal_step[mode]))
+        if mode in redo or previous["nominal"].get(mode, {}).get("timestep") != nominal_step[mode]
+        else previous["nominal"][mode]
         for mode in ("tracking", "lqr")
     }
+    out["nominal_at_monte_carlo_step"] = (
+        rb.nominal(sol, replace(options["lqr"], hops=NOMINAL_HOPS))
+        if "lqr" in redo or "nominal_at_monte_carlo_step" not in previous
+        else previous["nominal_at_monte_carlo_step"]
+    )
     out["monte_carlo"] = {
         mode: rb.summary(
             rb.simulate(sol, rb.monte_carlo(samples[mode], 0, rb.DEFAULT_SPREAD), options[mode]), sol, hops
@@ -203,15 +212,24 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "",
         "## Nominal (100 hops) and Monte Carlo",
         "",
-        "| optimum | nominal LQR: hops / apex err / cost ratio | nominal baseline | MC open loop: survival / "
-        "on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under the LQR |",
-        "|---|---|---|---|---|---|---|",
+        f"The nominal runs at dt {rb.NOMINAL_TIMESTEP:g} (`robustness.NOMINAL_TIMESTEP`), the Monte Carlo at "
+        "1e-3; the nominal LQR hop's cost ratio at the Monte Carlo's step is the column beside it: where the "
+        "two differ, the Monte Carlo's step does not resolve the optimum's hop (a grazing touchdown) and its "
+        "numbers include that error.",
+        "",
+        "| optimum | nominal LQR: hops / apex err / cost ratio | LQR cost ratio at dt 1e-3 | nominal baseline (dt "
+        "1e-3) | "
+        "MC open loop: survival / on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under "
+        "the LQR |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         cells = []
         for mode in ("lqr", "tracking"):
             n = r["nominal"][mode]
             cells.append(f"{n['hops']} / {_pct(n['apex_error_max'], '.2%')} / {n['cost_ratio']:.3f}")
+            if mode == "lqr":
+                cells.append(f"{r['nominal_at_monte_carlo_step']['cost_ratio']:.3f}")
         for mode in CONTROLLERS:
             mc = r["monte_carlo"][mode]
             cells.append(
@@ -347,7 +365,8 @@ def _checks_section(results: dict) -> list[str]:
         "",
         "## The checks, under the LQR",
         "",
-        f"`mjhop.verify.verdicts.ROBUSTNESS`: nominal {b['nominal_hops']:.0f} hops with every apex of hops 3 on "
+        f"`mjhop.verify.verdicts.ROBUSTNESS`: nominal {b['nominal_hops']:.0f} hops (dt {rb.NOMINAL_TIMESTEP:g}) "
+        f"with every apex of hops 3 on "
         f"within {b['nominal_apex']:.1%} and the per-hop cost at most {b['nominal_cost_ratio']:g}x the "
         f"optimiser's; Monte Carlo survival {b['survival']:.0%}, on target at least {b['on_target']:.0%}, steady "
         f"p95 at most {b['steady_p95']:.0%}, median cost-per-energy increase at most {b['cost_increase']:.0%} "

@@ -5,11 +5,17 @@ linearised along the optimum on a uniform grid of each phase (flight down, stanc
 discretised exactly (matrix exponential, zero-order hold on T_m). The reference is indexed by phase, not
 by the clock: stance by the time since touchdown, flight up by the time since lift-off, flight down by the
 predicted time to touchdown (a ballistic fall of the centre of mass to its touchdown height, recomputed as
-it falls). A phase that lasts longer in the simulation than in the optimum holds its reference at the
-phase's end state until the next event. Running the reference on past the end along the phase's own dynamics
-was measured (200 draws of 5 % errors, seed 1, 20 hops): it brought ballscrew-pea-mech's nominal hop from
-1.084x to 1.035x the optimiser's cost (still above 1.02x) and cost frictionless-pea-mech its target (98.5 %
-of the draws on target held, 96 % run on); run on in flight only, nothing measurable changed.
+it falls). A flight that lasts longer in the simulation than in the optimum holds its reference at the
+phase's end state until the next event. A stance that outlasts the optimum's with the body at or above its
+lift-off height is over in all but the floor's say (the soft floor sees the foot leave some ms late), so
+from the stance reference's end on the flight-up law acts, on the clock run on from the stance's; held at
+its end state there, the stance law pushed the leg against the floor and kept the foot down (ballscrew-pea-
+mech's nominal hop: 1.084x the optimiser's cost at dt 1e-3, 1.62x at 5e-4, with the rule 1.033x and 1.013x).
+A stance that outlasts it below that height (a heavier or softer hopper, still rising) keeps the stance law
+held at its end: switching there regardless of the height retracted such legs early, 200 draws of 5 %
+errors (seed 1, 20 hops) on target 98.5 -> 88.5 % for frictionless-pea-mech and 97.5 -> 86.5 % for
+knee-pea-el. Running the reference on past the end along the phase's own dynamics brought ballscrew-pea-mech
+to 1.035x but cost frictionless-pea-mech its target (96 % on target).
 
 With the reference re-indexed at each event, the deviation jumps at touchdown and lift-off by the reset
 map's Jacobian applied to the deviation slid along the flow onto the guard,
@@ -264,11 +270,12 @@ class BatchLaw:
     Per chunk of steps: the phase time of each run (`clock`), then T_m = T_ref - K (x - x_ref) with the
     reference moved by the per-hop correction c (`control`; the module doc). The gains on the motor
     coordinate and its rate go into MuJoCo's affine actuator bias and act at every step; the others act on
-    the state at the chunk's start. After each apex c moves so that the apex offset it holds changes by
-    -apex_gain x CORRECTION_RATE x (apex error), through the rise per unit c of each direction (the
-    design's, or as measured in the simulation it runs in); a direction whose rise at MAX_CORRECTION is below
-    REACH is not used (the torque limit closes it), |c| <= MAX_CORRECTION, and c does not grow while the
-    stance torque sits at its limit."""
+    the state at the chunk's start. A stance chunk that starts past the stance reference's end with the body
+    at or above its lift-off height runs on the flight-up law (the module doc). After each apex c moves so
+    that the apex offset it holds changes by -apex_gain x CORRECTION_RATE x (apex error), through the rise
+    per unit c of each direction (the design's, or as measured in the simulation it runs in); a direction
+    whose rise at MAX_CORRECTION is below REACH is not used (the torque limit closes it), |c| <=
+    MAX_CORRECTION, and c does not grow while the stance torque sits at its limit."""
 
     def __init__(
         self,
@@ -355,13 +362,14 @@ class BatchLaw:
 
     def clock(self, phase: np.ndarray, sim_t: np.ndarray, t_event: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Phase time on the optimum's clock (n x steps): since the last event in stance and flight up (plus the
-        simulation's detection latency; held at the phase's end); in flight down the predicted time to
+        simulation's detection latency; held at the apex, where a stance runs on into flight up's time, which
+        `control` reads on the flight-up law); in flight down the predicted time to
         touchdown from the centre of mass's height and velocity (x at the chunk's start, at sim_t[:, 0])."""
         ev = self.events
         since = sim_t - t_event[:, None]
         tau = np.where(
             phase[:, None] == 1,
-            np.clip(ev[1] + self.latency[0] + since, ev[1], ev[2]),
+            np.clip(ev[1] + self.latency[0] + since, ev[1], ev[3]),
             np.clip(ev[2] + self.latency[1] + since, ev[2], ev[3]),
         )
         down = phase == 0
@@ -383,8 +391,10 @@ class BatchLaw:
         kq, kv = np.empty(n), np.empty(n)
         m, mv = self.motor, self.motor + self.nq
         up, down = np.maximum(correction, 0.0), np.maximum(-correction, 0.0)
+        past = (phase == 1) & (tau[:, 0] >= self.events[2]) & (x[:, 0] >= self.X[1][-1, 0])
+        acting = np.where(past, 2, phase)
         for ph in range(3):
-            rows = np.flatnonzero(phase == ph)
+            rows = np.flatnonzero(acting == ph)
             if not len(rows):
                 continue
             at_start = _interp_rows(self.tau[ph], self._start_table[ph], tau[rows, 0])

@@ -259,10 +259,17 @@ ON_TARGET = 0.05  # a run is on target when every apex is within 5 % of the opti
 STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after the per-hop correction has acted
 
 
+NOMINAL_TIMESTEP = 2.5e-4
+"""[time] The nominal check's time step, a quarter of the Monte Carlo's: a grazing touchdown (the foot arriving
+nearly at rest, `stability.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
+nominal hop under the LQR costs 1.59x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
+(ballscrew-pea-mech: 1.033x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s."""
+
+
 def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int | None]:
-    """The nominal hopper under the controller for `options.hops` hops: hops made, the largest apex error of
-    hops STEADY_FROM + 1 on relative to the apex height (None when none was reached), and the mean per-hop
-    cost of the optimum's cost function against the optimiser's."""
+    """The nominal hopper under the controller for `options.hops` hops at `options.timestep`: hops made, the
+    largest apex error of hops STEADY_FROM + 1 on relative to the apex height (None when none was reached),
+    the mean per-hop cost of the optimum's cost function against the optimiser's, and the time step."""
     runs = simulate(solution, errors_matrix([{}]), options)
     height = solution.params.apex_height
     c = COST_FUNCTIONS.index(solution.problem.cost_fn)
@@ -271,6 +278,7 @@ def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int 
         "hops": int(runs.hops[0]),
         "apex_error_max": float(np.nanmax(np.abs(apex - height)) / height) if np.isfinite(apex).any() else None,
         "cost_ratio": float(np.nanmean(runs.costs[0, :, c]) / solution.costs_exact[solution.problem.cost_fn]),
+        "timestep": options.timestep,
     }
 
 
