@@ -73,6 +73,27 @@ def test_foreign_json(tmp_path):
         load(tmp_path / "x.json")
 
 
+def test_a_folder_skips_other_files_and_names_a_broken_solution(coarse_solution, tmp_path):
+    """load_dir reads the solutions of a folder and skips the other JSON files beside them (summaries,
+    caches), but a solution file that fails its checks stops it with the file named: skipped, the optimum
+    would drop out of whatever reads the folder without a word."""
+    from mjhop.solution import load_dir
+
+    path = coarse_solution.save(tmp_path)
+    (tmp_path / "summary.json").write_text(json.dumps({"hello": 1}))
+    (tmp_path / "notes.json").write_text("not json")
+    assert list(load_dir(tmp_path)) == [path.stem]
+    npz = path.with_suffix(".npz")
+    arrays = npz.read_bytes()
+    npz.unlink()
+    with pytest.raises(SolutionFileError, match=f"{path.stem}.npz: the arrays of this solution are missing"):
+        load_dir(tmp_path)
+    npz.write_bytes(arrays)
+    path.write_text(path.read_text()[:100])
+    with pytest.raises(SolutionFileError, match="corrupt JSON"):
+        load_dir(tmp_path)
+
+
 def test_missing_file(tmp_path):
     with pytest.raises(SolutionFileError, match="no such solution file"):
         load(tmp_path / "nothing.json")

@@ -319,11 +319,27 @@ def _starts(meta: dict[str, Any]) -> tuple[StartRecord, ...]:
 
 
 def load_dir(directory: str | Path) -> dict[str, Solution]:
-    """All solutions in a directory by name (files that are not mjhop solutions are skipped)."""
+    """All solutions in a directory by name. Files that are not mjhop solutions (another schema, or not JSON
+    at all: the summaries and caches beside the solutions) are skipped; a solution file that fails its checks
+    (`load`: its arrays missing, a field wrong, its content not its hash) raises SolutionFileError naming it,
+    since skipping it would drop an optimum from whatever reads the directory without a word."""
     out = {}
     for path in sorted(Path(directory).glob("*.json")):
         try:
             out[path.stem] = load(path)
         except SolutionFileError:
-            continue
+            if _claims_solution_schema(path):
+                raise
     return out
+
+
+def _claims_solution_schema(path: Path) -> bool:
+    """Whether a JSON file is an mjhop solution's: its schema one of SCHEMAS, or its arrays (.npz) beside it
+    (a solution whose JSON was cut short)."""
+    if (path.parent / f"{path.stem}.npz").exists():
+        return True
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(meta, dict) and meta.get("schema") in SCHEMAS
