@@ -83,14 +83,11 @@ def test_the_nominal_hop_is_not_held_on_the_floor_past_lift_off():
     there, the nominal hop cost 1.62x the optimiser's at dt 5e-4 (the leg pushed against the floor); with the
     flight-up law past the stance's end, 30 hops at the nominal check's step cost at most 1.02x, every apex of
     hops 3-30 within 0.5 % of 1.3."""
-    from dataclasses import replace
-
     sol = load(OPTIMA / "ballscrew-pea-mech.json")
-    options = rb.StudyOptions(mode="lqr", hops=30, timestep=rb.NOMINAL_TIMESTEP)
-    run = rb.nominal(sol, options)
+    run = rb.nominal(sol, rb.StudyOptions(mode="lqr", hops=30, timestep=rb.NOMINAL_TIMESTEP))
     assert run["hops"] == 30 and run["apex_error_max"] < 5e-3
     assert 0.95 < run["cost_ratio"] <= 1.02
-    assert rb.nominal(sol, replace(options, hops=3))["timestep"] == rb.NOMINAL_TIMESTEP
+    assert run["timestep"] == rb.NOMINAL_TIMESTEP
 
 
 def test_the_correction_is_bounded_and_does_not_wind_up():

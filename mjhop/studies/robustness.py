@@ -262,8 +262,8 @@ STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after
 NOMINAL_TIMESTEP = 2.5e-4
 """[time] The nominal check's time step, a quarter of the Monte Carlo's: a grazing touchdown (the foot arriving
 nearly at rest, `stability.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
-nominal hop under the LQR costs 1.59x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
-(ballscrew-pea-mech: 1.033x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s."""
+nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
+(ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s."""
 
 
 def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int | None]:
