@@ -8,7 +8,7 @@ from pathlib import Path
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
-from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_key
+from mjhop.verify.verdicts import cost_increase_met
 from tests.conftest import OPTIMA
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -31,8 +31,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     assert not retuned, f"the LQR's weight was picked with other tuning settings: {retuned}"
 
     def over_cost_bound(name, row):
-        bound = ROBUSTNESS[cost_increase_key(name.rsplit("-", 1)[1])]
-        return not row["monte_carlo"]["lqr"]["cost_per_energy_increase_median"] <= bound
+        spent = row["monte_carlo"]["lqr"]["cost_per_energy_increase_median"]
+        return not cost_increase_met(spent, name.rsplit("-", 1)[1])
 
     floorless = [
         n

@@ -328,8 +328,7 @@ def reach_verdict(row: dict) -> str:
 
 def _over_cost_bound(row: dict, cost_fn: str) -> bool:
     """Whether the LQR's median cost increase misses its bound (nan, a study without it, counts as a miss)."""
-    spent = row["monte_carlo"]["lqr"].get("cost_per_energy_increase_median")
-    return not (spent is not None and spent <= verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)])
+    return not verdicts.cost_increase_met(row["monte_carlo"]["lqr"].get("cost_per_energy_increase_median"), cost_fn)
 
 
 def cost_verdict(row: dict, cost_fn: str) -> str:

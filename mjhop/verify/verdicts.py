@@ -157,6 +157,12 @@ def cost_increase_key(cost_fn: str) -> str:
     return "cost_increase_mech" if cost_fn == "mech" else "cost_increase"
 
 
+def cost_increase_met(increase: float | None, cost_fn: str) -> bool:
+    """Whether a Monte Carlo's median cost increase [-] meets ROBUSTNESS's bound for `cost_fn` (None or nan,
+    not measured, does not)."""
+    return increase is not None and increase <= ROBUSTNESS[cost_increase_key(cost_fn)]
+
+
 def robustness(
     nominal: Mapping[str, float],
     monte_carlo: Mapping[str, float],
