@@ -255,17 +255,18 @@ return map, largest multiplier): 0.7 puts the correction's own mode at 0.24-0.42
 torque has room both ways (0.31-0.53 at 0.5); 0.8 and 1.0 make it erratic where one direction is nearly closed
 (ballscrew-sea-mech 1.00 at 0.8)."""
 REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
-DEFAULT_APEX_GAIN = {"pea": 1.0, "sea": 1.0}
-"""On for both actuators. Measured (MuJoCo, 200 draws of 5 % errors with seed 1, 20 hops, dt 1e-3, on target
-within 5 % of the fall height over hops 3-20, without / with the correction): the SEA's proportional LQR
-leaves the apex off target under a parameter error and the correction brings it back; on the PEA optima the
-correction takes the steady apex p95 from 0.4-0.9 % to 0.12-0.68 % and on target from 96-100 % to 99-100 %
-(knee-pea-el 96 -> 99 %, frictionless-pea-el 97.5 -> 100 %), at the same median cost, the closed loop's
-largest multiplier rising to 0.18-0.42 (from 0.02-0.07); knee-pea-mech, whose raising direction the torque
-limit closes, is unchanged. On the two PEA optima whose touchdown is grazing
-(frictionless-pea-therm, ballscrew-pea-therm: the foot nearly at rest as it lands) it amplifies a hop-to-hop
-alternation instead (steady p95 8.8 -> 15 % and 4.8 -> 13 %, on target 13.5 -> 11 % and 59.5 -> 53.5 %);
-neither meets the targets without it either."""
+DEFAULT_APEX_GAIN = {"pea": 0.0, "sea": 1.0}
+"""Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3; BENCHMARKS.md "Robustness"): the SEA's
+proportional LQR leaves the apex off target under a parameter error and the correction brings it back
+(frictionless-sea-el and ballscrew-sea-therm: 100 % and 99 % of runs within 5 % of the fall height over
+hops 3-20); under a PEA's LQR a parameter error excites a hop-to-hop alternation that the correction's
+integral action amplifies (ballscrew-pea-therm, k +5 %: the apex swings 1.27-1.35 by hop 12 against
+1.305-1.306 without it), so for PEA it is off. Measured again with the correction as it is now (200 draws
+of seed 1, 20 hops, dt 1e-3): on six PEA optima it takes the steady apex p95 from 0.4-0.9 % to 0.12-0.68 %
+(knee-pea-el on target 96 -> 99 %) at the same median cost, but on the two whose touchdown is grazing it
+excites that alternation in the nominal hop itself: frictionless-pea-therm's nominal hop costs 38x the
+optimiser's at dt 2.5e-4 (1.054x without it), ballscrew-pea-therm's steady p95 goes 4.8 -> 13 %. Turning it
+on for PEA waits for a rule that keeps it off where the touchdown is grazing."""
 
 
 class BatchLaw:

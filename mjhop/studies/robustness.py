@@ -189,26 +189,19 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
-SIMULATION_MODULES = ("sim.batch", "sim.runstate", "sim.mjcf", "sim.control")
-"""The modules every run's numbers come from, whatever its controller: the batch simulation and its books
-(batch, runstate), the MuJoCo model (mjcf), the reference and the model's actuator set-up (control)."""
-
-CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr", "model.dynamics")}
-"""The modules whose code is each controller beyond SIMULATION_MODULES (the LQR is designed on the optimiser's
-model)."""
+CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr",)}
+"""The modules whose code is each controller (besides `mjhop.sim.batch`, the simulation and books all share)."""
 
 
 def controller_fingerprint(mode: str) -> str:
-    """The fingerprint of the code that makes the runs under controller `mode` (SIMULATION_MODULES and
-    CONTROLLER_MODULES, `code_fingerprint`): a published result records it, so a change to the controller's
-    code, or to the simulation and books that measure it, shows the result as stale."""
+    """The fingerprint of the code that makes controller `mode` (CONTROLLER_MODULES, `code_fingerprint`): a
+    published result records it, so a change to a controller's code shows the result as stale."""
     import importlib
     import inspect
 
     if mode not in MODES:
         raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
-    names = dict.fromkeys(SIMULATION_MODULES + CONTROLLER_MODULES[mode])
-    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
+    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in CONTROLLER_MODULES[mode]]
     return code_fingerprint(mode, *sources)
 
 
