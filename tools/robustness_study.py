@@ -15,7 +15,7 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
 4. return-map multipliers: open loop from the variational equations and from MuJoCo (`mjhop.studies.stability`),
-   and the closed loop in MuJoCo under the baseline and the LQR;
+   and the closed loop in MuJoCo under the baseline (dt 1e-3) and the LQR (at `robustness.NOMINAL_TIMESTEP`);
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail;
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
@@ -64,14 +64,17 @@ def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.Study
         out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
     else:
         out = {key: previous[key] for key in ("open-loop variational", "open-loop MuJoCo")}
+    step = {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}  # see NOMINAL_TIMESTEP
     for mode in ("tracking", "lqr"):
-        if mode not in redo:
+        if mode not in redo and previous.get(f"{mode} MuJoCo timestep", step["tracking"]) == step[mode]:
             out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
-            continue
-        try:
-            out[f"{mode} MuJoCo"] = stability.closed_loop_map(sol, options[mode]).largest
-        except RuntimeError:
-            out[f"{mode} MuJoCo"] = None
+        else:
+            try:
+                at_step = replace(options[mode], timestep=step[mode])
+                out[f"{mode} MuJoCo"] = stability.closed_loop_map(sol, at_step).largest
+            except RuntimeError:
+                out[f"{mode} MuJoCo"] = None
+        out[f"{mode} MuJoCo timestep"] = step[mode]
     return out
 
 
@@ -250,7 +253,9 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "",
         "Open loop: the variational equations of the optimiser's model and central differences in MuJoCo "
         "(callback friction, dt 5e-5); closed loop: central differences in MuJoCo under the controller "
-        "(dt 1e-3), under the LQR piece by piece of its per-hop correction (raising and lowering are two "
+        f"(the baseline at dt 1e-3, the LQR at dt {rb.NOMINAL_TIMESTEP:g} as its nominal check: at 1e-3 its "
+        "multiplier moves with the difference step, `tools/closed_loop_convergence.py`), under the LQR piece "
+        "by piece of its per-hop correction (raising and lowering are two "
         "families, so the loop is piecewise linear at c = 0; `stability.closed_loop_map`), the largest piece. "
         "Below 1: the hop returns to the optimum by itself.",
         "",
@@ -369,8 +374,9 @@ def _checks_section(results: dict) -> list[str]:
         f"within {b['nominal_apex']:.1%} and the per-hop cost at most {b['nominal_cost_ratio']:g}x the "
         f"optimiser's; Monte Carlo survival {b['survival']:.0%}, on target at least {b['on_target']:.0%}, steady "
         f"p95 at most {b['steady_p95']:.0%}, median cost-per-energy increase at most {b['cost_increase']:.0%} "
-        f"(C_therm, C_el) / {b['cost_increase_mech']:.0%} (C_mech); closed-loop multiplier at most "
-        f"{b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**" + (f": {', '.join(passed)}." if passed else "."),
+        f"(C_therm, C_el) / {b['cost_increase_mech']:.0%} (C_mech); closed-loop multiplier (dt "
+        f"{rb.NOMINAL_TIMESTEP:g}) at most {b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**"
+        + (f": {', '.join(passed)}." if passed else "."),
         "",
         "| optimum | verdict |",
         "|---|---|",
@@ -475,6 +481,7 @@ def main() -> None:
             and row.get("controllers") == fingerprints
             and _tuned_as(row, TUNING)
             and "reach" in row
+            and row["multipliers"].get("lqr MuJoCo timestep") == rb.NOMINAL_TIMESTEP
             and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
         ):
             continue

@@ -28,10 +28,12 @@ class WeightTuning:
     A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 %
     of the fall height), its nominal hop costs at most `cost_limit` times the optimiser's, and the closed
     loop's largest return-map multiplier (MuJoCo, nominal) is at most `max_multiplier`: the three checks of
-    `verdicts.ROBUSTNESS` that the weight decides. The default is kept when it meets them; otherwise the first
-    scale in `scales` that does; where none does, the scale with the most runs on target among those whose
-    nominal hop costs at most `cost_limit` times the optimiser's, if it beats the default by at least
-    `margin`. The weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the
+    `verdicts.ROBUSTNESS` that the weight decides, each here at the Monte Carlo's time step (the study checks
+    the nominal hop and the multiplier again at `robustness.NOMINAL_TIMESTEP`, four times the cost). The
+    default is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the
+    scale with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
+    optimiser's, if it beats the default by at least `margin`. The weight trades cost for robustness
+    (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the
     apex closer and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights
     the feed-forward harder wherever the simulation differs from the design model, which the cost limit keeps
     from eating the optimum's saving."""
