@@ -20,20 +20,12 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from return_map_convergence import pair  # tools/ is on the path of a script run from it
+
 from mjhop.sim import lqr
 from mjhop.sim.batch import StudyOptions
 from mjhop.solution import load, load_dir
 from mjhop.studies import stability
-
-
-def _pair(text: str) -> tuple[float, float]:
-    try:
-        dt, step = (float(x) for x in text.split(":"))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r}: give TIMESTEP:STEP, e.g. 1e-3:3e-3") from exc
-    if not (0 < dt <= 1e-3 and 0 < step <= 2e-2):
-        raise argparse.ArgumentTypeError(f"{text!r}: the time step must be in (0, 1e-3], the step in (0, 2e-2]")
-    return dt, step
 
 
 def study_scales(path: Path) -> dict[str, float]:
@@ -62,7 +54,7 @@ def main() -> None:
     ap.add_argument("names", nargs="*", help="optima to measure (default: all)")
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
     ap.add_argument("--study", type=Path, default=Path("docs/robustness/robustness.json"))
-    ap.add_argument("--pairs", type=_pair, nargs="+", default=[(1e-3, 3e-4), (1e-3, 1e-3), (1e-3, 3e-3), (1e-3, 1e-2)])
+    ap.add_argument("--pairs", type=pair, nargs="+", default=[(1e-3, 3e-4), (1e-3, 1e-3), (1e-3, 3e-3), (1e-3, 1e-2)])
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     names = args.names or sorted(load_dir(args.optima))

@@ -23,7 +23,8 @@ from mjhop.solution import load, load_dir
 from mjhop.studies import stability
 
 
-def _pair(text: str) -> tuple[float, float]:
+def pair(text: str) -> tuple[float, float]:
+    """An argparse type: TIMESTEP:STEP, a time step in (0, 1e-3] and a difference step in (0, 1e-2]."""
     try:
         dt, step = (float(x) for x in text.split(":"))
     except ValueError as exc:
@@ -48,7 +49,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("names", nargs="*", help="optima to measure (default: all)")
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
-    ap.add_argument("--pairs", type=_pair, nargs="+", default=[(5e-5, 1e-3), (2e-5, 2e-4), (1e-5, 1e-4)])
+    ap.add_argument("--pairs", type=pair, nargs="+", default=[(5e-5, 1e-3), (2e-5, 2e-4), (1e-5, 1e-4)])
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     names = args.names or sorted(load_dir(args.optima))
