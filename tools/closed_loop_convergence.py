@@ -20,11 +20,11 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from return_map_convergence import pair  # tools/ is on the path of a script run from it
+from return_map_convergence import optima_paths, pair  # tools/ is on the path of a script run from it
 
 from mjhop.sim import lqr
 from mjhop.sim.batch import StudyOptions
-from mjhop.solution import load, load_dir
+from mjhop.solution import load
 from mjhop.studies import stability
 
 
@@ -57,11 +57,7 @@ def main() -> None:
     ap.add_argument("--pairs", type=pair, nargs="+", default=[(1e-3, 3e-4), (1e-3, 1e-3), (1e-3, 3e-3), (1e-3, 1e-2)])
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    names = args.names or sorted(load_dir(args.optima))
-    paths = [str(args.optima / f"{n}.json") for n in names]
-    for p in paths:
-        if not Path(p).exists():
-            ap.error(f"{p}: no such optimum")
+    names, paths = optima_paths(ap, args.optima, args.names)
     scales = study_scales(args.study)
     chosen = [scales.get(n, lqr.Weights().scale) for n in names]
     head = " | ".join(f"dt {dt:g}, step {s:g}: largest (dy/dy)" for dt, s in args.pairs)

@@ -34,6 +34,17 @@ def pair(text: str) -> tuple[float, float]:
     return dt, step
 
 
+def optima_paths(ap: argparse.ArgumentParser, optima: Path, names: list[str]) -> tuple[list[str], list[str]]:
+    """(names, solution file paths) of the optima named (all in `optima` when none is); a name without its file
+    is a usage error."""
+    names = names or sorted(load_dir(optima))
+    paths = [str(optima / f"{n}.json") for n in names]
+    for p in paths:
+        if not Path(p).exists():
+            ap.error(f"{p}: no such optimum")
+    return names, paths
+
+
 def row(path: str, pairs: list[tuple[float, float]]) -> str:
     sol = load(path)
     var = stability.variational_map(sol)
@@ -52,11 +63,7 @@ def main() -> None:
     ap.add_argument("--pairs", type=pair, nargs="+", default=[(5e-5, 1e-3), (2e-5, 2e-4), (1e-5, 1e-4)])
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    names = args.names or sorted(load_dir(args.optima))
-    paths = [str(args.optima / f"{n}.json") for n in names]
-    for p in paths:
-        if not Path(p).exists():
-            ap.error(f"{p}: no such optimum")
+    _, paths = optima_paths(ap, args.optima, args.names)
     head = " | ".join(f"MuJoCo dt {dt:g}, step {s:g}: largest / distance" for dt, s in args.pairs)
     print(f"| optimum | variational largest | {head} |")
     print("|---|---|" + "---|" * len(args.pairs))
