@@ -29,7 +29,7 @@ class WeightTuning:
     of the fall height), its nominal hop costs at most `cost_limit` times the optimiser's, and the closed
     loop's largest return-map multiplier (MuJoCo, nominal) is at most `max_multiplier`: the three checks of
     `verdicts.ROBUSTNESS` that the weight decides, each here at the Monte Carlo's time step (the study checks
-    the nominal hop and the multiplier again at `robustness.NOMINAL_TIMESTEP`, four times the cost). The
+    the nominal hop and the multiplier again at `robustness.NOMINAL_TIMESTEP`, four times the steps). The
     default is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the
     scale with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
     optimiser's, if it beats the default by at least `margin`. The weight trades cost for robustness
