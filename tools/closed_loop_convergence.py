@@ -6,10 +6,11 @@ height's own carry-over) at each (time step, difference step) pair.
 python tools/closed_loop_convergence.py [--optima models/optima] [--study docs/robustness/robustness.json]
     [--pairs 1e-3:3e-4 1e-3:1e-3 1e-3:3e-3 1e-3:1e-2] [--jobs 2] [NAME ...]
 
-The verdict's multiplier (`verdicts.ROBUSTNESS`, at most 0.5) is one such pair, the study's (dt 1e-3, step
-1e-3). A closed loop that saturates its torque and updates its feedback every few steps is not smooth at
-that scale, so a multiplier that moves with the difference step is a property of the measurement as much as
-of the hopper; where the columns agree the number can be read as the hopper's.
+The verdict's multiplier (`verdicts.ROBUSTNESS`, at most 0.5) is one such pair, the study's (dt 2.5e-4,
+`robustness.NOMINAL_TIMESTEP`, step 1e-3); the default pairs are at the Monte Carlo's dt 1e-3. A closed loop
+that saturates its torque and updates its feedback every few steps is not smooth at that scale, so a
+multiplier that moves with the difference step is a property of the measurement as much as of the hopper;
+where the columns agree the number can be read as the hopper's.
 """
 
 from __future__ import annotations

@@ -56,15 +56,17 @@ NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
 FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-10 s each)
 
 
-def multipliers(sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions]) -> dict:
+def multipliers(
+    sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float]
+) -> dict:
     """The largest multipliers: open loop (variational and MuJoCo), and the closed loop under the baseline and
-    the LQR in MuJoCo; those of controllers not in `redo` are taken from `previous`."""
+    the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`, measured at that
+    step, are taken from `previous`."""
     if "open-loop" in redo:
         out = {"open-loop variational": stability.variational_map(sol).largest}
         out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
     else:
         out = {key: previous[key] for key in ("open-loop variational", "open-loop MuJoCo")}
-    step = {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}  # see NOMINAL_TIMESTEP
     for mode in ("tracking", "lqr"):
         if mode not in redo and previous.get(f"{mode} MuJoCo timestep", step["tracking"]) == step[mode]:
             out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
@@ -115,10 +117,10 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
             "lqr_weights": tuned,
         }
     )
-    nominal_step = {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}  # see NOMINAL_TIMESTEP
+    steps = check_steps(options)
     out["nominal"] = {
-        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS, timestep=nominal_step[mode]))
-        if mode in redo or previous["nominal"].get(mode, {}).get("timestep") != nominal_step[mode]
+        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS, timestep=steps[mode]))
+        if mode in redo or previous["nominal"].get(mode, {}).get("timestep") != steps[mode]
         else previous["nominal"][mode]
         for mode in ("tracking", "lqr")
     }
@@ -135,7 +137,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         else previous["monte_carlo"][mode]
         for mode in CONTROLLERS
     }
-    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options)
+    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, steps)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
         rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
@@ -145,6 +147,12 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         out["single_failures_lqr"] = previous["single_failures_lqr"]
         out["reach"] = previous["reach"] if "reach" in previous else reach(sol, options["lqr"])
     return out
+
+
+def check_steps(options: dict[str, rb.StudyOptions]) -> dict[str, float]:
+    """The time step of each closed-loop controller's nominal check and multiplier: the baseline at the Monte
+    Carlo's, the LQR at `robustness.NOMINAL_TIMESTEP` (where its hop and its multiplier are resolved)."""
+    return {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}
 
 
 def _tuned_as(row: dict, tuning: WeightTuning) -> bool:
