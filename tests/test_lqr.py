@@ -141,3 +141,30 @@ def test_a_study_designs_the_law_once_per_optimum_weight_and_step():
     stiffer = batch.lqr_law(sol, replace(opts, weights=lqr.Weights(scale=1.0)))
     assert stiffer is not law and not np.allclose(stiffer.K[1], law.K[1])
     assert batch.lqr_law(sol, replace(opts, control_steps=2)) is not law
+
+
+@pytest.mark.parametrize("name", ["frictionless-pea-therm", "ballscrew-pea-therm", "knee-pea-mech"])
+def test_the_touchdown_loses_the_foot_speeds_kinetic_energy_in_its_effective_mass(name):
+    """Inelastic touchdown (law of the plastic impact): the foot stops, and the loss is 1/2 m_eff v_foot^2 with
+    m_eff = 1 / (J M^-1 J^T) the foot's effective mass (J = d(y - l)/d(y, l), M the PEA's flight mass matrix
+    [[m1 + m2, -m2], [-m2, m2 + j_o]], the rotor on the leg). So the foot speed `touchdown_foot_speed`
+    reports is the one the optimiser's impact loss was paid on, down to a grazing touchdown's
+    (frictionless-pea-therm: 0.3 % of the body's speed)."""
+    sol = load(OPTIMA / f"{name}.json")
+    p = sol.params
+    yd = sol.trajectory.phases[0].x[-1, 2]
+    v_foot = lqr.touchdown_foot_speed(sol) * abs(yd)
+    M = np.array([[p.m1 + p.m2, -p.m2], [-p.m2, p.m2 + p.j_o]])
+    J = np.array([1.0, -1.0])
+    m_eff = 1.0 / (J @ np.linalg.solve(M, J))
+    assert sol.breakdown.impact == pytest.approx(0.5 * m_eff * v_foot**2, rel=1e-6)
+
+
+def test_the_per_hop_correction_is_off_where_the_touchdown_grazes():
+    """The law's default apex gain: off on an optimum whose foot lands at under GRAZING of the body's speed
+    (frictionless-pea-therm, 0.3 %), on elsewhere (frictionless-pea-mech, 43 %)."""
+    grazing = load(OPTIMA / "frictionless-pea-therm.json")
+    landing = load(OPTIMA / "frictionless-pea-mech.json")
+    assert lqr.touchdown_foot_speed(grazing) < lqr.GRAZING <= lqr.touchdown_foot_speed(landing)
+    assert lqr.BatchLaw(lqr.design(grazing), grazing).apex_gain == 0.0
+    assert lqr.BatchLaw(lqr.design(landing), landing).apex_gain == lqr.DEFAULT_APEX_GAIN["pea"] > 0

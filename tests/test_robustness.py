@@ -146,6 +146,34 @@ def test_a_controllers_fingerprint_follows_its_code_not_its_formatting():
     assert len({rb.controller_fingerprint(mode) for mode in rb.MODES}) == len(rb.MODES)
 
 
+def test_every_module_the_simulation_runs_on_is_in_each_fingerprint():
+    """A published row goes stale when the code that measured it changes: every `mjhop.sim` module that
+    `mjhop.sim.batch` imports, directly or through another, is in SIMULATION_MODULES (in every mode's
+    fingerprint) or is a controller's own module (in that controller's)."""
+    import ast
+    import importlib
+    import inspect
+
+    def sim_imports(name):
+        tree = ast.parse(inspect.getsource(importlib.import_module(f"mjhop.{name}")))
+        found = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("mjhop.sim"):
+                mods = [node.module] if node.module != "mjhop.sim" else [f"mjhop.sim.{a.name}" for a in node.names]
+                found |= {m.removeprefix("mjhop.") for m in mods}
+        return found
+
+    seen, todo = set(), ["sim.batch"]
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(sim_imports(name))
+    controllers = {m for mods in rb.CONTROLLER_MODULES.values() for m in mods}
+    assert seen - set(rb.SIMULATION_MODULES) - controllers == set()
+    assert set(rb.SIMULATION_MODULES) <= seen
+
+
 def test_the_summary_tells_a_low_miss_from_a_high_one():
     """A run that survives with its steady apexes above the fall-height band counts as missed high, one below
     as missed low, one within the band as on target, and a run that falls as neither."""

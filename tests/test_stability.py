@@ -57,23 +57,6 @@ def test_the_free_motor_of_a_frictionless_sea_is_a_neutral_pair():
     assert mult[-1] < 1e-6
 
 
-@pytest.mark.parametrize("name", ["frictionless-pea-therm", "ballscrew-pea-therm", "knee-pea-mech"])
-def test_the_touchdown_loses_the_foot_speeds_kinetic_energy_in_its_effective_mass(name):
-    """Inelastic touchdown (law of the plastic impact): the foot stops, and the loss is 1/2 m_eff v_foot^2 with
-    m_eff = 1 / (J M^-1 J^T) the foot's effective mass (J = d(y - l)/d(y, l), M the PEA's flight mass matrix
-    [[m1 + m2, -m2], [-m2, m2 + j_o]], the rotor on the leg). So the foot speed `touchdown_foot_speed`
-    reports is the one the optimiser's impact loss was paid on, down to a grazing touchdown's
-    (frictionless-pea-therm: 0.3 % of the body's speed)."""
-    sol = load(OPTIMA / f"{name}.json")
-    p = sol.params
-    yd = sol.trajectory.phases[0].x[-1, 2]
-    v_foot = stability.touchdown_foot_speed(sol) * abs(yd)
-    M = np.array([[p.m1 + p.m2, -p.m2], [-p.m2, p.m2 + p.j_o]])
-    J = np.array([1.0, -1.0])
-    m_eff = 1.0 / (J @ np.linalg.solve(M, J))
-    assert sol.breakdown.impact == pytest.approx(0.5 * m_eff * v_foot**2, rel=1e-6)
-
-
 def test_a_piece_of_the_lqr_loop_is_linear_in_its_correction():
     """`one_sided`: on one piece the correction moves the reference along one family for either sign of c, so
     the law's torque command is odd in c about c = 0 (T(c) - T(0) = -(T(-c) - T(0))), while the law itself

@@ -21,9 +21,10 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
    the median of their costs against the optimum's: where it is above the bound, no controller meets it.
 
-Each row records the content hash of the optimum it was computed from and the fingerprint of each
-controller's code (`robustness.controller_fingerprint`); a row whose optimum changed is computed again, and
-a row whose controller changed has that controller's numbers computed again (`tests/test_docs.py` fails
+Each row records the content hash of the optimum it was computed from and the fingerprint of the code of
+each controller and of the simulation that measures it (`robustness.controller_fingerprint`); a row whose
+optimum changed is computed again, and a row whose fingerprint changed has that controller's numbers computed
+again (`tests/test_docs.py` fails
 while docs/robustness holds a stale row).
 Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
 """
@@ -409,7 +410,7 @@ def _reach_section(results: dict) -> list[str]:
         "bound moves the apex, raising and lowering, in MuJoCo; band: 5 % of the fall height. A direction "
         "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
         "share of stance shown). Foot at touchdown: the foot's speed as a share of the body's "
-        "(`stability.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
+        "(`lqr.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
         "as it arrives, sparing the impact loss) and its timing is ill-conditioned in every error that moves "
         "the foot. Cost floor: the median cost increase of the first draws of the Monte Carlo above, each "
         "optimised again as a hopper of its own at the optimum's design (`mjhop.studies.floor`: the best hop "
@@ -500,7 +501,7 @@ def main() -> None:
         atomic_write_text(path, dumps(results, indent=1))
     results = {n: results[n] for n in order if n in results and n in sols}
     for name, row in results.items():  # a property of the optimum itself: cheap, always from the shipped one
-        row["touchdown_foot_speed"] = stability.touchdown_foot_speed(sols[name])
+        row["touchdown_foot_speed"] = lqr.touchdown_foot_speed(sols[name])
     with Progress() as progress:
         for name, row in results.items():
             if not _over_cost_bound(row, sols[name].problem.cost_fn):

@@ -37,7 +37,8 @@ omega_ref / max |omega_ref|, left out where the feed-forward already sits at the
 together with the state this torque produces in the design model (stance and flight up, from the apex of
 the nominal hop). The reference stays a solution of the model, so the LQR carries the correction out
 instead of cancelling it. Raising (c > 0) and lowering (c < 0) the hop are two such families, since the
-torque limit can close one direction and not the other.
+torque limit can close one direction and not the other. The correction is on for both actuators but where
+the optimum's touchdown grazes (`DEFAULT_APEX_GAIN`, `GRAZING`).
 
 Frames and units: states in each phase's layout (`dynamics.LAYOUTS`), lengths [l0], velocities [l0 / time],
 T_m [m0 g l0 / rad]; the gains K [T_m per state unit] give T_m = T_ref - K (x - x_ref), clamped to +-T_mmax
@@ -255,18 +256,33 @@ return map, largest multiplier): 0.7 puts the correction's own mode at 0.24-0.42
 torque has room both ways (0.31-0.53 at 0.5); 0.8 and 1.0 make it erratic where one direction is nearly closed
 (ballscrew-sea-mech 1.00 at 0.8)."""
 REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
-DEFAULT_APEX_GAIN = {"pea": 0.0, "sea": 1.0}
-"""Measured (Monte Carlo, 100 draws of 5 % errors, 20 hops, dt 1e-3; BENCHMARKS.md "Robustness"): the SEA's
-proportional LQR leaves the apex off target under a parameter error and the correction brings it back
-(frictionless-sea-el and ballscrew-sea-therm: 100 % and 99 % of runs within 5 % of the fall height over
-hops 3-20); under a PEA's LQR a parameter error excites a hop-to-hop alternation that the correction's
-integral action amplifies (ballscrew-pea-therm, k +5 %: the apex swings 1.27-1.35 by hop 12 against
-1.305-1.306 without it), so for PEA it is off. Measured again with the correction as it is now (200 draws
-of seed 1, 20 hops, dt 1e-3): on six PEA optima it takes the steady apex p95 from 0.4-0.9 % to 0.12-0.68 %
-(knee-pea-el on target 96 -> 99 %) at the same median cost, but on the two whose touchdown is grazing it
-excites that alternation in the nominal hop itself: frictionless-pea-therm's nominal hop costs 38x the
-optimiser's at dt 2.5e-4 (1.054x without it), ballscrew-pea-therm's steady p95 goes 4.8 -> 13 %. Turning it
-on for PEA waits for a rule that keeps it off where the touchdown is grazing."""
+DEFAULT_APEX_GAIN = {"pea": 1.0, "sea": 1.0}
+"""On for both actuators, but where the optimum's touchdown is grazing (`GRAZING`). The SEA's proportional LQR
+leaves the apex off target under a parameter error and the correction brings it back. On the seven PEA
+optima whose touchdown does not graze, the robustness study (1000 draws of 5 % errors, seed 0, 20 hops, dt
+1e-3; on target within 5 % of the fall height over hops 3-20) measured, without / with it: on target 94-100 %
+-> 99-100 % on six (knee-pea-el 94 -> 98 %) and 71 % either way on knee-pea-mech, whose raising the torque
+limit closes; steady apex p95 0.4-1.3 % -> 0.1-0.7 % on the six; the median cost increase within 0.2 points;
+the largest closed-loop multiplier up from 0.004-0.14 to 0.19-0.48, the correction's own hop-to-hop mode."""
+GRAZING = 0.1
+"""A touchdown whose foot arrives at less than this share of the body's speed (`touchdown_foot_speed`) is
+grazing: its time is ill-conditioned in every error that moves the foot, and the per-hop correction there
+excites a hop-to-hop alternation instead of removing the apex error (frictionless-pea-therm, foot at 0.3 %
+of the body's speed: its nominal hop under the LQR 38x the optimiser's cost at dt 2.5e-4 with the correction,
+1.054x without; ballscrew-pea-therm, 6.1 %: steady p95 4.8 -> 13 %), so there it is off. The other optima's
+feet arrive at 13-149 % of the body's speed."""
+
+
+def touchdown_foot_speed(solution: Solution) -> float:
+    """The foot's speed at the optimum's touchdown as a share of the body's, |yd - ld| / |yd| [-]: the rate at
+    which the touchdown guard (foot height y - l = 0) is crossed, against the body's fall. The touchdown's
+    saltation matrix divides by it, so near 0 (a grazing touchdown: the leg pulls the foot up to rest as
+    it arrives, which spares the impact loss) the touchdown time, and the hop after it, is ill-conditioned
+    in every parameter that moves the foot's height."""
+    x = solution.trajectory.phases[0].x[-1]
+    names = LAYOUTS[solution.problem.actuator].flight
+    yd, ld = x[names.index("yd")], x[names.index("ld")]
+    return float(abs(yd - ld) / max(abs(yd), 1e-12))
 
 
 class BatchLaw:
@@ -300,7 +316,9 @@ class BatchLaw:
         self.mass = solution.params.m1 + solution.params.m2
         self.foot_share = solution.params.m2 / self.mass
         self.apex_height = solution.params.apex_height
-        self.apex_gain = DEFAULT_APEX_GAIN[act] if apex_gain is None else apex_gain
+        if apex_gain is None:
+            apex_gain = DEFAULT_APEX_GAIN[act] if touchdown_foot_speed(solution) >= GRAZING else 0.0
+        self.apex_gain = apex_gain
         self.latency = latency  # how late the simulation sees touchdown and lift-off [time]
         self.rise = (lqr.raise_.rise, lqr.lower.rise)  # apex change per unit c, raising and lowering [l0]
         self.tau, self.X, self.T, self.K = [], [], [], []

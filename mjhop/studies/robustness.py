@@ -189,19 +189,26 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
-CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr",)}
-"""The modules whose code is each controller (besides `mjhop.sim.batch`, the simulation and books all share)."""
+SIMULATION_MODULES = ("sim.batch", "sim.runstate", "sim.mjcf", "sim.control")
+"""The modules every run's numbers come from, whatever its controller: the batch simulation and its books
+(batch, runstate), the MuJoCo model (mjcf), the reference and the model's actuator set-up (control)."""
+
+CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr", "model.dynamics")}
+"""The modules whose code is each controller beyond SIMULATION_MODULES (the LQR is designed on the optimiser's
+model)."""
 
 
 def controller_fingerprint(mode: str) -> str:
-    """The fingerprint of the code that makes controller `mode` (CONTROLLER_MODULES, `code_fingerprint`): a
-    published result records it, so a change to a controller's code shows the result as stale."""
+    """The fingerprint of the code that makes the runs under controller `mode` (SIMULATION_MODULES and
+    CONTROLLER_MODULES, `code_fingerprint`): a published result records it, so a change to the controller's
+    code, or to the simulation and books that measure it, shows the result as stale."""
     import importlib
     import inspect
 
     if mode not in MODES:
         raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
-    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in CONTROLLER_MODULES[mode]]
+    names = dict.fromkeys(SIMULATION_MODULES + CONTROLLER_MODULES[mode])
+    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
     return code_fingerprint(mode, *sources)
 
 
@@ -261,7 +268,7 @@ STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after
 
 NOMINAL_TIMESTEP = 2.5e-4
 """[time] The nominal check's time step, a quarter of the Monte Carlo's: a grazing touchdown (the foot arriving
-nearly at rest, `stability.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
+nearly at rest, `lqr.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
 nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
 (ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s.
 The study's closed-loop multiplier under the LQR is measured at this step too: at 1e-3 it moves with the

@@ -56,18 +56,6 @@ def coordinates(actuator: str) -> tuple[str, ...]:
     return (*(n for n in LAYOUTS[actuator].flight if n != "yd"), "theta")
 
 
-def touchdown_foot_speed(solution: Solution) -> float:
-    """The foot's speed at the optimum's touchdown as a share of the body's, |yd - ld| / |yd| [-]: the rate at
-    which the touchdown guard (foot height y - l = 0) is crossed, against the body's fall. The touchdown's
-    saltation matrix divides by it, so near 0 (a grazing touchdown: the leg pulls the foot up to rest as
-    it arrives, which spares the impact loss) the touchdown time, and the hop after it, is ill-conditioned
-    in every parameter that moves the foot's height."""
-    x = solution.trajectory.phases[0].x[-1]
-    names = LAYOUTS[solution.problem.actuator].flight
-    yd, ld = x[names.index("yd")], x[names.index("ld")]
-    return float(abs(yd - ld) / max(abs(yd), 1e-12))
-
-
 # --- the optimiser's model -------------------------------------------------------------------------------------
 @cache
 def _variational(actuator: str, phase: str, cols: int) -> tuple[ca.Function, ca.Function]:
