@@ -269,8 +269,10 @@ GRAZING = 0.1
 grazing: its time is ill-conditioned in every error that moves the foot, and the per-hop correction there
 excites a hop-to-hop alternation instead of removing the apex error (frictionless-pea-therm, foot at 0.3 %
 of the body's speed: its nominal hop under the LQR 38x the optimiser's cost at dt 2.5e-4 with the correction,
-1.054x without; ballscrew-pea-therm, 6.1 %: steady p95 4.8 -> 13 %), so there it is off. The other optima's
-feet arrive at 13-149 % of the body's speed."""
+1.054x without; ballscrew-pea-therm, 6.1 %: steady p95 4.8 -> 13 %), so there it is off. A smaller gain does
+not help (200 draws of seed 1, dt 1e-3, gain 0 / 0.2 / 0.5: ballscrew-pea-therm on target 59.5 / 57.5 / 54.5 %,
+frictionless-pea-therm's nominal hop at dt 2.5e-4 1.055x / 1.20x / 5.05x the optimiser's cost). The other
+optima's feet arrive at 13-149 % of the body's speed."""
 
 
 def touchdown_foot_speed(solution: Solution) -> float:
