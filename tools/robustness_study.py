@@ -449,17 +449,20 @@ def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
 
     def count(keys) -> str:
         tally = {a: sum(winners[k] == a for k in keys) for a in ("PEA", "SEA", "equal")}
-        return ", ".join(f"{a} {n}" for a, n in tally.items() if n) + f" of {len(keys)}"
+        parts = [f"{a} {n}" for a, n in tally.items() if n]
+        return ", ".join(parts) + ("," if len(parts) > 1 else "") + f" of {len(keys)}"
 
     pea = sum(v == "PEA" for v in winners.values())
     sea = sum(v == "SEA" for v in winners.values())
+    ties = sum(v == "equal" for v in winners.values())
+    equal = f" (equal in {ties})" if ties else ""
     by_cost = "; ".join(f"C_{c}: {count([k for k in winners if k[1] == c])}" for c in COST_FUNCTIONS)
     by_transmission = "; ".join(f"{t}: {count([k for k in winners if k[0] == t])}" for t in TRANSMISSIONS)
     return [
         f"In words: with the same controller on both, PEA is on target more often in {pea} of the "
-        f"{len(winners)} (transmission, cost) pairs and SEA in {sea}; the conjecture that PEA's energy-optimal "
-        f"motions are the more fragile holds in the {sea} where SEA is ahead. By cost function ({by_cost}); by "
-        f"transmission ({by_transmission})."
+        f"{len(winners)} (transmission, cost) pairs and SEA in {sea}{equal}; the conjecture that PEA's energy-optimal "
+        f"motions are the more fragile holds in the {sea} where SEA is ahead. By cost function: {by_cost}. By "
+        f"transmission: {by_transmission}."
     ]
 
 
