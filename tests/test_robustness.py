@@ -187,3 +187,21 @@ def test_the_summary_tells_a_low_miss_from_a_high_one():
     runs = rb.Runs(np.zeros((n, 10)), np.array([5, 5, 5, 2]), apex, np.zeros((n, 5, 3)), np.zeros(n), 1, 1.0)
     s = rb.summary(runs, sol, 5)
     assert (s["on_target_fall_steady"], s["missed_high_steady"], s["missed_low_steady"]) == (0.25, 0.25, 0.25)
+
+
+def test_the_steady_p95_by_side_leaves_the_other_sides_hops_on_the_apex():
+    """`steady_p95_by_side`: with every hop of one side put on the apex, the steady p95 is that of the other
+    side's errors alone, so 10 % of the steady hops 5 % too low and none too high give a low-side p95 of 5 %
+    and a high-side p95 of 0, while `summary`'s p95 of both sides together is the larger of the two; a run
+    that fell counts only its hops made."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    apex = np.full((10, 12), 1.3)  # 10 runs, hops 3-12 steady: 100 steady hops
+    apex[:, 2] = 1.3 * 0.95  # every run's first steady hop 5 % too low: 10 of 100
+    apex[0, 3] = 1.3 * 1.01  # one hop 1 % too high
+    apex[9, 11] = np.nan  # a run that fell in its last hop
+    n = len(apex)
+    runs = rb.Runs(np.zeros((n, 10)), np.full(n, 12), apex, np.zeros((n, 12, 3)), np.zeros(n), 1, 1.0)
+    sides = rb.steady_p95_by_side(runs, sol)
+    assert sides["low"] == pytest.approx(0.05)
+    assert sides["high"] == pytest.approx(0.0)
+    assert rb.summary(runs, sol, 12)["apex_error_p95_steady"] == pytest.approx(max(sides.values()))

@@ -19,7 +19,10 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail;
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
-   the median of their costs against the optimum's: where it is above the bound, no controller meets it.
+   the median of their costs against the optimum's: where it is above the bound, no controller meets it;
+7. where the LQR's steady p95 misses its bound, the same p95 with the hops of one side only
+   (`robustness.steady_p95_by_side`): where the other side's alone meets the bound and the torque limit
+   closes the way back from this side, the miss is out of reach.
 
 Each row records the content hash of the optimum it was computed from and the fingerprint of the code of
 each controller and of the simulation that measures it (`robustness.controller_fingerprint`); a row whose
@@ -105,7 +108,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
     options = {
         "open-loop": rb.StudyOptions(mode="open-loop", hops=hops),
         "tracking": rb.StudyOptions(mode="tracking", hops=hops),
-        "lqr": rb.StudyOptions(mode="lqr", hops=hops, weights=replace(lqr.Weights(), scale=tuned["scale"])),
+        "lqr": lqr_options(tuned["scale"], hops),
     }
     out.update(
         {
@@ -148,6 +151,11 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         out["single_failures_lqr"] = previous["single_failures_lqr"]
         out["reach"] = previous["reach"] if "reach" in previous else reach(sol, options["lqr"])
     return out
+
+
+def lqr_options(scale: float, hops: int) -> rb.StudyOptions:
+    """The Monte Carlo's options under the LQR at weight scale `scale`."""
+    return rb.StudyOptions(mode="lqr", hops=hops, weights=replace(lqr.Weights(), scale=scale))
 
 
 def check_steps(options: dict[str, rb.StudyOptions]) -> dict[str, float]:
@@ -193,6 +201,54 @@ def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
         "increase": [f.increase for f in found],
         "wall_s": sum(f.wall_s for f in found),
     }
+
+
+def p95_sides(sol, row: dict, samples: int, hops: int) -> dict:
+    """The LQR Monte Carlo of a row run again (the same draws, seed 0, and weight) for its steady p95 by side
+    (`robustness.steady_p95_by_side`). Keyed by the optimum, the LQR's code, its weight and the draws; a run
+    that does not reproduce the row's steady p95 is an error, since the row is then not what this code makes."""
+    options = lqr_options(row["lqr_weights"]["scale"], hops)
+    runs = rb.simulate(sol, rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD), options)
+    again = rb.summary(runs, sol, hops)["apex_error_p95_steady"]
+    if not np.isclose(again, row["monte_carlo"]["lqr"]["apex_error_p95_steady"], rtol=1e-9, atol=0.0):
+        raise RuntimeError(
+            f"{sol.name}: the LQR Monte Carlo run again gives a steady p95 of {again:.6g}, the row "
+            f"{row['monte_carlo']['lqr']['apex_error_p95_steady']:.6g}: recompute the row"
+        )
+    return {"of": _p95_sides_key(sol, row, samples), **rb.steady_p95_by_side(runs, sol)}
+
+
+def _p95_sides_key(sol, row: dict, samples: int) -> list:
+    return [sol.content_sha256(), rb.controller_fingerprint("lqr"), row["lqr_weights"]["scale"], samples]
+
+
+def _over_p95_bound(row: dict) -> bool:
+    p95 = row["monte_carlo"]["lqr"].get("apex_error_p95_steady")
+    return not (p95 is not None and np.isfinite(p95) and p95 <= verdicts.ROBUSTNESS["steady_p95"])
+
+
+def p95_verdict(row: dict) -> str:
+    """Whether the LQR's steady p95 meets its bound and, where not, whether it is out of reach: the p95 of
+    the other side's hops alone meets the bound (`robustness.steady_p95_by_side`) while the torque limit
+    closes the correction towards this side's hops (`reach`, as in `reach_verdict`)."""
+    if not _over_p95_bound(row):
+        return "within the bound"
+    sides, r = row.get("p95_sides"), row["reach"]
+    if not sides:
+        return "not shown out of reach (no p95 by side)"
+    bound = verdicts.ROBUSTNESS["steady_p95"]
+    for side, other, way, verb in (("low", "high", "raise", "raising"), ("high", "low", "lower", "lowering")):
+        if sides[other] <= bound and r[way]["mujoco"] < r["band"]:
+            return (
+                f"out of reach (the too-{side} hops, {verb} closed by the torque limit; without them "
+                f"{sides[other]:.1%})"
+            )
+    return "not shown out of reach"
+
+
+def _p95_cells(row: dict) -> str:
+    sides = row.get("p95_sides")
+    return f"{_pct(sides['low'], '.1%')} / {_pct(sides['high'], '.1%')}" if sides else "–"
 
 
 def _pct(v, spec=".0%") -> str:
@@ -412,7 +468,10 @@ def _reach_section(results: dict) -> list[str]:
         "share of stance shown). Foot at touchdown: the foot's speed as a share of the body's "
         "(`lqr.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
         "as it arrives, sparing the impact loss) and its timing is ill-conditioned in every error that moves "
-        "the foot. Cost floor: the median cost increase of the first draws of the Monte Carlo above, each "
+        "the foot. Steady p95 by side, where the steady p95 misses its bound: the p95 with only the too-low "
+        "hops counted (each too-high one as on the apex) and with only the too-high ones; where the other side's "
+        "alone meets the bound and the torque limit closes the way back from this side, that p95 is out of "
+        "reach. Cost floor: the median cost increase of the first draws of the Monte Carlo above, each "
         "optimised again as a hopper of its own at the optimum's design (`mjhop.studies.floor`: the best hop "
         "the optimiser finds for it next to the optimum's motion), against the LQR's median increase per unit "
         "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
@@ -421,8 +480,9 @@ def _reach_section(results: dict) -> list[str]:
         "| optimum | weight scale (tuning: on target / nominal cost ratio / multiplier per scale) | "
         "misses low / high | "
         "reach raise / lower [l0] | "
-        "band [l0] | stance at T_mmax | foot at touchdown | verdict | cost: LQR / floor (draws) | cost verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "band [l0] | stance at T_mmax | foot at touchdown | verdict | steady p95: too low / too high only | "
+        "p95 verdict | cost: LQR / floor (draws) | cost verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, row in results.items():
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
@@ -435,7 +495,8 @@ def _reach_section(results: dict) -> list[str]:
             f"| {name} | {w['scale']:g} ({tuning}) | {_pct(mc.get('missed_low_steady'))} / "
             f"{_pct(mc.get('missed_high_steady'))} | {r['raise']['mujoco']:.4f} / {r['lower']['mujoco']:.4f} | "
             f"{r['band']:.4f} | {r['stance_at_limit']:.0%} | {_pct(row.get('touchdown_foot_speed'), '.1%')} | "
-            f"{reach_verdict(row)} | {_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
+            f"{reach_verdict(row)} | {_p95_cells(row)} | {p95_verdict(row)} | "
+            f"{_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
             + (f"{_pct(fl.get('median_increase'), '+.1%')} ({fl['converged']} of {fl['draws']})" if fl else "–")
             + f" | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
         )
@@ -505,6 +566,13 @@ def main() -> None:
     results = {n: results[n] for n in order if n in results and n in sols}
     for name, row in results.items():  # a property of the optimum itself: cheap, always from the shipped one
         row["touchdown_foot_speed"] = lqr.touchdown_foot_speed(sols[name])
+    for name, row in results.items():
+        if not _over_p95_bound(row):
+            row.pop("p95_sides", None)
+        elif (row.get("p95_sides") or {}).get("of") != _p95_sides_key(sols[name], row, samples["lqr"]):
+            row["p95_sides"] = p95_sides(sols[name], row, samples["lqr"], args.hops)
+            print(name, "steady p95 by side", flush=True)
+            atomic_write_text(path, dumps(results, indent=1))
     with Progress() as progress:
         for name, row in results.items():
             if not _over_cost_bound(row, sols[name].problem.cost_fn):

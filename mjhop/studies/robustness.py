@@ -348,6 +348,16 @@ def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
     }
 
 
+def steady_p95_by_side(runs: Runs, solution: Solution) -> dict[str, float]:
+    """The steady apex error's p95 (hops STEADY_FROM + 1 to H, relative to the apex height, as in `summary`)
+    with the hops of one side only: "low" counts each too-high hop as on the apex, "high" each too-low one.
+    Each is the p95 a controller would leave if it put every hop of the other side on the apex, so it says
+    whether a steady p95 above its bound comes from the side whose correction the torque limit closes."""
+    height = solution.params.apex_height
+    deviation = (runs.apex[:, STEADY_FROM:] - height) / height
+    return {"low": _p95(np.maximum(-deviation, 0.0)), "high": _p95(np.maximum(deviation, 0.0))}
+
+
 def _p95(a: np.ndarray) -> float:
     finite = a[np.isfinite(a)]
     return float(np.percentile(finite, 95)) if len(finite) else math.nan
