@@ -87,3 +87,10 @@ def test_robustness_verdict_names_every_bound_it_misses(nominal, mc, multiplier,
     assert v.passes == (not missed)
     assert [m.split(" ")[0] for m in v.misses] == [w.split(" ")[0] for w in missed]
     assert all(any(m.startswith(w) for m in v.misses) for w in missed)
+
+
+def test_the_steady_p95_bound_is_met_at_it_and_not_above_or_unmeasured():
+    """`steady_p95_met`: at most ROBUSTNESS's steady_p95 meets it; above it, None or nan (not measured) do not."""
+    bound = verdicts.ROBUSTNESS["steady_p95"]
+    assert verdicts.steady_p95_met(bound) and verdicts.steady_p95_met(0.0)
+    assert not any(verdicts.steady_p95_met(v) for v in (bound * 1.001, None, float("nan")))

@@ -20,9 +20,9 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
    the median of their costs against the optimum's: where it is above the bound, no controller meets it;
-7. where the LQR's steady p95 misses its bound, the same p95 with the hops of one side only
-   (`robustness.steady_p95_by_side`): where the other side's alone meets the bound and the torque limit
-   closes the way back from this side, the miss is out of reach.
+7. the LQR Monte Carlo's steady p95 with the hops of one side only (`robustness.steady_p95_by_side`, from the
+   same runs): where the p95 misses its bound, the other side's alone meets it and the torque limit closes
+   the way back from this side, the miss is out of reach.
 
 Each row records the content hash of the optimum it was computed from and the fingerprint of the code of
 each controller and of the simulation that measures it (`robustness.controller_fingerprint`); a row whose
@@ -133,14 +133,17 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         if "lqr" in redo or "nominal_at_monte_carlo_step" not in previous
         else previous["nominal_at_monte_carlo_step"]
     )
-    out["monte_carlo"] = {
-        mode: rb.summary(
-            rb.simulate(sol, rb.monte_carlo(samples[mode], 0, rb.DEFAULT_SPREAD), options[mode]), sol, hops
-        )
-        if mode in redo or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]
-        else previous["monte_carlo"][mode]
-        for mode in CONTROLLERS
-    }
+    out["monte_carlo"] = {}
+    for mode in CONTROLLERS:
+        if mode in redo or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]:
+            runs = rb.simulate(sol, rb.monte_carlo(samples[mode], 0, rb.DEFAULT_SPREAD), options[mode])
+            out["monte_carlo"][mode] = rb.summary(runs, sol, hops)
+            if mode == "lqr":  # the p95 verdict's sides, from the same runs (`p95_verdict`)
+                out["p95_sides"] = rb.steady_p95_by_side(runs, sol)
+        else:
+            out["monte_carlo"][mode] = previous["monte_carlo"][mode]
+            if mode == "lqr" and "p95_sides" in previous:
+                out["p95_sides"] = previous["p95_sides"]
     out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, steps)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
@@ -203,28 +206,8 @@ def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
     }
 
 
-def p95_sides(sol, row: dict, samples: int, hops: int) -> dict:
-    """The LQR Monte Carlo of a row run again (the same draws, seed 0, and weight) for its steady p95 by side
-    (`robustness.steady_p95_by_side`). Keyed by the optimum, the LQR's code, its weight and the draws; a run
-    that does not reproduce the row's steady p95 is an error, since the row is then not what this code makes."""
-    options = lqr_options(row["lqr_weights"]["scale"], hops)
-    runs = rb.simulate(sol, rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD), options)
-    again = rb.summary(runs, sol, hops)["apex_error_p95_steady"]
-    if not np.isclose(again, row["monte_carlo"]["lqr"]["apex_error_p95_steady"], rtol=1e-9, atol=0.0):
-        raise RuntimeError(
-            f"{sol.name}: the LQR Monte Carlo run again gives a steady p95 of {again:.6g}, the row "
-            f"{row['monte_carlo']['lqr']['apex_error_p95_steady']:.6g}: recompute the row"
-        )
-    return {"of": _p95_sides_key(sol, row, samples), **rb.steady_p95_by_side(runs, sol)}
-
-
-def _p95_sides_key(sol, row: dict, samples: int) -> list:
-    return [sol.content_sha256(), rb.controller_fingerprint("lqr"), row["lqr_weights"]["scale"], samples]
-
-
 def _over_p95_bound(row: dict) -> bool:
-    p95 = row["monte_carlo"]["lqr"].get("apex_error_p95_steady")
-    return not (p95 is not None and np.isfinite(p95) and p95 <= verdicts.ROBUSTNESS["steady_p95"])
+    return not verdicts.steady_p95_met(row["monte_carlo"]["lqr"].get("apex_error_p95_steady"))
 
 
 def p95_verdict(row: dict) -> str:
@@ -566,13 +549,6 @@ def main() -> None:
     results = {n: results[n] for n in order if n in results and n in sols}
     for name, row in results.items():  # a property of the optimum itself: cheap, always from the shipped one
         row["touchdown_foot_speed"] = lqr.touchdown_foot_speed(sols[name])
-    for name, row in results.items():
-        if not _over_p95_bound(row):
-            row.pop("p95_sides", None)
-        elif (row.get("p95_sides") or {}).get("of") != _p95_sides_key(sols[name], row, samples["lqr"]):
-            row["p95_sides"] = p95_sides(sols[name], row, samples["lqr"], args.hops)
-            print(name, "steady p95 by side", flush=True)
-            atomic_write_text(path, dumps(results, indent=1))
     with Progress() as progress:
         for name, row in results.items():
             if not _over_cost_bound(row, sols[name].problem.cost_fn):

@@ -163,6 +163,12 @@ def cost_increase_met(increase: float | None, cost_fn: str) -> bool:
     return increase is not None and increase <= ROBUSTNESS[cost_increase_key(cost_fn)]
 
 
+def steady_p95_met(p95: float | None) -> bool:
+    """Whether a Monte Carlo's steady apex error p95 [-] meets ROBUSTNESS's bound (None or nan, not measured,
+    does not)."""
+    return p95 is not None and p95 <= ROBUSTNESS["steady_p95"]
+
+
 def robustness(
     nominal: Mapping[str, float],
     monte_carlo: Mapping[str, float],
