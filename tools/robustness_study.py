@@ -95,6 +95,8 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         redo = set(CONTROLLERS)
     else:
         out = {"motor_constant": previous["motor_constant"]}
+        if "cost_floor" in previous:  # the optimum's own, whatever the controllers (`main` checks its key)
+            out["cost_floor"] = previous["cost_floor"]
         redo = {m for m in CONTROLLERS if previous.get("controllers", {}).get(m) != fingerprints[m]}
     if "missed_low_steady" not in previous["monte_carlo"].get("lqr", {}):
         redo.add("lqr")  # a summary without the misses' directions, which the reach verdict needs
