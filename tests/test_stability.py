@@ -78,3 +78,24 @@ def test_a_piece_of_the_lqr_loop_is_linear_in_its_correction():
     assert (up - mid) == pytest.approx(-(down - mid), rel=1e-9, abs=1e-12)
     up, mid, down = command(law)
     assert (up - mid) != pytest.approx(-(down - mid), rel=1e-3)
+
+
+def test_a_pieces_correction_column_is_the_response_on_its_own_side():
+    """Within a piece of the LQR's loop the apex moves per unit c as the law's rise on that side says (its
+    gain is set on that rise), measured by a one-sided difference: on ballscrew-sea-mech, whose stance sits
+    at T_mmax for 75 % of its time, the family's mirror image is clipped by the torque limit, and a central
+    difference across c = 0 would average the family's response with the clipped one (0.195 against 0.28)."""
+    from dataclasses import replace
+
+    from mjhop.sim import batch, lqr
+
+    sol = load(OPTIMA / "ballscrew-sea-mech.json")
+    options = batch.StudyOptions(mode="lqr", hops=1, timestep=2.5e-4, weights=replace(lqr.Weights(), scale=0.1))
+    law = batch.lqr_law(sol, options)
+    piece = stability.one_sided(law, lqr.design(sol, options.weights), sol, "lower")
+    c_step = 0.01
+    one_sided, names = stability._central_differences(sol, options, 1e-3, False, c_step, piece, c_side=-1.0)
+    central, _ = stability._central_differences(sol, options, 1e-3, False, c_step, piece)
+    y, c = names.index("y"), names.index("c")
+    assert one_sided[y, c] == pytest.approx(law.rise[1], rel=0.1)
+    assert central[y, c] < 0.85 * law.rise[1]

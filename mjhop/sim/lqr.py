@@ -252,13 +252,10 @@ MOTOR_COORDINATE = {"pea": "l", "sea": "u"}  # the coordinate the motor drives (
 MAX_CORRECTION = 1.0  # |c| at most: T_mmax at the motor's fastest point on top of the feed-forward (anti-windup)
 CORRECTION_RATE = 0.7
 """The share of an apex error the correction removes per hop (in the linear model). Measured (MuJoCo closed-loop
-return map, largest multiplier): 0.7 puts the correction's own mode at 0.24-0.42 on the SEA optima whose stance
-torque has room both ways (0.31-0.53 at 0.5); 0.8 and 1.0 make it erratic where one direction is nearly closed
-(ballscrew-sea-mech 1.00 at 0.8). Where a direction is nearly closed the mode is slower than the rate intends,
-since the rise it divides by is measured at c = +-PROBE (`batch.lqr_law`) and the response at smaller c is
-weaker: ballscrew-sea-mech (raising reach 0.0052 l0) at dt 2.5e-4 has its largest multiplier at 0.774 / 0.578 /
-0.446 / 0.371 with the apex gain at 0.5 / 1 / 1.4 / 1.7, its Monte Carlo the same at each (200 draws of seed 1:
-on target 73 %, steady p95 1.23 %; the integral action's steady state does not depend on its gain)."""
+return map at dt 2.5e-4, largest multiplier, `stability.closed_loop_map`): 0.7 puts it at 0.19-0.43 on the 16
+optima with the correction on; at 0.5 / 0.7 / 0.8 / 1.0, ballscrew-sea-mech (75 % of its stance at T_mmax,
+raising closed) 0.528 / 0.408 / 0.361 / 0.299 and frictionless-sea-mech (room both ways) 0.508 / 0.283 /
+0.152 / 0.147. The faster rates are not measured on the Monte Carlo, so the rate stays at 0.7."""
 REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
 DEFAULT_APEX_GAIN = {"pea": 1.0, "sea": 1.0}
 """On for both actuators, but where the optimum's touchdown is grazing (`GRAZING`). The SEA's proportional LQR

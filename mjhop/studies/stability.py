@@ -279,7 +279,13 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     slopes (measured: frictionless-sea-mech 0.87 averaged, 0.43 at its largest piece; knee-sea-therm's
     lowering piece above its average). So the map is measured piece by piece (`one_sided`; a direction
     that the torque limit closes keeps c at 0, the LQR without the correction there) and the piece with the
-    largest multiplier is returned, its method naming it."""
+    largest multiplier is returned, its method naming it. Within a piece the column of c is a one-sided
+    difference on the piece's own side (c = +-c_step against c = 0): the other side of a piece is the
+    family's mirror image, which the plant does not follow where the torque limit clips it, so a central
+    difference there averages the family's response with a clipped one (ballscrew-sea-mech, 75 % of its
+    stance at T_mmax, dt 2.5e-4: the lowering piece's apex per unit c 0.195 across the mirror against 0.27
+    on its own side, its multiplier 0.58 against the 0.30 hop-to-hop decay of c that a run of the study's
+    law shows from c = -0.01)."""
     from mjhop.sim import batch, control, lqr
 
     act, mode = solution.problem.actuator, options.mode
@@ -302,7 +308,8 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
             c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros(1, bool))[0]))
         else:
             piece, c_step = law.replaced(apex_gain=0.0), 0.0
-        jac, names = _central_differences(solution, options, step, False, c_step, piece)
+        side = 1.0 if direction == "raise" else -1.0
+        jac, names = _central_differences(solution, options, step, False, c_step, piece, c_side=side)
         method = f"MuJoCo finite differences under lqr (dt {options.timestep:g}), the {direction} piece"
         pieces.append(ReturnMap(solution.name, method, names, jac))
     return max(pieces, key=lambda m: m.largest)
@@ -322,8 +329,12 @@ def one_sided(law, design, solution: Solution, direction: str):
     return piece.replaced(rise=(rise, rise), apex_gain=law.apex_gain)
 
 
-def _central_differences(solution: Solution, options, step: float, on_clock: bool, c_step: float, law):
-    """(Jacobian, coordinate names) of one hop's apex-to-apex map by central differences (`closed_loop_map`)."""
+def _central_differences(
+    solution: Solution, options, step: float, on_clock: bool, c_step: float, law, *, c_side: float = 0.0
+):
+    """(Jacobian, coordinate names) of one hop's apex-to-apex map by central differences (`closed_loop_map`);
+    c_side +1 or -1 makes c's column a one-sided difference on that side of c = 0 (c = c_side x c_step
+    against c = 0: a piece of the LQR's loop, `one_sided`)."""
     from mjhop.studies import robustness as rb
 
     act = solution.problem.actuator
@@ -340,6 +351,8 @@ def _central_differences(solution: Solution, options, step: float, on_clock: boo
                 offsets[r, state_coords[k]] = sign * steps[k]
             elif names[k] == "theta":
                 clocks[r] = sign * steps[k]
+            elif c_side:
+                cs[r] = c_side * steps[k] if sign > 0 else 0.0
             else:
                 cs[r] = sign * steps[k]
     one_hop = replace(options, hops=1)
@@ -360,5 +373,6 @@ def _central_differences(solution: Solution, options, step: float, on_clock: boo
     if c_step:
         ends.append(runs.apex_controller[:, 0, None])
     end = np.hstack(ends)
-    jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / (2 * steps[k]) for k in range(dim)])
+    spans = [2 * h for h in steps[:-1]] + [c_side * steps[-1] if c_side and c_step else 2 * steps[-1]]
+    jac = np.column_stack([(end[2 * k] - end[2 * k + 1]) / spans[k] for k in range(dim)])
     return jac, tuple(names)
