@@ -42,6 +42,9 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     assert not floorless, f"a cost over its bound without the shipped optimum's cost floor: {floorless}"
     coarse = [n for n, row in rows.items() if row["nominal"]["lqr"].get("timestep") != rb.NOMINAL_TIMESTEP]
     assert not coarse, f"a nominal check under the LQR at another step than NOMINAL_TIMESTEP: {coarse}"
+    measure = rb.measurement_fingerprint()
+    remeasure = [n for n, row in rows.items() if row["multipliers"].get("measure") != measure]
+    assert not remeasure, f"multipliers measured by other code than today's: {remeasure}"
     coarse = [n for n, row in rows.items() if row["multipliers"].get("lqr MuJoCo timestep") != rb.NOMINAL_TIMESTEP]
     assert not coarse, f"the LQR's closed-loop multiplier at another step than NOMINAL_TIMESTEP: {coarse}"
     over_p95 = [n for n, row in rows.items() if not steady_p95_met(row["monte_carlo"]["lqr"]["apex_error_p95_steady"])]

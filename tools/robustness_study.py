@@ -27,8 +27,9 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
 Each row records the content hash of the optimum it was computed from and the fingerprint of the code of
 each controller and of the simulation that measures it (`robustness.controller_fingerprint`); a row whose
 optimum changed is computed again, and a row whose fingerprint changed has that controller's numbers computed
-again (`tests/test_docs.py` fails
-while docs/robustness holds a stale row).
+again; its multipliers record the fingerprint of the code that measures them (`robustness.measurement_fingerprint`),
+and are measured again, and the LQR's weight tuned again, when it changes (`tests/test_docs.py` fails while
+docs/robustness holds a stale row).
 Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
 """
 
@@ -65,7 +66,10 @@ def multipliers(
 ) -> dict:
     """The largest multipliers: open loop (variational and MuJoCo), and the closed loop under the baseline and
     the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`, measured at that
-    step, are taken from `previous`."""
+    step by today's measurement code (`robustness.measurement_fingerprint`), are taken from `previous`."""
+    measure = rb.measurement_fingerprint()
+    if previous.get("measure") != measure:
+        redo = set(CONTROLLERS)
     if "open-loop" in redo:
         out = {"open-loop variational": stability.variational_map(sol).largest}
         out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
@@ -81,6 +85,7 @@ def multipliers(
             except RuntimeError:
                 out[f"{mode} MuJoCo"] = None
         out[f"{mode} MuJoCo timestep"] = step[mode]
+    out["measure"] = measure
     return out
 
 
@@ -306,7 +311,9 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         f"(the baseline at dt 1e-3, the LQR at dt {rb.NOMINAL_TIMESTEP:g} as its nominal check: at 1e-3 its "
         "multiplier moves with the difference step, `tools/closed_loop_convergence.py`), under the LQR piece "
         "by piece of its per-hop correction (raising and lowering are two "
-        "families, so the loop is piecewise linear at c = 0; `stability.closed_loop_map`), the largest piece. "
+        "families, so the loop is piecewise linear at c = 0; `stability.closed_loop_map`), the largest piece, "
+        "the correction's column of each piece a one-sided difference on the piece's own side (its mirror "
+        "image is clipped where the stance sits at the torque limit). "
         "Below 1: the hop returns to the optimum by itself.",
         "",
         "| optimum | open loop (variational) | open loop (MuJoCo) | agree within 5 % | baseline | LQR |",
@@ -540,6 +547,7 @@ def main() -> None:
             and _tuned_as(row, TUNING)
             and "reach" in row
             and row["multipliers"].get("lqr MuJoCo timestep") == rb.NOMINAL_TIMESTEP
+            and row["multipliers"].get("measure") == rb.measurement_fingerprint()
             and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
         ):
             continue

@@ -212,6 +212,22 @@ def controller_fingerprint(mode: str) -> str:
     return code_fingerprint(mode, *sources)
 
 
+MEASUREMENT_MODULES = ("studies.stability", "model.dynamics", "sim.actuation", "sim.trace")
+"""The modules that measure the return maps beyond SIMULATION_MODULES: the maps themselves (stability), the
+variational equations' model (dynamics) and the open-loop MuJoCo hop's callback actuation and recording."""
+
+
+def measurement_fingerprint() -> str:
+    """The fingerprint of the code that measures a return map's multipliers (MEASUREMENT_MODULES and
+    SIMULATION_MODULES, `code_fingerprint`): a published multiplier records it, so a change to how the maps
+    are measured shows every multiplier, and every choice made on one (`tuning.WeightTuning`), as stale."""
+    import importlib
+    import inspect
+
+    names = dict.fromkeys(MEASUREMENT_MODULES + SIMULATION_MODULES)
+    return code_fingerprint(*(inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names))
+
+
 def code_fingerprint(*sources: str) -> str:
     """sha256 of Python sources as syntax trees without docstrings: formatting, comments and documentation
     do not count, any change to what the code does does."""

@@ -9,7 +9,14 @@ from dataclasses import dataclass, replace
 from mjhop.model.params import ParameterError
 from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
-from mjhop.studies.robustness import DEFAULT_SPREAD, ON_TARGET_GOAL, monte_carlo, nominal, summary
+from mjhop.studies.robustness import (
+    DEFAULT_SPREAD,
+    ON_TARGET_GOAL,
+    measurement_fingerprint,
+    monte_carlo,
+    nominal,
+    summary,
+)
 from mjhop.studies.stability import closed_loop_map
 from mjhop.verify.verdicts import ROBUSTNESS
 
@@ -61,16 +68,11 @@ class WeightTuning:
             )
 
     def record(self) -> dict:
-        """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the way
-        the multiplier is measured (`MULTIPLIER_MEASURE`)."""
+        """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the
+        fingerprint of the code that measures the multiplier (`robustness.measurement_fingerprint`)."""
         names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier")
-        extra = {"scales": list(self.scales), "multiplier_measure": MULTIPLIER_MEASURE}
+        extra = {"scales": list(self.scales), "multiplier_measure": measurement_fingerprint()}
         return {f: getattr(self, f) for f in names} | extra
-
-
-MULTIPLIER_MEASURE = "by piece"
-"""How `stability.closed_loop_map` measures the LQR's closed-loop multiplier: piece by piece of the per-hop
-correction's two directions, the largest (its docstring says why not across the kink)."""
 
 
 def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
