@@ -284,8 +284,8 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     family's mirror image, which the plant does not follow where the torque limit clips it, so a central
     difference there averages the family's response with a clipped one (ballscrew-sea-mech, 75 % of its
     stance at T_mmax, dt 2.5e-4: the lowering piece's apex per unit c 0.195 across the mirror against 0.27
-    on its own side, its multiplier 0.58 against the 0.30 hop-to-hop decay of c that a run of the study's
-    law shows from c = -0.01)."""
+    on its own side, its multiplier 0.58 across and 0.41 one-sided; a run of the study's law from c = -0.01
+    takes c to -0.003 in one hop)."""
     from mjhop.sim import batch, control, lqr
 
     act, mode = solution.problem.actuator, options.mode
