@@ -92,16 +92,23 @@ def test_the_nominal_hop_is_not_held_on_the_floor_past_lift_off():
 
 def test_the_correction_is_bounded_and_does_not_wind_up():
     """The per-hop correction moves against the apex error (up after a low apex, down after a high one),
-    stays within MAX_CORRECTION, and does not grow further while the stance torque sits at its limit."""
+    stays within MAX_CORRECTION, and does not grow in a direction while the stance torque sits at its limit
+    that way (raising: pushing along the motor's motion; lowering: braking), but grows the other way."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
     law = lqr.BatchLaw(lqr.design(sol), sol, apex_gain=1.0)
     low, high = np.array([1.2, 1.2]), np.array([1.4, 1.4])
-    up = law.correction_step(low, np.zeros(2), np.array([False, False]))
-    down = law.correction_step(high, np.zeros(2), np.array([False, False]))
+    free = np.zeros((2, 2), bool)
+    up = law.correction_step(low, np.zeros(2), free)
+    down = law.correction_step(high, np.zeros(2), free)
     assert np.all(up > 0) and np.all(down < 0)
     assert np.all(np.abs(up) <= lqr.MAX_CORRECTION) and np.all(np.abs(down) <= lqr.MAX_CORRECTION)
-    held = law.correction_step(low, up, np.array([True, False]))
+    pushing = np.array([[True, False], [False, False]])
+    held = law.correction_step(low, up, pushing)
     assert held[0] == up[0] and held[1] >= up[1]
+    lowered = law.correction_step(high, np.zeros(2), pushing)
+    np.testing.assert_array_equal(lowered, down)
+    braking = np.array([[False, True], [False, False]])
+    assert law.correction_step(high, down, braking)[0] == down[0]
 
 
 def test_a_direction_the_torque_limit_closes_is_not_used():
@@ -112,7 +119,7 @@ def test_a_direction_the_torque_limit_closes_is_not_used():
     design = lqr.design(sol)
     assert design.raise_.rise * lqr.MAX_CORRECTION < lqr.REACH <= design.lower.rise * lqr.MAX_CORRECTION
     law = lqr.BatchLaw(design, sol, apex_gain=1.0)
-    c = law.correction_step(np.array([1.2, 1.4]), np.zeros(2), np.zeros(2, bool))
+    c = law.correction_step(np.array([1.2, 1.4]), np.zeros(2), np.zeros((2, 2), bool))
     assert c[0] == 0.0 and c[1] < 0
 
 

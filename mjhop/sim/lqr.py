@@ -299,7 +299,7 @@ class BatchLaw:
     that the apex offset it holds changes by -apex_gain x CORRECTION_RATE x (apex error), through the rise
     per unit c of each direction (the design's, or as measured in the simulation it runs in); a direction
     whose rise at MAX_CORRECTION is below REACH is not used (the torque limit closes it), |c| <=
-    MAX_CORRECTION, and c does not grow while the stance torque sits at its limit."""
+    MAX_CORRECTION, and c does not grow in a direction while the stance torque sits at its limit that way."""
 
     def __init__(
         self,
@@ -435,8 +435,14 @@ class BatchLaw:
         return ctrl, kq, kv
 
     def correction_step(self, apex: np.ndarray, correction: np.ndarray, saturated: np.ndarray) -> np.ndarray:
-        """The per-hop correction after apexes at heights `apex` [l0]; `saturated`: the runs whose last stance
-        sat at the torque limit, whose correction does not grow further (anti-windup)."""
+        """The per-hop correction after apexes at heights `apex` [l0]. `saturated` (n, 2): per run, whether its
+        last stance sat at the torque limit for more than half its time doing positive work, and braking; c
+        does not grow in a direction whose torque sat there (anti-windup): raising (c > 0) adds torque along
+        the motor's motion, lowering against it (`_correction`), so only the limit on its own side closes a
+        direction. Measured (200 draws of seed 1, dt 1e-3), against the limit on either side closing both:
+        on target ballscrew-sea-mech 73.0 -> 76.0 %, knee-sea-therm 86 -> 93 %, knee-sea-mech 36.5 -> 40 %
+        (their stances at the limit pushing for 59-94 % of their time, so a high hop could not be lowered),
+        every miss left a low hop."""
         rise_up, rise_down = self.rise
         usable_up, usable_down = rise_up * MAX_CORRECTION >= REACH, rise_down * MAX_CORRECTION >= REACH
         if not self.apex_gain or not (usable_up or usable_down):
@@ -448,7 +454,8 @@ class BatchLaw:
                 wanted >= 0, wanted / rise_up if usable_up else 0.0, wanted / rise_down if usable_down else 0.0
             )
         grows = np.abs(new) > np.abs(correction)
-        new = np.where(saturated & grows, correction, new)
+        closed = np.where(new >= 0, saturated[:, 0], saturated[:, 1])
+        new = np.where(closed & grows, correction, new)
         return np.clip(new, -MAX_CORRECTION, MAX_CORRECTION)
 
 

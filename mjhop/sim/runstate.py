@@ -23,11 +23,14 @@ class StepBooks:
     therm: np.ndarray
     el: np.ndarray
     at_limit: np.ndarray
+    pushing: np.ndarray  # the torque doing positive work (along the motor's motion)
 
     @classmethod
     def of(cls, force: np.ndarray, omega: np.ndarray, tmax: float, K: np.ndarray) -> StepBooks:
         mech, therm = force * omega, force**2 / K[:, None]
-        return cls(np.maximum(mech, 0), therm, np.maximum(mech + therm, 0), np.abs(force) >= tmax * (1 - 1e-9))
+        return cls(
+            np.maximum(mech, 0), therm, np.maximum(mech + therm, 0), np.abs(force) >= tmax * (1 - 1e-9), mech > 0
+        )
 
 
 @dataclass
@@ -52,6 +55,7 @@ class RunState:
     previous: np.ndarray  # (n, 2 nq + 1) the state and time at the last step (apex interpolation)
     apex_time: np.ndarray  # (n, H) [time]
     apex_controller: np.ndarray  # (n, H) the per-hop controller state after each apex
+    stance_sat_push: np.ndarray  # time at the torque limit doing positive work in the current or last stance
 
     @classmethod
     def start(cls, n: int, H: int, nstate: int) -> RunState:
@@ -76,6 +80,7 @@ class RunState:
             np.full((n, nstate + 1), nan),
             np.full((n, H), nan),
             np.full((n, H), nan),
+            z.copy(),
         )
 
     def clock(self, ids, sim_t, events, on_clock: bool) -> np.ndarray:
@@ -89,7 +94,8 @@ class RunState:
 
     def advance(self, ids, rec, dof, gear, tmax, K, dt, ref, on_apex) -> None:
         """Books and events of the chunk just simulated; at each apex the per-hop controller state (`pump`)
-        becomes on_apex(apex heights, pump, whether the last stance sat at the torque limit).
+        becomes on_apex(apex heights, pump, (n, 2): whether the last stance sat at the torque limit for more
+        than half its time pushing (positive motor work), and braking).
 
         A run's phase is constant between its events, so the steps up to each run's next event are booked
         for all runs at once (`_book`) and only the event steps themselves go one by one (`_step`): a few
@@ -137,6 +143,7 @@ class RunState:
         in_stance = self.phase[ids] == 1
         self.sat_time[ids] += at_limit
         self.stance_sat[ids] += at_limit * in_stance
+        self.stance_sat_push[ids] += ((books.at_limit & books.pushing) * dtm).sum(1) * in_stance
         self.stance_time[ids] += dtm.sum(1) * in_stance
         self.sim_time[ids] += dtm.sum(1)
 
@@ -177,10 +184,12 @@ class RunState:
                 np.maximum(q[apex, 0] - ref.touchdown_height, 0.0) / (ref.apex_height - ref.touchdown_height)
             )
             self.t_event[a] = t[apex] + fall - ref.events[1]
-            saturated = self.stance_sat[a] > 0.5 * np.maximum(self.stance_time[a], 1e-12)
+            half = 0.5 * np.maximum(self.stance_time[a], 1e-12)  # at the limit, pushing and braking:
+            push = self.stance_sat_push[a]
+            saturated = np.column_stack([push > half, self.stance_sat[a] - push > half])
             self.pump[a] = on_apex(at[:, 0], self.pump[a], saturated)
             self.apex_controller[a, h] = self.pump[a]
-            self.stance_sat[a], self.stance_time[a] = 0.0, 0.0
+            self.stance_sat[a], self.stance_time[a], self.stance_sat_push[a] = 0.0, 0.0, 0.0
             self.alive[a[self.hops[a] >= H]] = False
         self.previous[ids] = now
 

@@ -305,7 +305,7 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     for i, direction in enumerate(("raise", "lower")):
         if law.apex_gain and law.rise[i] * lqr.MAX_CORRECTION >= lqr.REACH:
             piece = one_sided(law, design, solution, direction)
-            c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros(1, bool))[0]))
+            c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros((1, 2), bool))[0]))
         else:
             piece, c_step = law.replaced(apex_gain=0.0), 0.0
         side = 1.0 if direction == "raise" else -1.0
