@@ -287,6 +287,9 @@ NOMINAL_TIMESTEP = 2.5e-4
 nearly at rest, `lqr.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
 nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
 (ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s.
+Nor is this step fine enough for frictionless-pea-therm (foot at 0.3 % of the body's speed): 1.054x at
+2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5, so its miss of the 1.02x bound here is the step's, not the
+controller's; the other 17 are within 0.98-1.02x here.
 The study's closed-loop multiplier under the LQR is measured at this step too: at 1e-3 it moves with the
 difference step where the torque saturates (knee-sea-therm 0.37, 0.74, 0.31, 0.23 at steps 3e-4, 1e-3, 3e-3,
 1e-2; at 2.5e-4 0.22, 0.28, 0.22, 0.30; `tools/closed_loop_convergence.py`)."""
