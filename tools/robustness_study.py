@@ -539,6 +539,7 @@ def main() -> None:
     order = [f"{t}-{a}-{c}" for t in TRANSMISSIONS for a in ACTUATORS for c in COST_FUNCTIONS]
     args.out.mkdir(parents=True, exist_ok=True)
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
+    measure = rb.measurement_fingerprint()
     for name in [n for n in order if n in sols]:
         row = results.get(name, {})
         if (
@@ -547,7 +548,7 @@ def main() -> None:
             and _tuned_as(row, TUNING)
             and "reach" in row
             and row["multipliers"].get("lqr MuJoCo timestep") == rb.NOMINAL_TIMESTEP
-            and row["multipliers"].get("measure") == rb.measurement_fingerprint()
+            and row["multipliers"].get("measure") == measure
             and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
         ):
             continue
