@@ -8,7 +8,7 @@ from pathlib import Path
 from mjhop.solution import load_dir
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
-from mjhop.verify.verdicts import cost_increase_met, steady_p95_met
+from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_met, steady_p95_met
 from tests.conftest import OPTIMA
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -40,8 +40,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
         if over_cost_bound(n, row) and (row.get("cost_floor") or {}).get("of", [None])[0] != shipped[n]
     ]
     assert not floorless, f"a cost over its bound without the shipped optimum's cost floor: {floorless}"
-    coarse = [n for n, row in rows.items() if row["nominal"]["lqr"].get("timestep") != rb.NOMINAL_TIMESTEP]
-    assert not coarse, f"a nominal check under the LQR at another step than NOMINAL_TIMESTEP: {coarse}"
+    unladdered = [n for n, row in rows.items() if not _on_its_resolution_ladder(row["nominal"]["lqr"])]
+    assert not unladdered, f"a nominal check under the LQR not at the step its ladder resolves: {unladdered}"
     measure = rb.measurement_fingerprint()
     remeasure = [n for n, row in rows.items() if row["multipliers"].get("measure") != measure]
     assert not remeasure, f"multipliers measured by other code than today's: {remeasure}"
@@ -58,3 +58,22 @@ def test_the_lqr_trade_off_is_of_todays_lqr():
     (regenerate with tools/lqr_tradeoff.py)."""
     text = (DOCS / "robustness" / "lqr_tradeoff.md").read_text()
     assert f"LQR code: `{rb.controller_fingerprint('lqr')}`" in text
+
+
+def _on_its_resolution_ladder(run: dict) -> bool:
+    """Whether a nominal LQR check was made at the step `robustness.resolved_nominal` picks from the runs it
+    records: its ladder halves from NOMINAL_TIMESTEP, and the rule applied to those runs alone (a run it would
+    need and lacks fails) gives the check's step and its "resolved"."""
+    ladder = run.get("ladder") or []
+    if [r["timestep"] for r in ladder] != [rb.NOMINAL_TIMESTEP / 2**j for j in range(len(ladder))]:
+        return False
+    options = rb.StudyOptions(mode="lqr", hops=int(ROBUSTNESS["nominal_hops"]), timestep=rb.NOMINAL_TIMESTEP)
+    try:
+        again = rb.resolved_nominal(None, options, ladder)
+    except AttributeError:  # it would run a step the ladder lacks (on no solution)
+        return False
+    return (again["timestep"], again["resolved"], again["cost_ratio"]) == (
+        run["timestep"],
+        run["resolved"],
+        run["cost_ratio"],
+    )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -64,7 +66,6 @@ def test_study_resumes_without_recomputing_finished_chunks(tmp_path):
 def test_a_reused_folder_recomputes_for_another_solution_or_other_hops(tmp_path):
     """A saved chunk is reused only for the study it came from: the same errors with another solution or
     another number of hops are simulated again, and give what a fresh folder gives."""
-    from dataclasses import replace
 
     errors = _errors()[:2]
     pea, sea = OPTIMA / "frictionless-pea-el.json", OPTIMA / "frictionless-sea-el.json"
@@ -104,7 +105,6 @@ def test_monte_carlo_is_seeded_and_bad_input_is_refused():
 
 def test_a_saved_chunk_records_the_controllers_update_period():
     """Runs made with another update period are other runs: the chunk fingerprint changes with it."""
-    from dataclasses import replace
 
     sol = load(OPTIMA / "frictionless-sea-el.json")
     assert rb.study_fingerprint(sol, SMALL) != rb.study_fingerprint(sol, replace(SMALL, control_steps=2))
@@ -205,3 +205,60 @@ def test_the_steady_p95_by_side_leaves_the_other_sides_hops_on_the_apex():
     assert sides["low"] == pytest.approx(0.05)
     assert sides["high"] == pytest.approx(0.0)
     assert rb.summary(runs, sol, 12)["apex_error_p95_steady"] == pytest.approx(max(sides.values()))
+
+
+def _nominal_with_step_error(coefficient: float, falls: tuple[float, ...] = ()):
+    """A stand-in for `robustness.nominal` whose cost ratio at step dt is 1 + coefficient dt^2 (a second-order
+    step error), falling one hop short at the steps in `falls`; it records the steps it ran."""
+    made = []
+
+    def nominal(solution, options):
+        made.append(options.timestep)
+        return {
+            "hops": options.hops - (options.timestep in falls),
+            "apex_error_max": 0.0,
+            "cost_ratio": 1.0 + coefficient * options.timestep**2,
+            "timestep": options.timestep,
+        }
+
+    return nominal, made
+
+
+@pytest.mark.parametrize(
+    ("coefficient", "step", "resolved", "runs"),
+    [
+        (4e5, 1.25e-4, True, 3),  # 1.025, 1.0063, 1.0016: halving 1.25e-4 moves the cost 0.47 %
+        (1e6, 6.25e-5, True, 4),  # 1.0625, 1.0156, 1.0039, 1.0010: 4.6 %, 1.2 %, then 0.29 %
+        (1e8, 3.125e-5, False, 4),  # every halving moves it by more than 1 %: the finest run, unresolved
+    ],
+)
+def test_the_nominal_check_runs_at_the_coarsest_step_whose_halving_moves_its_cost_under_the_resolution(
+    monkeypatch, coefficient, step, resolved, runs
+):
+    """`resolved_nominal` halves the step from options.timestep until halving moves the nominal cost ratio by
+    less than RESOLUTION (1 %) and reports the coarser run of that pair; where MAX_HALVINGS (3) halvings do not
+    get there, the finest run, marked unresolved. Its ladder lists every run, coarsest first."""
+    fake, made = _nominal_with_step_error(coefficient)
+    monkeypatch.setattr(rb, "nominal", fake)
+    out = rb.resolved_nominal(None, rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4))
+    assert (out["timestep"], out["resolved"], len(made)) == (step, resolved, runs)
+    assert out["cost_ratio"] == 1.0 + coefficient * step**2
+    assert [r["timestep"] for r in out["ladder"]] == sorted(made, reverse=True) == [2.5e-4 / 2**j for j in range(runs)]
+
+
+def test_the_nominal_ladder_reuses_known_runs_and_a_fall_is_never_resolved(monkeypatch):
+    """A run already made at a step of the ladder (a row's previous check, same options) is not made again; a
+    pair of runs one of which falls short of options.hops does not resolve the step, whatever their costs."""
+    fake, made = _nominal_with_step_error(4e5)
+    monkeypatch.setattr(rb, "nominal", fake)
+    options = rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4)
+    known = [fake(None, options) | {"resolved": False, "ladder": []}]
+    made.clear()
+    out = rb.resolved_nominal(None, options, known)
+    assert made == [1.25e-4, 6.25e-5] and out["timestep"] == 1.25e-4
+    fake, made = _nominal_with_step_error(0.0, falls=(6.25e-5,))
+    monkeypatch.setattr(rb, "nominal", fake)
+    out = rb.resolved_nominal(None, options)
+    assert out["timestep"] == 2.5e-4 and out["resolved"]  # 2.5e-4 and 1.25e-4 agree before the fall is reached
+    out = rb.resolved_nominal(None, replace(options, timestep=1.25e-4))
+    assert (out["timestep"], out["resolved"]) == (3.125e-5, True)  # 1.25e-4 and 6.25e-5 do not agree: it fell

@@ -78,11 +78,13 @@ GOOD_MC = {
             ["on target", "steady p95", "multiplier"],
         ),
         ({}, {}, None, "el", ["multiplier"]),  # not measured: no pass
+        ({"resolved": True, "timestep": 1.25e-4}, {}, 0.3, "el", []),
+        ({"resolved": False, "timestep": 3.125e-5}, {}, 0.3, "el", ["nominal hop not resolved"]),
     ],
 )
 def test_robustness_verdict_names_every_bound_it_misses(nominal, mc, multiplier, cost_fn, missed):
     """Each bound of ROBUSTNESS missed is named, one at the edge included (99.9 % survival is not 100 %), and
-    a multiplier that was not measured never passes."""
+    neither a multiplier that was not measured nor a nominal run at a step that does not resolve it passes."""
     v = verdicts.robustness(GOOD_NOMINAL | nominal, GOOD_MC | mc, multiplier, cost_fn=cost_fn, converged=True)
     assert v.passes == (not missed)
     assert [m.split(" ")[0] for m in v.misses] == [w.split(" ")[0] for w in missed]

@@ -7,9 +7,11 @@ Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock),
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
 (`mjhop.sim.lqr`), all in MuJoCo at dt 1e-3 with native gear friction. Per optimum:
 
-1. nominal: 100 hops under the LQR at `robustness.NOMINAL_TIMESTEP` (a quarter of the Monte Carlo's step,
-   which leaves grazing touchdowns unresolved) and at the Monte Carlo's, and under the baseline at the Monte
-   Carlo's: hops sustained, worst apex error over hops 3-100, mean per-hop cost / the optimiser's;
+1. nominal: 100 hops under the LQR at the step that resolves the hop (`robustness.resolved_nominal`: from
+   `robustness.NOMINAL_TIMESTEP`, a quarter of the Monte Carlo's step, which leaves grazing touchdowns
+   unresolved, halved until halving moves the cost by under 1 %) and at the Monte Carlo's, and under the
+   baseline at the Monte Carlo's: hops sustained, worst apex error over hops 3-100, mean per-hop cost / the
+   optimiser's;
 2. Monte Carlo: SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f; seed 0), HOPS hops, each
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
    and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
@@ -130,10 +132,10 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
     )
     steps = check_steps(options)
     out["nominal"] = {
-        mode: rb.nominal(sol, replace(options[mode], hops=NOMINAL_HOPS, timestep=steps[mode]))
-        if mode in redo or previous["nominal"].get(mode, {}).get("timestep") != steps[mode]
-        else previous["nominal"][mode]
-        for mode in ("tracking", "lqr")
+        "tracking": rb.nominal(sol, replace(options["tracking"], hops=NOMINAL_HOPS))
+        if "tracking" in redo or previous["nominal"].get("tracking", {}).get("timestep") != steps["tracking"]
+        else previous["nominal"]["tracking"],
+        "lqr": nominal_lqr(sol, options["lqr"], None if "lqr" in redo else previous["nominal"].get("lqr")),
     }
     out["nominal_at_monte_carlo_step"] = (
         rb.nominal(sol, replace(options["lqr"], hops=NOMINAL_HOPS))
@@ -163,14 +165,24 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
     return out
 
 
+def nominal_lqr(sol, options: rb.StudyOptions, previous: dict | None) -> dict:
+    """The nominal check under the LQR at the step that resolves it (`robustness.resolved_nominal`, from
+    `robustness.NOMINAL_TIMESTEP`), reusing the runs of `previous` (the row's nominal LQR check, made with
+    these options)."""
+    known = (previous.get("ladder") or [previous]) if previous else []
+    at = replace(options, hops=NOMINAL_HOPS, timestep=rb.NOMINAL_TIMESTEP)
+    return rb.resolved_nominal(sol, at, [run for run in known if run.get("timestep")])
+
+
 def lqr_options(scale: float, hops: int) -> rb.StudyOptions:
     """The Monte Carlo's options under the LQR at weight scale `scale`."""
     return rb.StudyOptions(mode="lqr", hops=hops, weights=replace(lqr.Weights(), scale=scale))
 
 
 def check_steps(options: dict[str, rb.StudyOptions]) -> dict[str, float]:
-    """The time step of each closed-loop controller's nominal check and multiplier: the baseline at the Monte
-    Carlo's, the LQR at `robustness.NOMINAL_TIMESTEP` (where its hop and its multiplier are resolved)."""
+    """The time step of each closed-loop controller's multiplier, and of the baseline's nominal check: the
+    baseline at the Monte Carlo's, the LQR at `robustness.NOMINAL_TIMESTEP` (where its multiplier is
+    resolved)."""
     return {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}
 
 
@@ -270,16 +282,18 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "",
         "## Nominal (100 hops) and Monte Carlo",
         "",
-        f"The nominal runs at dt {rb.NOMINAL_TIMESTEP:g} (`robustness.NOMINAL_TIMESTEP`), the Monte Carlo at "
-        "1e-3; the nominal LQR hop's cost ratio at the Monte Carlo's step is the column beside it: where the "
-        "two differ, the Monte Carlo's step does not resolve the optimum's hop (a grazing touchdown) and its "
+        f"The nominal LQR hop runs at the step that resolves it: dt {rb.NOMINAL_TIMESTEP:g} "
+        "(`robustness.NOMINAL_TIMESTEP`) halved until halving moves its cost by less than "
+        f"{rb.RESOLUTION:.0%} (`robustness.resolved_nominal`; the ladder's cost ratios, coarsest first, beside "
+        "it); the Monte Carlo runs at 1e-3, and the nominal LQR hop's cost ratio there is the next column: where "
+        "the two differ, the Monte Carlo's step does not resolve the optimum's hop (a grazing touchdown) and its "
         "numbers include that error.",
         "",
-        "| optimum | nominal LQR: hops / apex err / cost ratio | LQR cost ratio at dt 1e-3 | nominal baseline (dt "
-        "1e-3) | "
+        "| optimum | nominal LQR: hops / apex err / cost ratio | its step (ladder) | LQR cost ratio at dt 1e-3 | "
+        "nominal baseline (dt 1e-3) | "
         "MC open loop: survival / on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under "
         "the LQR |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         cells = []
@@ -287,6 +301,7 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
             n = r["nominal"][mode]
             cells.append(f"{n['hops']} / {_pct(n['apex_error_max'], '.2%')} / {n['cost_ratio']:.3f}")
             if mode == "lqr":
+                cells.append(_ladder_cell(n))
                 cells.append(f"{r['nominal_at_monte_carlo_step']['cost_ratio']:.3f}")
         for mode in CONTROLLERS:
             mc = r["monte_carlo"][mode]
@@ -418,6 +433,12 @@ def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
     )
 
 
+def _ladder_cell(run: dict) -> str:
+    """A nominal LQR check's step and its ladder (`robustness.resolved_nominal`), e.g. "0.00025 (1.005, 1.001)"."""
+    ladder = ", ".join(f"{r['cost_ratio']:.3f}" for r in run.get("ladder", [run]))
+    return f"{run['timestep']:g}{'' if run.get('resolved') else ' not resolved'} ({ladder})"
+
+
 def _checks_section(results: dict) -> list[str]:
     rows = {name: lqr_verdict(r, name.rsplit("-", 1)[1]) for name, r in results.items()}
     b = verdicts.ROBUSTNESS
@@ -426,7 +447,7 @@ def _checks_section(results: dict) -> list[str]:
         "",
         "## The checks, under the LQR",
         "",
-        f"`mjhop.verify.verdicts.ROBUSTNESS`: nominal {b['nominal_hops']:.0f} hops (dt {rb.NOMINAL_TIMESTEP:g}) "
+        f"`mjhop.verify.verdicts.ROBUSTNESS`: nominal {b['nominal_hops']:.0f} hops (at the step that resolves them) "
         f"with every apex of hops 3 on "
         f"within {b['nominal_apex']:.1%} and the per-hop cost at most {b['nominal_cost_ratio']:g}x the "
         f"optimiser's; Monte Carlo survival {b['survival']:.0%}, on target at least {b['on_target']:.0%}, steady "

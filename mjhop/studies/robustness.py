@@ -283,16 +283,51 @@ STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after
 
 
 NOMINAL_TIMESTEP = 2.5e-4
-"""[time] The nominal check's time step, a quarter of the Monte Carlo's: a grazing touchdown (the foot arriving
-nearly at rest, `lqr.touchdown_foot_speed`) is not resolved at 1e-3, where frictionless-pea-therm's
-nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at 5e-4 and 1.05x at 2.5e-4
-(ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step takes about 40 s.
-Nor is this step fine enough for frictionless-pea-therm (foot at 0.3 % of the body's speed): 1.054x at
-2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5, so its miss of the 1.02x bound here is the step's, not the
-controller's; the other 17 are within 0.98-1.02x here.
-The study's closed-loop multiplier under the LQR is measured at this step too: at 1e-3 it moves with the
-difference step where the torque saturates (knee-sea-therm 0.37, 0.74, 0.31, 0.23 at steps 3e-4, 1e-3, 3e-3,
-1e-2; at 2.5e-4 0.22, 0.28, 0.22, 0.30; `tools/closed_loop_convergence.py`)."""
+"""[time] The first step of the nominal check's ladder (`resolved_nominal`), a quarter of the Monte Carlo's: a
+grazing touchdown (the foot arriving nearly at rest, `lqr.touchdown_foot_speed`) is not resolved at 1e-3, where
+frictionless-pea-therm's nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at
+5e-4 and 1.05x at 2.5e-4 (ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step
+takes about 40 s. The study's closed-loop multiplier under the LQR is measured at this step too: at 1e-3 it
+moves with the difference step where the torque saturates (knee-sea-therm 0.37, 0.74, 0.31, 0.23 at steps
+3e-4, 1e-3, 3e-3, 1e-2; at 2.5e-4 0.22, 0.28, 0.22, 0.30; `tools/closed_loop_convergence.py`)."""
+
+RESOLUTION = 0.01
+"""A time step resolves an optimum's nominal hop when halving it moves the nominal per-hop cost by less than this
+share: half the nominal check's 2 % margin (`verdicts.ROBUSTNESS`), so the step's own error cannot decide it.
+frictionless-pea-therm (foot at 0.3 % of the body's speed at touchdown) needs the ladder's finer steps: 1.054x
+at 2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5."""
+
+MAX_HALVINGS = 3  # the ladder's finest step is NOMINAL_TIMESTEP / 2**MAX_HALVINGS (100 hops there: about 6 min)
+
+
+def resolved_nominal(solution: Solution, options: StudyOptions, known: list[dict] = ()) -> dict:
+    """The nominal check (`nominal`) at the coarsest step of the ladder options.timestep / 2**j, j <=
+    MAX_HALVINGS, whose halving moves the nominal cost ratio by less than RESOLUTION (both runs making every
+    hop), with "resolved" (whether one did; if not, the finest step's run) and "ladder" (every run made,
+    coarsest first). known: runs of `nominal` with these options at some steps, reused there."""
+    runs = {float(run["timestep"]): {k: v for k, v in run.items() if k not in ("resolved", "ladder")} for run in known}
+
+    def at(step: float) -> dict:
+        if step not in runs:
+            runs[step] = nominal(solution, replace(options, timestep=step))
+        return runs[step]
+
+    step, chosen, resolved = options.timestep, None, False
+    for _ in range(MAX_HALVINGS):
+        if _agree(at(step), at(step / 2), options.hops):
+            chosen, resolved = at(step), True
+            break
+        step /= 2
+    chosen = chosen or at(step)
+    ladder = [runs[s] for s in sorted(runs, reverse=True)]
+    return chosen | {"resolved": resolved, "ladder": ladder}
+
+
+def _agree(coarse: dict, fine: dict, hops: int) -> bool:
+    """Whether two nominal runs at successive steps agree: both make every hop, their cost ratios within
+    RESOLUTION of each other."""
+    made = coarse["hops"] >= hops and fine["hops"] >= hops
+    return made and abs(coarse["cost_ratio"] / fine["cost_ratio"] - 1.0) < RESOLUTION
 
 
 def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int | None]:

@@ -178,8 +178,9 @@ def robustness(
     converged: bool,
 ) -> Verdict:
     """The robustness verdict of one optimum under one controller (ROBUSTNESS) from its nominal run (hops,
-    apex_error_max, cost_ratio), its Monte Carlo summary (`robustness.summary`) and its closed-loop
-    multiplier (None: not measured, a miss)."""
+    apex_error_max, cost_ratio; resolved False, a run at a step that `robustness.resolved_nominal` did not find
+    resolved, is a miss), its Monte Carlo summary (`robustness.summary`) and its closed-loop multiplier (None:
+    not measured, a miss)."""
     cost_key = cost_increase_key(cost_fn)
     b = ROBUSTNESS
     measured = {
@@ -208,6 +209,8 @@ def robustness(
         for key, words, spec in checks
         if not (measured[key] >= b[key] if key in at_least else measured[key] <= b[key])
     )
+    if nominal.get("resolved") is False:  # the step's own error could decide the nominal check
+        misses += (f"nominal hop not resolved at dt {nominal['timestep']:g}",)
     bounds = {key: b[key] for key, *_ in checks}
     return Verdict("robustness", converged, misses, bounds, measured)
 
