@@ -50,9 +50,36 @@ def test_a_scale_whose_closed_loop_is_too_slow_is_passed_over():
         assert (tuned["multiplier"][s] is not None) == met_others
 
 
+def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
+    """A scale's nominal cost ratio is that of the nominal hop at `check_timestep`, the step where the study
+    checks it, not at the Monte Carlo's (a grazing touchdown is resolved only at the finer one); the row
+    records the step."""
+    from dataclasses import replace
+
+    from mjhop.sim.lqr import Weights
+    from mjhop.studies.tuning import nominal_cost_ratio
+
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    tuning = WeightTuning(scales=(0.1,), samples=2, hops=3, check_timestep=5e-4)
+    study = rb.StudyOptions(threads=1)
+    tuned = tune_weights(sol, tuning, study)
+    nominal = replace(study, mode="lqr", hops=3, weights=replace(Weights(), scale=0.1))
+    at_check = nominal_cost_ratio(sol, replace(nominal, timestep=5e-4))
+    assert tuned["nominal_cost_ratio"]["0.1"] == at_check != nominal_cost_ratio(sol, nominal)
+    assert tuned["check_timestep"] == 5e-4
+
+
 @pytest.mark.parametrize(
     "bad",
-    [{"scales": ()}, {"scales": (0.1, -1.0)}, {"samples": 0}, {"hops": 2}, {"margin": -0.1}, {"max_multiplier": 0}],
+    [
+        {"scales": ()},
+        {"scales": (0.1, -1.0)},
+        {"samples": 0},
+        {"hops": 2},
+        {"margin": -0.1},
+        {"max_multiplier": 0},
+        {"check_timestep": 0.0},
+    ],
 )
 def test_tuning_settings_that_cannot_tune_are_refused(bad):
     with pytest.raises(ParameterError, match="WeightTuning"):

@@ -64,11 +64,12 @@ FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-1
 
 
 def multipliers(
-    sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float]
+    sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float], tuned: dict
 ) -> dict:
     """The largest multipliers: open loop (variational and MuJoCo), and the closed loop under the baseline and
     the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`, measured at that
-    step by today's measurement code (`robustness.measurement_fingerprint`), are taken from `previous`."""
+    step by today's measurement code (`robustness.measurement_fingerprint`), are taken from `previous`, and
+    the LQR's from its weight tuning (`tuned`) where that measured it at its scale, at that step."""
     measure = rb.measurement_fingerprint()
     if previous.get("measure") != measure:
         redo = set(CONTROLLERS)
@@ -80,6 +81,8 @@ def multipliers(
     for mode in ("tracking", "lqr"):
         if mode not in redo and previous.get(f"{mode} MuJoCo timestep", step["tracking"]) == step[mode]:
             out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
+        elif mode == "lqr" and _tuning_multiplier(tuned, step[mode]) is not None:
+            out[f"{mode} MuJoCo"] = _tuning_multiplier(tuned, step[mode])
         else:
             try:
                 at_step = replace(options[mode], timestep=step[mode])
@@ -89,6 +92,14 @@ def multipliers(
         out[f"{mode} MuJoCo timestep"] = step[mode]
     out["measure"] = measure
     return out
+
+
+def _tuning_multiplier(tuned: dict, timestep: float) -> float | None:
+    """The closed loop's largest multiplier at the chosen scale as the weight tuning measured it, if it did so
+    at `timestep` (the same options as the study's: `tuning.tune_weights`)."""
+    if tuned.get("check_timestep") != timestep:
+        return None
+    return tuned["multiplier"].get(f"{tuned['scale']:g}")
 
 
 def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None) -> dict:
@@ -153,7 +164,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
             out["monte_carlo"][mode] = previous["monte_carlo"][mode]
             if mode == "lqr" and "p95_sides" in previous:
                 out["p95_sides"] = previous["p95_sides"]
-    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, steps)
+    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, steps, tuned)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
         rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
@@ -471,8 +482,9 @@ def _reach_section(results: dict) -> list[str]:
         f"The LQR's weight scale is picked per optimum (`tuning.WeightTuning`: {TUNING.samples} draws with "
         f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
         f"first scale that meets the goals the weight decides is kept: at least {rb.ON_TARGET_GOAL:.0%} on target, "
-        f"the nominal hop at most {TUNING.cost_limit:g}x the optimiser's cost, the closed loop's largest "
-        f"multiplier at most {TUNING.max_multiplier:g}; where none does, the default {TUNING.scales[0]:g} unless "
+        f"the nominal hop ({TUNING.hops} hops) at most {TUNING.cost_limit:g}x the optimiser's cost and the closed "
+        f"loop's largest multiplier at most {TUNING.max_multiplier:g}, both at dt {TUNING.check_timestep:g}; "
+        f"where none does, the default {TUNING.scales[0]:g} unless "
         f"a scale within the cost limit beats it on target by {TUNING.margin:.0%}). Misses: runs of the Monte "
         "Carlo above that survive off target, by the sign of "
         "their worst steady apex error. Reach: how far the per-hop correction at its "

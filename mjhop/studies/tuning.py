@@ -11,6 +11,7 @@ from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
 from mjhop.studies.robustness import (
     DEFAULT_SPREAD,
+    NOMINAL_TIMESTEP,
     ON_TARGET_GOAL,
     measurement_fingerprint,
     monte_carlo,
@@ -35,8 +36,10 @@ class WeightTuning:
     A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 %
     of the fall height), its nominal hop costs at most `cost_limit` times the optimiser's, and the closed
     loop's largest return-map multiplier (MuJoCo, nominal) is at most `max_multiplier`: the three checks of
-    `verdicts.ROBUSTNESS` that the weight decides, each here at the Monte Carlo's time step (the study checks
-    the nominal hop and the multiplier again at `robustness.NOMINAL_TIMESTEP`, four times the steps). The
+    `verdicts.ROBUSTNESS` that the weight decides, the Monte Carlo at the study's Monte Carlo step, the nominal
+    hop and the multiplier at `check_timestep` (the study's `robustness.NOMINAL_TIMESTEP`, where they are
+    resolved: at 1e-3, ballscrew-pea-therm's nominal hop at scale 1 costs 1.099x the optimiser's, at 2.5e-4
+    1.008x, at 1.25e-4 1.003x; frictionless-pea-therm needs finer still, `robustness.RESOLUTION`). The
     default is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the
     scale with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
     optimiser's, if it beats the default by at least `margin`. The weight trades cost for robustness
@@ -52,6 +55,7 @@ class WeightTuning:
     margin: float = 0.05
     cost_limit: float = NOMINAL_COST_RATIO
     max_multiplier: float = MAX_MULTIPLIER
+    check_timestep: float = NOMINAL_TIMESTEP
 
     def __post_init__(self) -> None:
         if not self.scales or not all(math.isfinite(x) and x > 0 for x in self.scales):
@@ -61,16 +65,16 @@ class WeightTuning:
                 f"WeightTuning: samples = {self.samples} (need at least 1), hops = {self.hops} (need at least 3: "
                 "on target counts hops 3 on)"
             )
-        if not (self.margin >= 0 and self.cost_limit > 0 and self.max_multiplier > 0):
+        if not (self.margin >= 0 and self.cost_limit > 0 and self.max_multiplier > 0 and self.check_timestep > 0):
             raise ParameterError(
-                f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit {self.cost_limit!r} and "
-                f"max_multiplier {self.max_multiplier!r} positive numbers"
+                f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit {self.cost_limit!r}, "
+                f"max_multiplier {self.max_multiplier!r} and check_timestep {self.check_timestep!r} positive numbers"
             )
 
     def record(self) -> dict:
         """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the
         fingerprint of the code that measures the multiplier (`robustness.measurement_fingerprint`)."""
-        names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier")
+        names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier", "check_timestep")
         extra = {"scales": list(self.scales), "multiplier_measure": measurement_fingerprint()}
         return {f: getattr(self, f) for f in names} | extra
 
@@ -88,8 +92,8 @@ def tune_weights(
     """{"scale": the chosen scale, "on_target": {scale: share on target}, "nominal_cost_ratio": {scale:
     ratio}, "multiplier": {scale: the closed loop's largest multiplier, None where not measured},
     **tuning.record()} (`WeightTuning`). Scales are tried in order until one meets the goals; a multiplier is
-    measured only for a scale that meets the other two. `options`: the study's other settings (time step,
-    threads); its mode is the LQR's."""
+    measured only for a scale that meets the other two. `options`: the study's other settings (the Monte
+    Carlo's time step, threads); its mode is the LQR's."""
     from mjhop.sim.lqr import Weights
 
     base = replace(options or StudyOptions(), mode="lqr", hops=tuning.hops)
@@ -101,10 +105,11 @@ def tune_weights(
     for scale in tuning.scales:
         opts = replace(base, weights=replace(Weights(), scale=scale))
         shares[scale] = summary(simulate(solution, errors, opts), solution, tuning.hops)["on_target_fall_steady"]
-        ratios[scale] = nominal_cost_ratio(solution, opts)
+        checked = replace(opts, timestep=tuning.check_timestep)
+        ratios[scale] = nominal_cost_ratio(solution, checked)
         multipliers[scale] = None
         if shares[scale] >= ON_TARGET_GOAL and ratios[scale] <= tuning.cost_limit:
-            multipliers[scale] = _largest_multiplier(solution, opts)
+            multipliers[scale] = _largest_multiplier(solution, checked)
             if multipliers[scale] is not None and multipliers[scale] <= tuning.max_multiplier:
                 met = scale
                 break
