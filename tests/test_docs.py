@@ -69,11 +69,7 @@ def _on_its_resolution_ladder(run: dict) -> bool:
         return False
     options = rb.StudyOptions(mode="lqr", hops=int(ROBUSTNESS["nominal_hops"]), timestep=rb.NOMINAL_TIMESTEP)
     try:
-        again = rb.resolved_nominal(None, options, ladder)
-    except AttributeError:  # it would run a step the ladder lacks (on no solution)
+        again = rb.resolved_nominal(None, options, run)
+    except AttributeError:  # it would make a run the row lacks (on no solution)
         return False
-    return (again["timestep"], again["resolved"], again["cost_ratio"]) == (
-        run["timestep"],
-        run["resolved"],
-        run["cost_ratio"],
-    )
+    return (again["timestep"], again["resolved"]) == (run["timestep"], run["resolved"])

@@ -235,30 +235,35 @@ def _nominal_with_step_error(coefficient: float, falls: tuple[float, ...] = ()):
 def test_the_nominal_check_runs_at_the_coarsest_step_whose_halving_moves_its_cost_under_the_resolution(
     monkeypatch, coefficient, step, resolved, runs
 ):
-    """`resolved_nominal` halves the step from options.timestep until halving moves the nominal cost ratio by
-    less than RESOLUTION (1 %) and reports the coarser run of that pair; where MAX_HALVINGS (3) halvings do not
-    get there, the finest run, marked unresolved. Its ladder lists every run, coarsest first."""
+    """`resolved_nominal` halves the step from options.timestep until halving moves the nominal cost ratio
+    (over RESOLUTION_HOPS hops) by less than RESOLUTION (1 %) and makes the check, of options.hops hops, at the
+    coarser step of that pair; where MAX_HALVINGS (3) halvings do not get there, at the finest, marked
+    unresolved. Its ladder lists the short runs, coarsest first."""
     fake, made = _nominal_with_step_error(coefficient)
     monkeypatch.setattr(rb, "nominal", fake)
     out = rb.resolved_nominal(None, rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4))
-    assert (out["timestep"], out["resolved"], len(made)) == (step, resolved, runs)
+    assert (out["timestep"], out["resolved"], out["hops"]) == (step, resolved, 100)
     assert out["cost_ratio"] == 1.0 + coefficient * step**2
-    assert [r["timestep"] for r in out["ladder"]] == sorted(made, reverse=True) == [2.5e-4 / 2**j for j in range(runs)]
+    ladder = [2.5e-4 / 2**j for j in range(runs)]
+    assert [r["timestep"] for r in out["ladder"]] == ladder and {r["hops"] for r in out["ladder"]} == {20}
+    assert made == [*ladder, step]
 
 
-def test_the_nominal_ladder_reuses_known_runs_and_a_fall_is_never_resolved(monkeypatch):
-    """A run already made at a step of the ladder (a row's previous check, same options) is not made again; a
-    pair of runs one of which falls short of options.hops does not resolve the step, whatever their costs."""
+def test_the_nominal_ladder_reuses_earlier_runs_and_a_fall_is_never_resolved(monkeypatch):
+    """An earlier result with the same options is not made again, nor an earlier check at the step chosen (a
+    row's nominal run from before the ladder); a pair of runs one of which falls short of its hops does not
+    resolve the step, whatever their costs."""
     fake, made = _nominal_with_step_error(4e5)
     monkeypatch.setattr(rb, "nominal", fake)
     options = rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4)
-    known = [fake(None, options) | {"resolved": False, "ladder": []}]
+    first = rb.resolved_nominal(None, options)
     made.clear()
-    out = rb.resolved_nominal(None, options, known)
-    assert made == [1.25e-4, 6.25e-5] and out["timestep"] == 1.25e-4
+    assert rb.resolved_nominal(None, options, first) == first and made == []
     fake, made = _nominal_with_step_error(0.0, falls=(6.25e-5,))
     monkeypatch.setattr(rb, "nominal", fake)
-    out = rb.resolved_nominal(None, options)
-    assert out["timestep"] == 2.5e-4 and out["resolved"]  # 2.5e-4 and 1.25e-4 agree before the fall is reached
+    check = fake(None, options)
+    made.clear()
+    out = rb.resolved_nominal(None, options, check)
+    assert made == [2.5e-4, 1.25e-4] and (out["timestep"], out["resolved"]) == (2.5e-4, True)
     out = rb.resolved_nominal(None, replace(options, timestep=1.25e-4))
     assert (out["timestep"], out["resolved"]) == (3.125e-5, True)  # 1.25e-4 and 6.25e-5 do not agree: it fell

@@ -180,9 +180,8 @@ def nominal_lqr(sol, options: rb.StudyOptions, previous: dict | None) -> dict:
     """The nominal check under the LQR at the step that resolves it (`robustness.resolved_nominal`, from
     `robustness.NOMINAL_TIMESTEP`), reusing the runs of `previous` (the row's nominal LQR check, made with
     these options)."""
-    known = (previous.get("ladder") or [previous]) if previous else []
     at = replace(options, hops=NOMINAL_HOPS, timestep=rb.NOMINAL_TIMESTEP)
-    return rb.resolved_nominal(sol, at, [run for run in known if run.get("timestep")])
+    return rb.resolved_nominal(sol, at, previous)
 
 
 def lqr_options(scale: float, hops: int) -> rb.StudyOptions:

@@ -294,33 +294,41 @@ moves with the difference step where the torque saturates (knee-sea-therm 0.37, 
 RESOLUTION = 0.01
 """A time step resolves an optimum's nominal hop when halving it moves the nominal per-hop cost by less than this
 share: half the nominal check's 2 % margin (`verdicts.ROBUSTNESS`), so the step's own error cannot decide it.
-frictionless-pea-therm (foot at 0.3 % of the body's speed at touchdown) needs the ladder's finer steps: 1.054x
-at 2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5."""
+frictionless-pea-therm (foot at 0.3 % of the body's speed at touchdown) needs the ladder's finer steps: over 100
+hops 1.054x at 2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5."""
 
-MAX_HALVINGS = 3  # the ladder's finest step is NOMINAL_TIMESTEP / 2**MAX_HALVINGS (100 hops there: about 6 min)
+MAX_HALVINGS = 3  # the ladder's finest step is NOMINAL_TIMESTEP / 2**MAX_HALVINGS
+RESOLUTION_HOPS = 20
+"""Hops of the ladder's runs: the nominal hop under the LQR repeats itself hop after hop (its apex within 0.05 %
+from hop 3 on), so 20 hops give its per-hop cost at a fifth of the 100-hop check's time."""
 
 
-def resolved_nominal(solution: Solution, options: StudyOptions, known: list[dict] = ()) -> dict:
-    """The nominal check (`nominal`) at the coarsest step of the ladder options.timestep / 2**j, j <=
-    MAX_HALVINGS, whose halving moves the nominal cost ratio by less than RESOLUTION (both runs making every
-    hop), with "resolved" (whether one did; if not, the finest step's run) and "ladder" (every run made,
-    coarsest first). known: runs of `nominal` with these options at some steps, reused there."""
-    runs = {float(run["timestep"]): {k: v for k, v in run.items() if k not in ("resolved", "ladder")} for run in known}
+def resolved_nominal(solution: Solution, options: StudyOptions, previous: dict | None = None) -> dict:
+    """The nominal check (`nominal`, options.hops hops) at the coarsest step of the ladder options.timestep /
+    2**j, j <= MAX_HALVINGS, whose halving moves the nominal cost ratio over RESOLUTION_HOPS hops by less than
+    RESOLUTION (both runs making every hop), with "resolved" (whether one did; if not, at the finest step)
+    and "ladder" (the RESOLUTION_HOPS runs made, coarsest first). previous: an earlier result of this function
+    or a `nominal` run, with the same options: its ladder's runs and its check, where at the step chosen, are
+    reused."""
+    previous = previous or {}
+    runs = {float(run["timestep"]): run for run in previous.get("ladder", [])}
+    short = replace(options, hops=RESOLUTION_HOPS)
 
     def at(step: float) -> dict:
         if step not in runs:
-            runs[step] = nominal(solution, replace(options, timestep=step))
+            runs[step] = nominal(solution, replace(short, timestep=step))
         return runs[step]
 
-    step, chosen, resolved = options.timestep, None, False
+    step, resolved = options.timestep, False
     for _ in range(MAX_HALVINGS):
-        if _agree(at(step), at(step / 2), options.hops):
-            chosen, resolved = at(step), True
+        if _agree(at(step), at(step / 2), RESOLUTION_HOPS):
+            resolved = True
             break
         step /= 2
-    chosen = chosen or at(step)
-    ladder = [runs[s] for s in sorted(runs, reverse=True)]
-    return chosen | {"resolved": resolved, "ladder": ladder}
+    check = {k: v for k, v in previous.items() if k not in ("resolved", "ladder")}
+    if check.get("timestep") != step:
+        check = nominal(solution, replace(options, timestep=step))
+    return check | {"resolved": resolved, "ladder": [runs[s] for s in sorted(runs, reverse=True)]}
 
 
 def _agree(coarse: dict, fine: dict, hops: int) -> bool:
