@@ -273,7 +273,14 @@ of the body's speed: its nominal hop under the LQR 38x the optimiser's cost at d
 1.054x without; ballscrew-pea-therm, 6.1 %: steady p95 4.8 -> 13 %), so there it is off. A smaller gain does
 not help (200 draws of seed 1, dt 1e-3, gain 0 / 0.2 / 0.5: ballscrew-pea-therm on target 59.5 / 57.5 / 54.5 %,
 frictionless-pea-therm's nominal hop at dt 2.5e-4 1.055x / 1.20x / 5.05x the optimiser's cost). The other
-optima's feet arrive at 13-149 % of the body's speed."""
+optima's feet arrive at 13-149 % of the body's speed.
+What moves a grazing optimum's apex is the leg's flight oscillation (the foot on the spring against the
+reflected rotor inertia), timed to bring the foot to rest at touchdown: on frictionless-pea-therm (20 hops, dt
+1e-3, weight scale 0.1) an error of +-5 % in k or j_rot alone puts the apexes 1-4 % high and the per-hop cost
+at 28-36x the optimiser's (0.0128: the optimum barely uses its motor), while +-5 % in zeta, m1, m2 or T_f stays
+within 0.3 % at 1.4-2.4x. A stiffer LQR holds those apexes (scale 100: within 0.4 %), but its nominal hop
+costs 22x the optimiser's at dt 2.5e-4 (scale 1: 1.11x, 10: 1.78x), so under this design the nominal cost and
+the on-target checks cannot both be met there."""
 
 
 def touchdown_foot_speed(solution: Solution) -> float:
