@@ -286,7 +286,7 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     stance at T_mmax, dt 2.5e-4: the lowering piece's apex per unit c 0.195 across the mirror against 0.27
     on its own side, its multiplier 0.58 across and 0.41 one-sided; a run of the study's law from c = -0.01
     takes c to -0.003 in one hop)."""
-    from mjhop.sim import batch, control, lqr
+    from mjhop.sim import control
 
     act, mode = solution.problem.actuator, options.mode
     if mode != "lqr":
@@ -298,21 +298,48 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
         c_step = abs(float(control.pump_step(ref, apex, gains.pump_gain(act))[0])) if pump else 0.0
         jac, names = _central_differences(solution, options, step, on_clock, c_step, None)
         return ReturnMap(solution.name, f"MuJoCo finite differences under {mode} (dt {options.timestep:g})", names, jac)
+    return max(closed_loop_pieces(solution, options, step=step), key=lambda m: m.largest)
+
+
+C_COLUMNS = ("own side", "across", "whole law")
+
+
+def closed_loop_pieces(
+    solution: Solution, options, *, step: float = 1e-3, c_column: str = "own side"
+) -> list[ReturnMap]:
+    """The LQR's closed loop in MuJoCo (`closed_loop_map`), one map per piece of its per-hop correction, raise
+    then lower (a direction the torque limit closes: the LQR without the correction). c_column says how c's
+    column is differenced: "own side" (one-sided on the piece's side of c = 0, as `closed_loop_map`), "across"
+    (central across c = 0, on the piece and its mirror image) or "whole law" (central across c = 0 on the
+    law itself, which raises on one side and lowers on the other: one map): the last two for comparison only."""
+    from mjhop.sim import batch, lqr
+
+    if c_column not in C_COLUMNS:
+        raise ValueError(f"c_column = {c_column!r}: use one of {', '.join(C_COLUMNS)}")
     law = batch.lqr_law(solution, options)
     design = lqr.design(solution, options.weights)
     apex = np.array([solution.problem.params.apex_height + step])
+    method = f"MuJoCo finite differences under lqr (dt {options.timestep:g})"
+
+    def c_step(piece) -> float:
+        return (
+            abs(float(piece.correction_step(apex, np.zeros(1), np.zeros((1, 2), bool))[0])) if piece.apex_gain else 0.0
+        )
+
+    if c_column == "whole law":
+        jac, names = _central_differences(solution, options, step, False, c_step(law), law)
+        return [ReturnMap(solution.name, f"{method}, the whole law, c across c = 0", names, jac)]
     pieces = []
     for i, direction in enumerate(("raise", "lower")):
         if law.apex_gain and law.rise[i] * lqr.MAX_CORRECTION >= lqr.REACH:
             piece = one_sided(law, design, solution, direction)
-            c_step = abs(float(piece.correction_step(apex, np.zeros(1), np.zeros((1, 2), bool))[0]))
         else:
-            piece, c_step = law.replaced(apex_gain=0.0), 0.0
-        side = 1.0 if direction == "raise" else -1.0
-        jac, names = _central_differences(solution, options, step, False, c_step, piece, c_side=side)
-        method = f"MuJoCo finite differences under lqr (dt {options.timestep:g}), the {direction} piece"
-        pieces.append(ReturnMap(solution.name, method, names, jac))
-    return max(pieces, key=lambda m: m.largest)
+            piece = law.replaced(apex_gain=0.0)
+        side = (1.0 if direction == "raise" else -1.0) if c_column == "own side" else 0.0
+        jac, names = _central_differences(solution, options, step, False, c_step(piece), piece, c_side=side)
+        across = "" if c_column == "own side" else ", c across c = 0"
+        pieces.append(ReturnMap(solution.name, f"{method}, the {direction} piece{across}", names, jac))
+    return pieces
 
 
 def one_sided(law, design, solution: Solution, direction: str):
