@@ -4,20 +4,18 @@ python tools/lqr_tradeoff.py [NAME ...] [--scales 0.01 0.1 1 10] [--samples 50] 
 
 For each optimum (default: the PEA and SEA oscillation/clamping extremes frictionless-pea-therm,
 frictionless-pea-mech, frictionless-sea-el) and each `lqr.Weights.scale`: the nominal per-hop cost over 20 hops
-against the optimiser's, and the Monte Carlo (SAMPLES draws, 5 % errors, seed 0, 20 hops) share of runs on
-target over hops 3-20. Writes OUT/lqr_tradeoff.png (cost ratio against on target, one line per optimum) and
-OUT/lqr_tradeoff.md (the table).
+(at `robustness.NOMINAL_TIMESTEP`) against the optimiser's, and the Monte Carlo (SAMPLES draws, 5 % errors,
+seed 0, 20 hops, dt 1e-3) share of runs on target over hops 3-20. Writes OUT/lqr_tradeoff.png (cost ratio
+against on target, one line per optimum) and OUT/lqr_tradeoff.md (the table).
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from mjhop.fileio import atomic_write_text
-from mjhop.model.params import COST_FUNCTIONS
 from mjhop.sim import lqr
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
@@ -26,14 +24,15 @@ DEFAULT = ("frictionless-pea-therm", "frictionless-pea-mech", "frictionless-sea-
 
 
 def point(sol, scale: float, samples: int) -> dict:
+    """One scale's nominal hop (20 hops at `robustness.NOMINAL_TIMESTEP`, where a grazing touchdown is
+    resolved as the study checks it) and Monte Carlo (at the study's dt 1e-3)."""
     opts = rb.StudyOptions(mode="lqr", hops=20, weights=lqr.Weights(scale=scale))
-    nominal = rb.simulate(sol, rb.errors_matrix([{}]), opts)
-    c = COST_FUNCTIONS.index(sol.problem.cost_fn)
+    nominal = rb.nominal(sol, replace(opts, timestep=rb.NOMINAL_TIMESTEP))
     mc = rb.summary(rb.simulate(sol, rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD), opts), sol, 20)
     return {
         "scale": scale,
-        "hops": int(nominal.hops[0]),
-        "cost_ratio": float(np.nanmean(nominal.costs[0, :, c]) / sol.costs_exact[sol.problem.cost_fn]),
+        "hops": nominal["hops"],
+        "cost_ratio": nominal["cost_ratio"],
         "on_target": mc["on_target_fall_steady"],
         "cost_increase": mc["cost_increase_median"],
     }
@@ -59,7 +58,9 @@ def main() -> None:
         "",
         f"`python tools/lqr_tradeoff.py {' '.join(args.names)} --samples {args.samples}`: nominal per-hop cost "
         "over 20 hops against the optimiser's, and the Monte Carlo share on target (hops 3-20, 5 % of the fall "
-        "height), per `lqr.Weights.scale` (MuJoCo, dt 1e-3).",
+        f"height), per `lqr.Weights.scale` (MuJoCo: the nominal hop at dt {rb.NOMINAL_TIMESTEP:g}, "
+        "`robustness.NOMINAL_TIMESTEP`, where the study checks it, the Monte Carlo at 1e-3; frictionless-pea-"
+        "therm's nominal hop is resolved only at finer steps, `robustness.RESOLUTION`).",
         "",
         f"LQR code: `{rb.controller_fingerprint('lqr')}` (`robustness.controller_fingerprint`).",
         "",
