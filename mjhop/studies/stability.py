@@ -283,9 +283,9 @@ def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> Retur
     difference on the piece's own side (c = +-c_step against c = 0): the other side of a piece is the
     family's mirror image, which the plant does not follow where the torque limit clips it, so a central
     difference there averages the family's response with a clipped one (ballscrew-sea-mech, 75 % of its
-    stance at T_mmax, dt 2.5e-4: the lowering piece's apex per unit c 0.195 across the mirror against 0.27
-    on its own side, its multiplier 0.58 across and 0.41 one-sided; a run of the study's law from c = -0.01
-    takes c to -0.003 in one hop)."""
+    stance at T_mmax, dt 2.5e-4: the lowering piece's apex per unit c 0.195 across the mirror against 0.248
+    on its own side, its multiplier 0.578 across and 0.408 one-sided; a run of the study's law from c = -0.01
+    takes c to -0.003 in one hop; `tools/closed_loop_pieces.py`)."""
     from mjhop.sim import control
 
     act, mode = solution.problem.actuator, options.mode
