@@ -293,9 +293,10 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "## Nominal (100 hops) and Monte Carlo",
         "",
         f"The nominal LQR hop runs at the step that resolves it: dt {rb.NOMINAL_TIMESTEP:g} "
-        "(`robustness.NOMINAL_TIMESTEP`) halved until halving moves its cost by less than "
-        f"{rb.RESOLUTION:.0%} (`robustness.resolved_nominal`; the ladder's cost ratios, coarsest first, beside "
-        "it); the Monte Carlo runs at 1e-3, and the nominal LQR hop's cost ratio there is the next column: where "
+        "(`robustness.NOMINAL_TIMESTEP`) halved until halving moves the cost of "
+        f"{rb.RESOLUTION_HOPS} nominal hops by less than {rb.RESOLUTION:.0%} (`robustness.resolved_nominal`; "
+        "those cost ratios, coarsest first, beside it); the Monte Carlo runs at 1e-3, and the nominal LQR "
+        "hop's cost ratio there is the next column: where "
         "the two differ, the Monte Carlo's step does not resolve the optimum's hop (a grazing touchdown) and its "
         "numbers include that error.",
         "",
