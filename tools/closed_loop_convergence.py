@@ -37,6 +37,15 @@ def study_scales(path: Path) -> dict[str, float]:
     return {name: float(row["lqr_weights"]["scale"]) for name, row in rows.items() if "lqr_weights" in row}
 
 
+def add_study_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments of a tool that measures named optima under the study's LQR: NAME ..., --optima, --study
+    (where the weight scales come from) and --jobs."""
+    ap.add_argument("names", nargs="*", help="optima to measure (default: all)")
+    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
+    ap.add_argument("--study", type=Path, default=Path("docs/robustness/robustness.json"))
+    ap.add_argument("--jobs", type=int, default=2)
+
+
 def row(path: str, scale: float, pairs: list[tuple[float, float]]) -> str:
     sol = load(path)
     cells = []
@@ -52,11 +61,8 @@ def row(path: str, scale: float, pairs: list[tuple[float, float]]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("names", nargs="*", help="optima to measure (default: all)")
-    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
-    ap.add_argument("--study", type=Path, default=Path("docs/robustness/robustness.json"))
+    add_study_arguments(ap)
     ap.add_argument("--pairs", type=pair, nargs="+", default=[(1e-3, 3e-4), (1e-3, 1e-3), (1e-3, 3e-3), (1e-3, 1e-2)])
-    ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     names, paths = optima_paths(ap, args.optima, args.names)
     scales = study_scales(args.study)

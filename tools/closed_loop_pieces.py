@@ -19,10 +19,9 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
-from closed_loop_convergence import study_scales  # tools/ is on the path of a script run from it
+from closed_loop_convergence import add_study_arguments, study_scales  # tools/ is on the path of a script run from it
 from return_map_convergence import optima_paths
 
 from mjhop.sim import batch, lqr
@@ -69,13 +68,10 @@ def row(path: str, scale: float, timestep: float, step: float, c0: float) -> str
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("names", nargs="*", help="optima to measure (default: all)")
-    ap.add_argument("--optima", type=Path, default=Path("models/optima"))
-    ap.add_argument("--study", type=Path, default=Path("docs/robustness/robustness.json"))
+    add_study_arguments(ap)
     ap.add_argument("--timestep", type=float, default=rb.NOMINAL_TIMESTEP)
     ap.add_argument("--step", type=float, default=1e-3, help="the apex error the differences are taken over [l0]")
     ap.add_argument("--c0", type=float, default=0.01, help="the correction the one-hop runs start from")
-    ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     names, paths = optima_paths(ap, args.optima, args.names)
     scales = study_scales(args.study)
