@@ -5,6 +5,7 @@ places checked before any work is done for them.
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -54,22 +55,27 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     interrupt included), so `path` is either the previous file or the complete new one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".partial{path.suffix}")
-    os.close(fd)
+    tmp = None
     try:
+        with termination_held():
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".partial{path.suffix}")
+            os.close(fd)
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
 
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
     """Write through `write(file)` into a temporary file beside `path`, then rename it over `path`."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        with termination_held():
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -77,8 +83,22 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a result file is as readable as open()'s
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def termination_held() -> Iterator[None]:
+    """SIGTERM and SIGINT held back for the block (in this thread), taken when it ends: for a step that must
+    not be cut in two, such as creating a temporary file and keeping its name, or starting a writer's process
+    and registering its close, where a signal in between would leave a file or a process no one cleans up."""
+    held = {signal.SIGTERM, signal.SIGINT}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _umask() -> int:

@@ -15,13 +15,14 @@ simulated time divided by `speed` (1 time unit sqrt(l0/g) per second of video by
 from __future__ import annotations
 
 import os
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from mjhop.fileio import atomic_path
+from mjhop.fileio import atomic_path, termination_held
 from mjhop.model.params import ParameterError
 from mjhop.sim.mjcf import build_spec
 from mjhop.sim.replay import ReplayResult
@@ -150,7 +151,9 @@ def write(result: ReplayResult, solution: Solution, path: str | Path, options: V
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    with atomic_path(path) as tmp, mediapy.VideoWriter(tmp, shape=(opt.height, opt.width), fps=opt.fps) as writer:
+    with atomic_path(path) as tmp, ExitStack() as stack:
+        with termination_held():  # ffmpeg started and its close registered, or neither: no orphan writes tmp
+            writer = stack.enter_context(mediapy.VideoWriter(tmp, shape=(opt.height, opt.width), fps=opt.fps))
         for frame in frames(result, solution, opt):
             writer.add_image(frame)
     return path
