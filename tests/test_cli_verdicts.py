@@ -99,7 +99,9 @@ def test_an_unconverged_solution_never_passes(tmp_path):
 
 def test_compare_passes_the_reference_against_itself_and_fails_a_dearer_or_missing_optimum(tmp_path):
     """`mjhop compare`: models/optima against itself exits 0 (every difference 0); a study whose optimum of one
-    problem is 1 % dearer than the reference's, or that lacks a problem, exits 1 and names it."""
+    problem is 1 % dearer than the reference's, or that lacks a problem, exits 1 and names it. Where the two
+    differ it re-integrates both: the dearer one here is the reference's trajectory with its recorded cost
+    raised, so re-integrated the two cost the same."""
     same = run("compare", str(OPTIMA), str(OPTIMA))
     assert same.returncode == 0 and "18 equal to 1e-6" in same.stdout, same.stdout + same.stderr
     ref = tmp_path / "ref"
@@ -119,6 +121,8 @@ def test_compare_passes_the_reference_against_itself_and_fails_a_dearer_or_missi
     assert res.returncode == 1, res.stdout + res.stderr
     lines = {line.split(":")[0]: line for line in res.stdout.splitlines()}
     assert "FAIL" in lines[CHEAP] and "+1.00e-02" in lines[CHEAP]
+    assert "re-integrated" not in same.stdout
+    assert "(+0.00e+00)" in lines["  re-integrated"], res.stdout
     assert "FAIL" in lines["knee-pea-mech"] and "no knee-pea-mech.json" in lines["knee-pea-mech"]
     cheaper = tmp_path / "cheaper"
     cheaper.mkdir()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -16,6 +16,9 @@ from mjhop.cli.app import (
     load_all,
     not_optimum_note,
 )
+
+if TYPE_CHECKING:
+    from mjhop.solution import Solution
 
 
 @app.command()
@@ -212,7 +215,10 @@ def compare(
 ) -> None:
     """Judge a study's optima against reference optima of the same problems; exit 1 unless every reference
     problem has a converged optimum in STUDY of the same problem at most `verdicts.AS_GOOD` dearer (cheaper
-    passes). Prints each one's cost, the reference's, the relative difference, k and n."""
+    passes). Prints each one's cost, the reference's, the relative difference, k and n, and where the two
+    differ (by more than 1e-6), both re-integrated: the verdict is on the optimiser's cost, while a difference
+    smaller than the mesh's own error (up to `verdicts.REINTEGRATION`'s bound) can go the other way in the
+    physics, so the line says which is cheaper there."""
     from mjhop.solution import load
     from mjhop.verify import verdicts
 
@@ -240,9 +246,27 @@ def compare(
             f"{ref.name}{not_optimum_note(mine)}: cost {mine.cost:.6g} vs {ref.cost:.6g} ({excess:+.2e}), "
             f"k {mine.k:.4g} ({ref.k:.4g}), n {mine.n:.4g} ({ref.n:.4g}); {verdict.line()}"
         )
+        if same and mine.converged and abs(excess) > 1e-6:
+            typer.echo(_reintegrated_line(mine, ref))
     typer.echo(
         f"{len(refs)} reference optima: {tally['equal']} equal to 1e-6, {tally['cheaper']} cheaper, "
         f"{tally['dearer']} dearer; {failed} failing"
     )
     if failed:
         raise typer.Exit(1)
+
+
+def _reintegrated_line(mine: Solution, ref: Solution) -> str:
+    """Both optima re-integrated (`verify.accuracy.check`: one hop from the apex by a dense integrator): each
+    cost [m0 g l0] to the next apex, their relative difference, and each apex error [-] (a higher apex costs
+    more, so the two are read together)."""
+    from mjhop.verify.accuracy import check as reintegration
+
+    got, want = reintegration(mine), reintegration(ref)
+    if "error" in got or "error" in want:
+        return f"  re-integrated: failed ({got.get('error') or want.get('error')})"
+    cost, ref_cost = (r["costs_smoothed"][mine.problem.cost_fn] for r in (got, want))
+    return (
+        f"  re-integrated: cost {cost:.6g} vs {ref_cost:.6g} ({(cost - ref_cost) / abs(ref_cost):+.2e}), "
+        f"apex error {got['apex_error']:+.1e} vs {want['apex_error']:+.1e}"
+    )
