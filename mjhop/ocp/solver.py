@@ -54,6 +54,14 @@ _TRANSCRIPTIONS: dict[tuple, Transcription] = {}
 
 _SOLVERS: dict[tuple, ca.Function] = {}
 
+DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+"""nlpsol's options for the NLP's derivative functions, and the names of the functions an IPOPT solver built
+with the exact Hessian generated for them. Generated once per (actuator, grid) and given to every later solver
+of it (`_DERIVATIVES`): nlpsol otherwise generates them again for each, 0.9 of the 1.1 s a fine-grid SEA solver
+takes to build (0.23 s with them given), and a worker builds one solver per kind, budget and tolerance of each
+grid."""
+_DERIVATIVES: dict[tuple[str, Grid], dict[str, ca.Function]] = {}
+
 
 def transcription(actuator: str, grid: Grid) -> Transcription:
     key = (actuator, grid)
@@ -114,7 +122,12 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, budget: Budget, options: 
     )
     if key not in _SOLVERS:
         opts = ipopt_options(kind, budget, options)
-        _SOLVERS[key] = ca.nlpsol(f"hop_{actuator}", "ipopt", transcription(actuator, grid).nlp["nlp"], opts)
+        derivatives = _DERIVATIVES.get((actuator, grid), {})
+        nlp = transcription(actuator, grid).nlp["nlp"]
+        built = ca.nlpsol(f"hop_{actuator}", "ipopt", nlp, {**opts, **derivatives})
+        if not derivatives and "ipopt.hessian_approximation" not in opts:
+            _DERIVATIVES[(actuator, grid)] = {option: built.get_function(f) for option, f in DERIVATIVES.items()}
+        _SOLVERS[key] = built
     return _SOLVERS[key]
 
 
