@@ -51,8 +51,19 @@ def run_task(task: Task) -> StartOutcome:
     return solve_start(task.problem, task.guess, task.options, schedule=task.options.schedule(sharp=task.sharp))
 
 
+def slowest_first(task: Task) -> tuple[bool, bool, bool, float]:
+    """Sort key that puts the tasks expected to take longest first: polishes and releases (fine grid) before
+    coarse starts, SEA before PEA (its motor-side states and stick-slip), then gear friction before none and the
+    smaller linear ratio n_l first (more of the ratio in the rubbing gearbox). A pool then starts the long
+    solves first instead of leaving them to the end of a stage while the other workers idle (in a whole study
+    the knee SEA polishes took 17 s median and up to 83 s, a frictionless PEA one 2 s)."""
+    transmission = task.problem.params.transmission
+    return (task.kind is Kind.START, task.problem.actuator != "sea", not transmission.friction, transmission.n_l)
+
+
 def map_tasks(tasks: list[Task], pool: cf.Executor | None, stage: str, progress: Progress | None) -> list[StartOutcome]:
-    """Run tasks in this process (pool None) or on a process pool; results in task order."""
+    """Run tasks in this process (pool None) or on a process pool, there submitted slowest first
+    (`slowest_first`); results in task order."""
     total = len(tasks)
     if progress:
         progress(stage, 0, total)
@@ -64,7 +75,8 @@ def map_tasks(tasks: list[Task], pool: cf.Executor | None, stage: str, progress:
                 progress(stage, i + 1, total)
         return out
     results: list[StartOutcome | None] = [None] * total
-    futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+    order = sorted(range(total), key=lambda i: slowest_first(tasks[i]))
+    futures = {pool.submit(run_task, tasks[i]): i for i in order}
     for done, fut in enumerate(cf.as_completed(futures), 1):
         results[futures[fut]] = fut.result()
         if progress:
