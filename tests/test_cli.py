@@ -171,8 +171,8 @@ def test_sweep_bad_arguments():
 
 
 def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
-    """--release-siblings, --no-chain and --no-refine reach the study; by default siblings are off, the chain
-    and the accuracy refinement on."""
+    """--release-siblings, --chain and --no-refine reach the study; by default siblings and the chain are off,
+    the accuracy refinement on."""
     from mjhop.studies import reproduce as rep
 
     seen = {}
@@ -185,11 +185,11 @@ def test_reproduce_passes_its_search_switches(monkeypatch, tmp_path):
         raise StopError
 
     monkeypatch.setattr(rep, "run", fake_run)
-    args = ["reproduce", "--out", str(tmp_path), "--release-siblings", "--no-chain", "--no-refine", "--jobs", "1"]
+    args = ["reproduce", "--out", str(tmp_path), "--release-siblings", "--chain", "--no-refine", "--jobs", "1"]
     res = runner.invoke(app, args)
-    assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": False, "refine": False}
+    assert isinstance(res.exception, StopError) and seen == {"siblings": True, "chain": True, "refine": False}
     runner.invoke(app, ["reproduce", "--out", str(tmp_path), "--jobs", "1"])
-    assert seen == {"siblings": False, "chain": True, "refine": True}
+    assert seen == {"siblings": False, "chain": False, "refine": True}
 
 
 def test_a_linear_solver_ipopt_cannot_load_is_refused_before_the_study(tmp_path):

@@ -79,8 +79,12 @@ def reproduce(
         ),
     ] = True,
     chain: Annotated[
-        bool, typer.Option(help="solve each new optimum once more from its neighbours' optima (about 2 min on 2 cores)")
-    ] = True,
+        bool,
+        typer.Option(
+            help="solve each new optimum once more from its neighbours' polished optima (about 2 min on 2 cores; "
+            "on the paper's problems it finds what the multistart does)"
+        ),
+    ] = False,
     release_siblings: Annotated[
         bool,
         typer.Option(

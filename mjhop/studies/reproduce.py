@@ -149,7 +149,7 @@ def run(
     progress: Progress | None = None,
     problems: list[Problem] | None = None,
     retry_unconverged: bool = True,
-    chain: bool = True,
+    chain: bool = False,
     clock: StageClock | None = None,
 ) -> ReproduceResult:
     """Solve (or resume) everything and write the summary; see the module docstring.
@@ -158,12 +158,15 @@ def run(
     each as the cheapest feasible design known (`pipeline.feasible`). chain: the chain pass
     (`pipeline.chain`) over the optima solved in this run; problems loaded on a resume are left as they are,
     and so are unconverged ones (`fallbacks.chain_many` chains converged optima only: the failing polishes of
-    unconverged ones made the pass cost 29 minutes on 2 cores, and a resume retries them anyway).
+    unconverged ones made the pass cost 29 minutes on 2 cores, and a resume retries them anyway). Off by
+    default: on the paper's 18 problems the multistart's own neighbour round finds what the chain would (the
+    shipped optima's records: the chain improved two, by 7.9e-6 and 1.7e-5; a whole study without it gave
+    every optimum of `models/optima` again, to 1e-6 but for those two, in 0.8x the time, BENCHMARKS.md).
 
     All of it runs on one pool of `jobs` worker processes, so each worker builds its solvers once (about
     17 s per worker for the coarse and polish kinds). The accuracy refinement of the free optima (one long
     solve where an optimum misses the requirement: 118-264 s on one core) runs beside the fixed-design
-    problems instead of after them: neither depends on the other, since both start from the chained free
+    problems instead of after them: neither depends on the other, since both start from the (chained) free
     optima.
 
     Writes OUT/timings.json (`StageClock`): `clock`, if given, goes on timing what the caller adds (the report)."""
