@@ -227,7 +227,10 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     that reached a candidate whose polish failed (the same optimum reached from another start can polish
     where the first one did not), in place into `polished`. A candidate whose polish converged is not
     polished again: the same coarse optimum polishes to the same fine one (no such repeat was cheaper in
-    the 34 such repeats of a full `mjhop reproduce`, which took 630 s of its polishes' 1124 s)."""
+    the 34 such repeats of a full `mjhop reproduce`, which took 630 s of its polishes' 1124 s). Equal costs
+    are not always one point, though: knee SEA C_mech's coarse optimum 0.532506, reached from its cold start
+    clamp(k=25, n_r=50) and from the knee SEA C_therm optimum with costs equal to 1e-12, polishes to 0.431986
+    from the first and to 0.432058 from the second (the study polishes the second, cheaper by 1e-13)."""
     tasks = []
     for p in problems:
         done = chosen[p.name]
