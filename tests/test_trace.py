@@ -11,9 +11,11 @@ from mjhop.sim import mjcf
 from mjhop.sim.trace import record
 
 
-def _standing_run(steps: int = 40_000):
+def _standing_run(steps: int = 200_000):
+    """4 time units from a drop of 0.05, at a step under this lightly geared SEA's `mjcf.spring_step_limit`
+    (4e-5: its motor side has only the rotor's inertia, so it follows the spring at once)."""
     params = HopperParams(k=30.0, n_r=1.0, zeta=0.3)
-    model = mjcf.build_model("sea", params, mjcf.SimOptions(timestep=1e-4))
+    model = mjcf.build_model("sea", params, mjcf.SimOptions(timestep=2e-5))
     data = mujoco.MjData(model)
     mjcf.set_state(model, data, "sea", np.array([1.05, 1.0, 0.0, 0.0, 0.0, 0.0]))
     return params, model, record(model, data, "sea", steps, lambda i, d: 0.0)
@@ -32,7 +34,7 @@ def test_the_recorded_forces_are_what_mujoco_applied():
     """The forces recorded for a step are MuJoCo's at that step's start: replaying the recorded state through
     mj_forward gives the same actuator and damper forces, and the contact, limit and friction rows add up to
     its whole constraint force."""
-    _, model, trace = _standing_run(2_000)
+    _, model, trace = _standing_run(20_000)  # past touchdown (t = 0.32): the contact row carries force
     data = mujoco.MjData(model)
     i = trace.steps - 1
     data.qpos[:], data.qvel[:], data.ctrl[0] = trace.qpos[i], trace.qvel[i], trace.ctrl[i]
