@@ -143,6 +143,7 @@ def test_compare_passes_the_reference_against_itself_and_fails_a_dearer_or_missi
         ["validate", "{optimum}", "--hops", "0"],
         ["model", "--actuator", "pea", "--k", "-5", "--n-r", "3"],
         ["model", "--actuator", "pea", "--k", "5", "--n-r", "0"],
+        ["model", "--actuator", "sea", "--k", "30", "--n-r", "1", "--out", "{tmp}/m.xml"],  # dt above its limit
         ["sweep", "apex", "--from", "0.5", "--to", "2", "--out", "{tmp}/sweep"],
         ["robustness", "{optimum}", "--executor", "dask", "--address", "notaurl"],
         ["robustness", "{optimum}", "--param", "apex=-0.5:0:2"],

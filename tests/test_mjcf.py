@@ -4,8 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjhop.model.params import HopperParams, ParameterError, transmission
-from mjhop.sim import mjcf
+from mjhop.model.params import HopperParams, transmission
 from mjhop.sim.mjcf import MOTOR_BODY_MASS, SimOptions, build_model, build_spec, get_state, set_state
 
 P = HopperParams(k=30.0, n_r=100.0, transmission=transmission("knee"))
@@ -87,31 +86,3 @@ def test_bad_options_are_refused():
         SimOptions(timestep=-1e-4)
     with pytest.raises(ValueError, match="integrator"):
         SimOptions(integrator="verlet")
-
-
-@pytest.mark.parametrize(("share", "stable"), [(0.99, True), (1.01, False)])
-def test_the_sea_spring_step_limit_is_where_mujoco_s_step_diverges(share, stable):
-    """Semi-implicit Euler on the flight's damped l - u oscillator (MuJoCo integrates the cross-branch tendon's
-    damping explicitly) is stable while omega dt < 2 (sqrt(1 + z^2) - z): a free flight of an SEA geared
-    n = 1 (motor-side inertia j_rot) with the spring stretched stays bounded at 0.99x `spring_step_limit` and
-    blows up at 1.01x."""
-    params = HopperParams(k=30.0, n_r=1.0, zeta=0.3)
-    limit = mjcf.spring_step_limit("sea", params)
-    model = mjcf.build_model("sea", params, mjcf.SimOptions(timestep=limit / 2))
-    model.opt.timestep = share * limit
-    data = mujoco.MjData(model)
-    mjcf.set_state(model, data, "sea", np.array([3.0, 1.0, 0.01, 0.0, 0.0, 0.0]))
-    peak = 0.0
-    for _ in range(3000):
-        mujoco.mj_step(model, data)
-        peak = max(peak, float(np.abs(data.qvel).max()))
-    assert (peak < 1.0) is stable, peak
-
-
-def test_a_time_step_above_the_spring_limit_is_refused_with_the_limit():
-    params = HopperParams(k=30.0, n_r=1.0, zeta=0.3)
-    limit = mjcf.spring_step_limit("sea", params)
-    with pytest.raises(ParameterError, match=f"below {limit:.3g}"):
-        mjcf.build_model("sea", params, mjcf.SimOptions(timestep=1e-4))
-    mjcf.build_model("sea", params, mjcf.SimOptions(timestep=1e-4, integrator="rk4"))
-    assert mjcf.spring_step_limit("pea", params) == float("inf")

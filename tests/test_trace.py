@@ -12,8 +12,9 @@ from mjhop.sim.trace import record
 
 
 def _standing_run(steps: int = 200_000):
-    """4 time units from a drop of 0.05, at a step under this lightly geared SEA's `mjcf.spring_step_limit`
-    (4e-5: its motor side has only the rotor's inertia, so it follows the spring at once)."""
+    """4 time units from a drop of 0.05, at a step under this lightly geared SEA's
+    `steplimits.spring_step_limit` (4e-5: its motor side has only the rotor's inertia, so it follows the spring
+    at once)."""
     params = HopperParams(k=30.0, n_r=1.0, zeta=0.3)
     model = mjcf.build_model("sea", params, mjcf.SimOptions(timestep=2e-5))
     data = mujoco.MjData(model)

@@ -65,11 +65,15 @@ def validate(
     from mjhop.fileio import dumps
     from mjhop.sim.mjcf import SimOptions
     from mjhop.sim.replay import ReplayOptions, replay
+    from mjhop.sim.steplimits import check_step
     from mjhop.verify import verdicts
 
     options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
+    loaded = load_all(solutions)
+    for sol in loaded:  # before any replay: a diverging step would read as wrong physics
+        check_step(sol.problem.actuator, sol.params, timestep, options.sim.integrator)
     failed = 0
-    for path, sol in zip(solutions, load_all(solutions), strict=True):
+    for path, sol in zip(solutions, loaded, strict=True):
         summary = replay(sol, options).summary()
         verdict = verdicts.replay(summary, converged=sol.converged)
         failed += not verdict.passes

@@ -54,35 +54,6 @@ class SimOptions:
             raise ParameterError(f"SimOptions.integrator {self.integrator!r}: use euler, implicitfast, implicit or rk4")
 
 
-def spring_step_limit(actuator: str, params: HopperParams) -> float:
-    """The largest time step [time] at which MuJoCo's step keeps the SEA spring's damping stable (inf for PEA).
-
-    MuJoCo integrates a tendon's damping explicitly where the tendon spans two branches of the tree (from 4.2;
-    its changelog), and the SEA spring l - u joins the foot to the motor side, two children of the body. In
-    flight the pair is a damped oscillator on l - u with the reduced mass mu = j_o m2 / (j_o + m2), omega =
-    sqrt(k / mu) and damping ratio z = b / (2 sqrt(k mu)); the semi-implicit Euler step is stable while
-    omega dt < 2 (sqrt(1 + z^2) - z). A design with little gearing leaves the motor side light (n = 1: j_o =
-    j_rot, a limit of 4e-5 at k 30, zeta 0.3), while the paper's optima (n 320-930) allow 0.017 and more."""
-    if actuator != "sea":
-        return float("inf")
-    mu = params.j_o * params.m2 / (params.j_o + params.m2)
-    omega = np.sqrt(params.k / mu)
-    z = params.b / (2.0 * np.sqrt(params.k * mu))
-    return float(2.0 * (np.sqrt(1.0 + z * z) - z) / omega)
-
-
-def check_step(actuator: str, params: HopperParams, options: SimOptions) -> None:
-    """Raise ParameterError where `options.timestep` exceeds `spring_step_limit` (rk4 is not checked: its
-    stable step is longer)."""
-    limit = spring_step_limit(actuator, params)
-    if options.integrator != "rk4" and options.timestep > limit:
-        raise ParameterError(
-            f"time step {options.timestep:g} is above {limit:.3g}, where MuJoCo's explicit integration of the SEA "
-            f"spring's damping diverges for this design (motor-side inertia j_o = n^2 j_rot = {params.j_o:.3g}, "
-            f"k = {params.k:g}): use a time step below {limit:.3g}, or more gearing"
-        )
-
-
 def build_spec(
     actuator: str,
     params: HopperParams,
@@ -95,7 +66,6 @@ def build_spec(
     check_choice("actuator", actuator, ACTUATORS)
     check_choice("gear friction", friction, FRICTION_FORMS)
     opt = options or SimOptions()
-    check_step(actuator, params, opt)
     spec = mujoco.MjSpec()
     spec.modelname = f"hopper_{actuator}"
     spec.option.timestep = opt.timestep
