@@ -13,10 +13,11 @@ LIGHT = HopperParams(k=30.0, n_r=1.0, zeta=0.3)  # n = 1: the motor side has the
 
 
 @pytest.mark.parametrize(("share", "stable"), [(0.99, True), (1.01, False)])
-def test_the_sea_spring_step_limit_is_where_mujoco_s_step_diverges(share, stable):
+def test_the_sea_spring_step_limit_is_where_mujoco_s_step_diverges(share, stable, tmp_path, monkeypatch):
     """Semi-implicit Euler on the flight's damped l - u oscillator (MuJoCo integrates the cross-branch tendon's
     damping explicitly) is stable while omega dt < 2 (sqrt(1 + z^2) - z): a free flight of an SEA geared n = 1
     with its spring stretched stays bounded at 0.99x `spring_step_limit` and blows up at 1.01x."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its instability warning to MUJOCO_LOG.TXT here
     limit = steplimits.spring_step_limit("sea", LIGHT)
     model = mjcf.build_model("sea", LIGHT, mjcf.SimOptions(timestep=limit / 2))
     model.opt.timestep = share * limit
