@@ -117,3 +117,20 @@ def test_a_hopper_without_torque_is_reported_as_failing(coarse_solution):
     assert not result.ok
     assert "hop" in result.failure
     assert len(result.hops) < 3
+
+
+def test_a_replay_checks_the_step_it_runs_with_against_the_spring_limit(monkeypatch):
+    """The replay refuses (ParameterError, before simulating) a step its design's SEA spring cannot take, judged
+    on the step it runs with (`replay_sim`: at most the one asked for): knee-sea-therm's is accepted at its own
+    limit (0.017) and refused once the limit is put just under it."""
+    from mjhop.model.params import ParameterError
+    from mjhop.sim import steplimits
+    from mjhop.sim.replay import replay_sim
+
+    sol = load(OPTIMA / "knee-sea-therm.json")
+    options = ReplayOptions(sim=SimOptions(timestep=1e-4))
+    sim, _ = replay_sim(sol, options)
+    assert sim.timestep <= 1e-4
+    monkeypatch.setattr(steplimits, "spring_step_limit", lambda actuator, params: 0.99 * sim.timestep)
+    with pytest.raises(ParameterError, match="SEA spring"):
+        replay(sol, options)

@@ -64,14 +64,13 @@ def validate(
     apex within 0.5 %, every cost within 2 %, energy books closed to 1e-3)."""
     from mjhop.fileio import dumps
     from mjhop.sim.mjcf import SimOptions
-    from mjhop.sim.replay import ReplayOptions, replay
-    from mjhop.sim.steplimits import check_step
+    from mjhop.sim.replay import ReplayOptions, replay, replay_sim
     from mjhop.verify import verdicts
 
     options = ReplayOptions(hops=hops, form=actuation, sim=SimOptions(timestep=timestep))
     loaded = load_all(solutions)
-    for sol in loaded:  # before any replay: a diverging step would read as wrong physics
-        check_step(sol.problem.actuator, sol.params, timestep, options.sim.integrator)
+    for sol in loaded:  # every step checked before any replay prints (a diverging step reads as wrong physics)
+        replay_sim(sol, options)
     failed = 0
     for path, sol in zip(solutions, loaded, strict=True):
         summary = replay(sol, options).summary()

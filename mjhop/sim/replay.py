@@ -35,6 +35,7 @@ from mjhop.model.params import ParameterError
 from mjhop.sim import actuation
 from mjhop.sim.energy import books, books_against_optimiser, costs
 from mjhop.sim.mjcf import SimOptions, set_state
+from mjhop.sim.steplimits import check_step
 from mjhop.sim.trace import Trace, record
 from mjhop.solution import Solution
 
@@ -172,14 +173,23 @@ def optimiser_values(solution: Solution) -> OptimiserValues:
     )
 
 
+def replay_sim(solution: Solution, options: ReplayOptions) -> tuple[SimOptions, int]:
+    """(the simulation options a replay runs with, its steps per hop): the step that `options.form`'s actuation
+    allows (`actuation.stable_timestep`), shortened so a hop is a whole number of steps. Raises ParameterError
+    where that step is above the design's `steplimits.spring_step_limit`, where MuJoCo's step diverges."""
+    dt = actuation.stable_timestep(solution.params, options.form, options.sim.timestep, options.alpha)
+    per_hop = math.ceil(solution.period / dt - 1e-9)
+    sim = replace(options.sim, timestep=solution.period / per_hop)
+    check_step(solution.problem.actuator, solution.params, sim.timestep, sim.integrator)
+    return sim, per_hop
+
+
 def replay(solution: Solution, options: ReplayOptions | None = None) -> ReplayResult:
     """Replay `solution` open loop in MuJoCo for options.hops hops (see module doc)."""
     opt = options or ReplayOptions()
     actuator, params = solution.problem.actuator, solution.params
     period = solution.period
-    dt = actuation.stable_timestep(params, opt.form, opt.sim.timestep, opt.alpha)
-    per_hop = math.ceil(period / dt - 1e-9)
-    sim = replace(opt.sim, timestep=period / per_hop)
+    sim, per_hop = replay_sim(solution, opt)
     model = actuation.stable_model(actuator, params, opt.form, sim, opt.alpha)
     data = mujoco.MjData(model)
     x_apex = solution.trajectory.phases[0].x[0]
