@@ -7,10 +7,10 @@ OUT ?= results
 
 .PHONY: reproduce test lint bench clean
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[all]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[all]'
 	touch $@
 
 reproduce: $(BIN)/.installed
