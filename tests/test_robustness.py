@@ -146,6 +146,18 @@ def test_a_controllers_fingerprint_follows_its_code_not_its_formatting():
     assert len({rb.controller_fingerprint(mode) for mode in rb.MODES}) == len(rb.MODES)
 
 
+def test_a_mujoco_release_changes_every_fingerprint(monkeypatch):
+    """MuJoCo's version counts as code: a release can move the runs with no code of ours changed, so each
+    controller's fingerprint and the multipliers' measurement fingerprint change with it."""
+    import mujoco
+
+    before = {mode: rb.controller_fingerprint(mode) for mode in rb.MODES}
+    measure = rb.measurement_fingerprint()
+    monkeypatch.setattr(mujoco, "__version__", mujoco.__version__ + ".post1")
+    assert all(rb.controller_fingerprint(mode) != before[mode] for mode in rb.MODES)
+    assert rb.measurement_fingerprint() != measure
+
+
 def test_every_module_the_simulation_runs_on_is_in_each_fingerprint():
     """A published row goes stale when the code that measured it changes: every `mjhop.sim` module that
     `mjhop.sim.batch` imports, directly or through another, is in SIMULATION_MODULES (in every mode's

@@ -37,3 +37,12 @@ def test_a_time_step_above_the_limit_is_refused_with_the_limit():
     steplimits.check_step("sea", LIGHT, 1e-4, "rk4")
     steplimits.check_step("sea", LIGHT, 0.9 * limit)
     assert steplimits.spring_step_limit("pea", LIGHT) == math.inf
+
+
+def test_the_model_builder_refuses_a_step_above_the_limit():
+    """Every MuJoCo model of the package comes from `mjcf.build_spec`, so none is built with a time step its SEA
+    spring would diverge at; rk4 is not checked, and PEA has no such limit."""
+    with pytest.raises(ParameterError, match="SEA spring"):
+        mjcf.build_model("sea", LIGHT, mjcf.SimOptions(timestep=1e-4))
+    mjcf.build_model("sea", LIGHT, mjcf.SimOptions(timestep=1e-4, integrator="rk4"))
+    mjcf.build_model("pea", LIGHT, mjcf.SimOptions(timestep=1e-3))

@@ -43,6 +43,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from rich.progress import Progress
 
@@ -275,7 +276,7 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
     lqr_option = f" --lqr-samples {samples['lqr']}" if samples["lqr"] != samples["open-loop"] else ""
     draws = f"{samples['open-loop']} draws" + (f" ({samples['lqr']} under the LQR)" if lqr_option else "")
     lines = [
-        "# Robustness of the 18 optima (MuJoCo, dt 1e-3, native gear friction)",
+        f"# Robustness of the 18 optima (MuJoCo {mujoco.__version__}, dt 1e-3, native gear friction)",
         "",
         f"Made by `python tools/robustness_study.py --samples {samples['open-loop']}{lqr_option} --hops {hops} "
         "--out docs/robustness` "
@@ -588,6 +589,7 @@ def main() -> None:
         t0 = time.perf_counter()
         results[name] = study(sols[name], samples, args.hops, row or None)
         results[name]["wall_s"] = time.perf_counter() - t0
+        results[name]["mujoco"] = mujoco.__version__  # also in the fingerprints: shown for the reader
         print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
         atomic_write_text(path, dumps(results, indent=1))
     results = {n: results[n] for n in order if n in results and n in sols}

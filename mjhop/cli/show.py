@@ -135,7 +135,6 @@ def model(
     from mjhop.model.params import HopperParams
     from mjhop.model.params import transmission as tr
     from mjhop.sim.mjcf import SimOptions, build_spec
-    from mjhop.sim.steplimits import check_step
 
     check_output_file(out)
     if solution is not None:
@@ -145,9 +144,7 @@ def model(
         if actuator is None or k is None or n_r is None:
             fail("give a SOLUTION.json, or all of --actuator, --k and --n-r")
         act, params = actuator.value, HopperParams(k=k, n_r=n_r, transmission=tr(transmission.value))
-    sim = SimOptions()
-    check_step(act, params, sim.timestep, sim.integrator)  # the file's time step must not diverge
-    xml = build_spec(act, params, sim).to_xml()
+    xml = build_spec(act, params, SimOptions()).to_xml()
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, xml)
     typer.echo(f"wrote {out}")

@@ -30,6 +30,7 @@ import numpy as np
 
 from mjhop.model.dynamics import LAYOUTS
 from mjhop.model.params import ACTUATORS, HopperParams, ParameterError, check_choice
+from mjhop.sim.steplimits import check_step
 
 FOOT_RADIUS = 0.02  # [l0]; the sphere is offset so its lowest point is the foot point
 MOTOR_BODY_MASS = 1e-9  # [m0] MuJoCo needs a mass on a moving body; armature carries the inertia
@@ -62,10 +63,13 @@ def build_spec(
     scene: bool = True,
     friction: str = "native",
 ) -> mujoco.MjSpec:
-    """The hopper as an MjSpec (floor and light included when `scene`; gear friction in `friction`)."""
+    """The hopper as an MjSpec (floor and light included when `scene`; gear friction in `friction`). Raises
+    ParameterError where the time step is above the design's `steplimits.spring_step_limit`: MuJoCo's step
+    would diverge silently."""
     check_choice("actuator", actuator, ACTUATORS)
     check_choice("gear friction", friction, FRICTION_FORMS)
     opt = options or SimOptions()
+    check_step(actuator, params, opt.timestep, opt.integrator)
     spec = mujoco.MjSpec()
     spec.modelname = f"hopper_{actuator}"
     spec.option.timestep = opt.timestep

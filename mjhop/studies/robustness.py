@@ -189,9 +189,10 @@ def study_fingerprint(solution: Solution, options: StudyOptions) -> str:
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
-SIMULATION_MODULES = ("sim.batch", "sim.runstate", "sim.mjcf", "sim.control")
+SIMULATION_MODULES = ("sim.batch", "sim.runstate", "sim.mjcf", "sim.steplimits", "sim.control")
 """The modules every run's numbers come from, whatever its controller: the batch simulation and its books
-(batch, runstate), the MuJoCo model (mjcf), the reference and the model's actuator set-up (control)."""
+(batch, runstate), the MuJoCo model and the time steps it accepts (mjcf, steplimits), the reference and the
+model's actuator set-up (control)."""
 
 CONTROLLER_MODULES = {"open-loop": (), "tracking": ("sim.control",), "lqr": ("sim.lqr", "model.dynamics")}
 """The modules whose code is each controller beyond SIMULATION_MODULES (the LQR is designed on the optimiser's
@@ -200,8 +201,9 @@ model)."""
 
 def controller_fingerprint(mode: str) -> str:
     """The fingerprint of the code that makes the runs under controller `mode` (SIMULATION_MODULES and
-    CONTROLLER_MODULES, `code_fingerprint`): a published result records it, so a change to the controller's
-    code, or to the simulation and books that measure it, shows the result as stale."""
+    CONTROLLER_MODULES, `code_fingerprint`) and of MuJoCo's version: a published result records it, so a change
+    to the controller's code, to the simulation and books that measure it, or to MuJoCo, shows the result as
+    stale."""
     import importlib
     import inspect
 
@@ -209,7 +211,7 @@ def controller_fingerprint(mode: str) -> str:
         raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
     names = dict.fromkeys(SIMULATION_MODULES + CONTROLLER_MODULES[mode])
     sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
-    return code_fingerprint(mode, *sources)
+    return code_fingerprint(mode, _simulator_source(), *sources)
 
 
 MEASUREMENT_MODULES = ("studies.stability", "model.dynamics", "sim.actuation", "sim.trace")
@@ -219,13 +221,24 @@ variational equations' model (dynamics) and the open-loop MuJoCo hop's callback 
 
 def measurement_fingerprint() -> str:
     """The fingerprint of the code that measures a return map's multipliers (MEASUREMENT_MODULES and
-    SIMULATION_MODULES, `code_fingerprint`): a published multiplier records it, so a change to how the maps
-    are measured shows every multiplier, and every choice made on one (`tuning.WeightTuning`), as stale."""
+    SIMULATION_MODULES, `code_fingerprint`) and of MuJoCo's version: a published multiplier records it, so a
+    change to how the maps are measured, or to MuJoCo, shows every multiplier, and every choice made on one
+    (`tuning.WeightTuning`), as stale."""
     import importlib
     import inspect
 
     names = dict.fromkeys(MEASUREMENT_MODULES + SIMULATION_MODULES)
-    return code_fingerprint(*(inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names))
+    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
+    return code_fingerprint(_simulator_source(), *sources)
+
+
+def _simulator_source() -> str:
+    """MuJoCo's version as a line of code, so that the fingerprints count it: a release can move the runs
+    without any code of ours changing (4.2 integrates a cross-branch tendon's damping, the SEA spring's,
+    explicitly where 4.1 did so partly implicitly)."""
+    import mujoco
+
+    return f"mujoco_version = {mujoco.__version__!r}"
 
 
 def code_fingerprint(*sources: str) -> str:
