@@ -5,7 +5,7 @@ from dataclasses import replace
 
 from mjhop.model.trajectory import Grid, Step
 from mjhop.solution import Status
-from mjhop.verify.accuracy import miss, refine
+from mjhop.verify.accuracy import aim_miss, check, miss, refine, toward_aim
 from mjhop.verify.integrate import reintegrate
 from tests.conftest import COARSE
 
@@ -80,3 +80,35 @@ def test_where_the_finer_mesh_still_misses_the_mesh_is_refined_where_the_residua
     assert sum(got.grid.intervals) > sum(coarse_solution.grid.intervals)
     assert got.starts[-1].label.startswith("release[refine[") and miss(record) < 1
     assert reintegrate(got).miss < reintegrate(coarse_solution).miss
+
+
+def test_an_optimum_short_of_the_aim_gets_one_local_refinement(coarse_solution, monkeypatch):
+    """An optimum that meets the accuracy requirement but not the aim is solved once more on its locally refined
+    mesh, in one call on `aim_release`: it comes back on a non-uniform mesh whose own re-integration misses the
+    aim by less (the law behind it: a finer mesh shrinks the collocation error), its cost moved by less than
+    the cost error of the optimum's record. Here the record says apex 5e-4 and cost 2 %, under a requirement
+    loosened to 5 % (the coarse test mesh's re-optimised cost moves by about 1 %); an aim budget of no CPU
+    time refines nothing."""
+    from mjhop.verify import verdicts
+
+    monkeypatch.setitem(verdicts.REINTEGRATION, "cost", 0.05)
+    name = coarse_solution.name
+    record = {"apex_error": 5e-4, "cost_rel_error": 0.02}
+    assert miss(record) < 1 <= aim_miss(record)
+    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
+    assert got.converged and got.grid.widths is not None and got.starts[-1].label.startswith("release[refine[")
+    assert sum(got.grid.intervals) > sum(coarse_solution.grid.intervals)
+    assert again == check(got) and aim_miss(again) < aim_miss(check(coarse_solution))
+    assert abs(got.cost / coarse_solution.cost - 1) <= 0.02
+    idle = replace(COARSE, aim_release=replace(COARSE.aim_release, max_cpu_s=0.0))
+    assert toward_aim({name: (coarse_solution, record)}, idle) == {}
+
+
+def test_a_refinement_toward_the_aim_that_moves_the_cost_more_than_its_error_is_not_kept(coarse_solution):
+    """A refinement whose cost moves by more than the re-integrated cost error of the optimum it started from
+    found another optimum, not the same one resolved: it is left out (here a record that says the cost is
+    exact to 1e-12, and an apex error of 5e-4, within the requirement and five times the aim)."""
+    name = coarse_solution.name
+    record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
+    assert miss(record) < 1 <= aim_miss(record)
+    assert toward_aim({name: (coarse_solution, record)}, COARSE) == {}

@@ -115,17 +115,16 @@ def refine_many(
 
 def _solved_again(solutions, tasks, fallback, options, stage, fallback_stage, jobs, pool, progress):
     """{name: solution solved again} from `tasks` (one per solution, in order), each task that did not converge
-    tried once more as `fallback(i)`; the last attempt counts where it converged (both join the record), a
-    solution whose last attempt failed is left out."""
+    tried once more as `fallback(i)` (None: not tried again); the last attempt counts where it converged (both
+    join the record), a solution whose last attempt failed is left out."""
     t0 = time.perf_counter()
     with open_pool(min(jobs, len(tasks)), pool) as workers:
         outcomes = [[o] for o in map_tasks(tasks, workers, stage, progress)]
         failed = [i for i, (o,) in enumerate(outcomes) if not (o.record.converged and o.trajectory is not None)]
-        again = [fallback(i) for i in failed]
-        for i, o in zip(
-            failed, map_tasks(again, workers, f"{stage}, {fallback_stage}", progress) if again else [], strict=True
-        ):
-            outcomes[i].append(o)
+        if fallback is not None and failed:
+            again = map_tasks([fallback(i) for i in failed], workers, f"{stage}, {fallback_stage}", progress)
+            for i, o in zip(failed, again, strict=True):
+                outcomes[i].append(o)
     out = {}
     for old, got in zip(solutions, outcomes, strict=True):
         last = got[-1]
@@ -152,12 +151,13 @@ def refine_locally_many(
     progress: Progress | None = None,
     share: float = LOCAL_SHARE,
     split: int = LOCAL_SPLIT,
+    polish_fallback: bool = True,
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on its own mesh refined where its collocation residual
     concentrates (`mesh.refined_grid` with `share` and `split`): one IPOPT call at the paper's
-    smoothing on the release budget (`release`), and where that fails the polish's continuation on that mesh
-    (which the knee's sharp friction needs). Returns {name: refined solution, its record grown by the
-    attempts} for those that converged there.
+    smoothing on the release budget (`release`), and where that fails (with `polish_fallback`) the polish's
+    continuation on that mesh (which the knee's sharp friction needs). Returns {name: refined solution, its
+    record grown by the attempts} for those that converged there.
 
     Why: where an optimum still misses the accuracy requirement on the uniformly finer mesh (`refine_many`),
     its error sits in a few intervals (the friction's stick-slip, the touchdown transient); refining only
@@ -175,7 +175,8 @@ def refine_locally_many(
     def polish(i: int) -> Task:
         return Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i]))
 
-    return _solved_again(solutions, tasks, polish, options, "local mesh refinement", "polish", jobs, pool, progress)
+    fallback = polish if polish_fallback else None
+    return _solved_again(solutions, tasks, fallback, options, "local mesh refinement", "polish", jobs, pool, progress)
 
 
 def chain_many(

@@ -27,7 +27,7 @@ from mjhop.ocp.tasks import Progress
 from mjhop.sim.replay import ReplayOptions
 from mjhop.solution import Solution, load
 from mjhop.studies.store import Store, fingerprint
-from mjhop.verify import accuracy
+from mjhop.verify import accuracy, verdicts
 
 CHECKS = "checks.json"
 VALIDATION = "validation.json"
@@ -148,7 +148,7 @@ def accurate(
     todo = {key: solutions[key] for key in keys if fingerprint(solutions[key], computation) not in done}
     refined = accuracy.refine(todo, records, options, pool=workers.pool, progress=workers.progress)
     for key, sol in todo.items():
-        if accuracy.needs_refinement(sol, records.get(key, {})):
+        if accuracy.short_of_aim(sol, records.get(key, {})):
             new = refined.get(key, (None,))[0]
             tried[key] = {
                 "fingerprint": fingerprint(sol, computation),
@@ -171,11 +171,12 @@ REFINEMENTS = "refinements.json"
 
 
 def refinement_computation(options: SolverOptions) -> str:
-    """What a refinement is computed by (part of its record's fingerprint): the mesh, the release budget and the
-    local refinement's settings."""
+    """What a refinement is computed by (part of its record's fingerprint): the mesh, the release budget, the
+    local refinement's settings, and the accuracy aim and its budget."""
     return (
         f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r}, local rounds "
-        f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT})"
+        f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}, "
+        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r})"
     )
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 from mjhop.ocp.fallbacks import refine_locally_many, refine_many
 from mjhop.ocp.options import SolverOptions
@@ -49,9 +49,22 @@ def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
     return verdicts.reintegration(record["apex_error"], record["cost_rel_error"], converged=converged)
 
 
+def aim_miss(record: dict) -> float:
+    """`miss` against the accuracy aim (`verdicts.REINTEGRATION_AIM`)."""
+    if "apex_error" not in record:
+        return math.inf
+    return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"], verdicts.REINTEGRATION_AIM)
+
+
 def needs_refinement(solution: Solution, record: dict) -> bool:
     """Whether a solution is a converged optimum whose re-integration `record` misses the requirement."""
     return solution.converged and miss(record) >= 1
+
+
+def short_of_aim(solution: Solution, record: dict) -> bool:
+    """Whether a solution is a converged optimum whose re-integration `record` misses the accuracy aim or the
+    requirement (every one that `needs_refinement`, and those that meet the requirement only)."""
+    return needs_refinement(solution, record) or (solution.converged and aim_miss(record) >= 1)
 
 
 def refine(
@@ -67,7 +80,8 @@ def refine(
     the accuracy requirement (`miss` of at least 1), solved again on the finer mesh (`fallbacks.refine_many`)
     and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
     to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
-    misses by less than the best so far."""
+    misses by less than the best so far. Then each converged optimum that meets the requirement but not the aim
+    (`short_of_aim`) gets one local refinement on `options.aim_release` (`toward_aim`)."""
     todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
@@ -86,4 +100,43 @@ def refine(
         if not still:
             break
         keep_better(refine_locally_many(still, options, jobs=jobs, pool=pool, progress=progress))
+    current = {key: (s, checks.get(key, {})) for key, s in solutions.items()} | best
+    out.update(toward_aim(current, options, jobs=jobs, pool=pool, progress=progress))
+    return out
+
+
+def toward_aim(
+    current: dict[str, tuple[Solution, dict]],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, tuple[Solution, dict]]:
+    """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
+    re-integration)}) that meet the requirement but miss the aim, each solved once more on its mesh refined
+    locally in one IPOPT call on `options.aim_release` (no polish: where the knee's friction needs one, it took
+    112-352 s, and the aim is not a requirement). A result is kept where it converged, meets the requirement,
+    misses the aim by less, and its cost moved by no more than the re-integrated cost error of the optimum it
+    started from: the same optimum resolved, not another one a finer mesh opens (the ballscrew SEA C_el and
+    C_therm optima fall 6-8 % there, to the spring's bound: `tools/mesh_refinement.py` reports them). On the
+    shipped knee and ballscrew SEA C_mech optima, whose error sits in the friction's stick-slip, one call of
+    6-9 s met the aim (cost error 3.8e-3 -> 2.2e-4 and 4.4e-3 -> 7.4e-4); the knee PEA C_therm, SEA C_el and
+    SEA C_therm releases ran out their budget."""
+    if not options.aim_release.max_cpu_s:
+        return {}
+    todo = {key: (s, r) for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
+    if not todo:
+        return {}
+    aim_options = replace(options, release=options.aim_release)
+    sols = [s for s, _ in todo.values()]
+    refined = refine_locally_many(sols, aim_options, jobs=jobs, pool=pool, progress=progress, polish_fallback=False)
+    key_of = {s.name: key for key, (s, _) in todo.items()}
+    out = {}
+    for name, new in refined.items():
+        old, old_record = todo[key_of[name]]
+        record = check(new)
+        moved = abs(new.cost / old.cost - 1.0)
+        if miss(record) < 1 and aim_miss(record) < aim_miss(old_record) and moved <= abs(old_record["cost_rel_error"]):
+            out[key_of[name]] = (new, record)
     return out

@@ -25,6 +25,10 @@ from typing import Any
 REINTEGRATION: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
 """Re-integration: |apex error| and |cost error| relative to the optimiser's."""
 
+REINTEGRATION_AIM: Mapping[str, float] = {"apex": 1e-4, "cost": 1e-3}
+"""Re-integration, what the studies refine toward where one short solve gets there (`accuracy.refine`): not a
+requirement, since on some optima only a slow solve or a different optimum meets it."""
+
 REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e-3}
 """MuJoCo, one open-loop hop: |apex error|, the largest |cost error| of the three costs, and |energy residual|
 relative to the positive motor work."""
@@ -103,10 +107,10 @@ def reintegration(apex_error: float, cost_rel_error: float, *, converged: bool) 
     return Verdict("re-integration", converged, _misses(measured, REINTEGRATION, words), REINTEGRATION, measured)
 
 
-def reintegration_miss(apex_error: float, cost_rel_error: float) -> float:
-    """The larger of |apex_error| and |cost_rel_error|, each over its bound (below 1: the requirement is met;
+def reintegration_miss(apex_error: float, cost_rel_error: float, bounds: Mapping[str, float] = REINTEGRATION) -> float:
+    """The larger of |apex_error| and |cost_rel_error|, each over its bound in `bounds` (below 1: they are met;
     it ranks two attempts at the same optimum)."""
-    return max(abs(apex_error) / REINTEGRATION["apex"], abs(cost_rel_error) / REINTEGRATION["cost"])
+    return max(abs(apex_error) / bounds["apex"], abs(cost_rel_error) / bounds["cost"])
 
 
 def replay(summary: Mapping[str, Any] | None, *, converged: bool) -> Verdict:
