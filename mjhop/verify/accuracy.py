@@ -100,8 +100,9 @@ def refine(
         if not still:
             break
         keep_better(refine_locally_many(still, options, jobs=jobs, pool=pool, progress=progress))
-    current = {key: (s, checks.get(key, {})) for key, s in solutions.items()} | best
-    out.update(toward_aim(current, options, jobs=jobs, pool=pool, progress=progress))
+    if options.refine_grid is not None:  # None: no refinement at all (`mjhop reproduce --no-refine`)
+        current = {key: (s, checks.get(key, {})) for key, s in solutions.items()} | best
+        out.update(toward_aim(current, options, jobs=jobs, pool=pool, progress=progress))
     return out
 
 
