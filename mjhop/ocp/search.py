@@ -228,9 +228,11 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     where the first one did not), in place into `polished`. A candidate whose polish converged is not
     polished again: the same coarse optimum polishes to the same fine one (no such repeat was cheaper in
     the 34 such repeats of a full `mjhop reproduce`, which took 630 s of its polishes' 1124 s). Equal costs
-    are not always one point, though: knee SEA C_mech's coarse optimum 0.532506, reached from its cold start
-    clamp(k=25, n_r=50) and from the knee SEA C_therm optimum with costs equal to 1e-12, polishes to 0.431986
-    from the first and to 0.432058 from the second (the study polishes the second, cheaper by 1e-13)."""
+    are not always one point, though: knee SEA C_mech's coarse optimum 0.532506 is reached from its cold start
+    clamp(k=25, n_r=50) and from the knee SEA C_therm optimum with costs equal to 1e-12, and which of the two
+    the study polishes, and the fine optimum that polish reaches (0.43192, 0.43199 or 0.43206), has differed
+    between whole runs of the same code: a difference in the last digits decides it, and ballscrew SEA
+    C_mech, warm-started from it, follows (0.0880975 or 0.0882213 on 72/60/72)."""
     tasks = []
     for p in problems:
         done = chosen[p.name]
