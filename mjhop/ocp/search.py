@@ -230,8 +230,8 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     the 34 such repeats of a full `mjhop reproduce`, which took 630 s of its polishes' 1124 s). Equal costs
     are not always one point, though: knee SEA C_mech's coarse optimum 0.532506 is reached from its cold start
     clamp(k=25, n_r=50) and from the knee SEA C_therm optimum with costs equal to 1e-12, and which of the two
-    the study polishes, and the fine optimum that polish reaches (0.43192, 0.43199 or 0.43206), has differed
-    between whole runs of the same code: a difference in the last digits decides it, and ballscrew SEA
+    the study polishes, and the fine optimum that polish reaches (0.43192 or 0.43206; 0.43199 in a probe), has
+    differed between whole runs of the same code: a difference in the last digits decides it, and ballscrew SEA
     C_mech, warm-started from it, follows (0.0880975 or 0.0882213 on 72/60/72)."""
     tasks = []
     for p in problems:
