@@ -81,7 +81,7 @@ def refine(
     and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
     to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
     misses by less than the best so far. Then each converged optimum that meets the requirement but not the aim
-    (`short_of_aim`) gets one local refinement on `options.aim_release` (`toward_aim`)."""
+    (`short_of_aim`) gets up to two local refinements on `options.aim_release` (`toward_aim`)."""
     todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
@@ -115,29 +115,42 @@ def toward_aim(
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
-    re-integration)}) that meet the requirement but miss the aim, each solved once more on its mesh refined
-    locally in one IPOPT call on `options.aim_release` (no polish: where the knee's friction needs one, it took
-    112-352 s, and the aim is not a requirement). A result is kept where it converged, meets the requirement,
-    misses the aim by less, and its cost moved by no more than the re-integrated cost error of the optimum it
-    started from: the same optimum resolved, not another one a finer mesh opens (the ballscrew SEA C_el and
-    C_therm optima fall 6-8 % there, to the spring's bound: `tools/mesh_refinement.py` reports them). On the
-    shipped knee and ballscrew SEA C_mech optima, whose error sits in the friction's stick-slip, one call of
-    6-9 s met the aim (cost error 3.8e-3 -> 2.2e-4 and 4.4e-3 -> 7.4e-4); the knee PEA C_therm, SEA C_el and
-    SEA C_therm releases ran out their budget."""
+    re-integration)}) that meet the requirement but miss the aim, each solved again on its mesh refined
+    locally, one IPOPT call on `options.aim_release` per round (no polish: where the knee's friction needs one,
+    it took 112-352 s, and the aim is not a requirement), up to `options.local_refine_rounds` rounds, each from
+    the last round's result while that misses the aim. The best result is kept where it converged, meets the
+    requirement and misses the aim by less; a result whose cost moved by more than the re-integrated cost
+    error of the optimum it started from is another optimum that a finer mesh opens, not the same one
+    resolved, and is neither kept nor followed (the ballscrew SEA C_el and C_therm optima fall 6-8 % there, to
+    the spring's bound: `tools/mesh_refinement.py` reports them). On the shipped knee and ballscrew SEA C_mech
+    optima, whose error sits in the friction's stick-slip, one call of 6-9 s met the aim (cost error 3.8e-3 ->
+    2.2e-4 and 4.4e-3 -> 7.4e-4); on a ballscrew SEA C_mech optimum of a whole study (0.0882213, cost error
+    -4.3e-3) the first round's result re-integrated worse (-5.4e-3) and the second met the aim (-9.8e-4, at
+    0.0880125), 11 s in all; the knee PEA C_therm, SEA C_el and SEA C_therm releases ran out their budget."""
     if not options.aim_release.max_cpu_s:
         return {}
     todo = {key: (s, r) for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
     if not todo:
         return {}
     aim_options = replace(options, release=options.aim_release)
-    sols = [s for s, _ in todo.values()]
-    refined = refine_locally_many(sols, aim_options, jobs=jobs, pool=pool, progress=progress, polish_fallback=False)
     key_of = {s.name: key for key, (s, _) in todo.items()}
-    out = {}
-    for name, new in refined.items():
-        old, old_record = todo[key_of[name]]
-        record = check(new)
-        moved = abs(new.cost / old.cost - 1.0)
-        if miss(record) < 1 and aim_miss(record) < aim_miss(old_record) and moved <= abs(old_record["cost_rel_error"]):
-            out[key_of[name]] = (new, record)
+    out: dict[str, tuple[Solution, dict]] = {}
+    starts = {key: s for key, (s, _) in todo.items()}
+    for _ in range(max(1, options.local_refine_rounds)):
+        refined = refine_locally_many(
+            list(starts.values()), aim_options, jobs=jobs, pool=pool, progress=progress, polish_fallback=False
+        )
+        starts = {}
+        for name, new in refined.items():
+            key = key_of[name]
+            old, old_record = todo[key]
+            if abs(new.cost / old.cost - 1.0) > abs(old_record["cost_rel_error"]):
+                continue  # another optimum: not followed further
+            record = check(new)
+            if miss(record) < 1 and aim_miss(record) < aim_miss(out.get(key, todo[key])[1]):
+                out[key] = (new, record)
+            if aim_miss(record) >= 1:
+                starts[key] = new
+        if not starts:
+            break
     return out
