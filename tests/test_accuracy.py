@@ -82,13 +82,13 @@ def test_where_the_finer_mesh_still_misses_the_mesh_is_refined_where_the_residua
     assert reintegrate(got).miss < reintegrate(coarse_solution).miss
 
 
-def test_an_optimum_short_of_the_aim_gets_one_local_refinement(coarse_solution, monkeypatch):
-    """An optimum that meets the accuracy requirement but not the aim is solved once more on its locally refined
-    mesh, in one call on `aim_release`: it comes back on a non-uniform mesh whose own re-integration misses the
-    aim by less (the law behind it: a finer mesh shrinks the collocation error), its cost moved by less than
-    the cost error of the optimum's record. Here the record says apex 5e-4 and cost 2 %, under a requirement
-    loosened to 5 % (the coarse test mesh's re-optimised cost moves by about 1 %); an aim budget of no CPU
-    time refines nothing."""
+def test_an_optimum_short_of_the_aim_gets_a_local_refinement(coarse_solution, monkeypatch):
+    """An optimum that meets the accuracy requirement but not the aim is solved again on its locally refined
+    mesh, one call on `aim_release` a round (here one: its result meets the aim), and comes back on a
+    non-uniform mesh whose own re-integration misses the aim by less (the law behind it: a finer mesh shrinks
+    the collocation error), its cost moved by less than the cost error of the optimum's record. Here the
+    record says apex 5e-4 and cost 2 %, under a requirement loosened to 5 % (the coarse test mesh's
+    re-optimised cost moves by about 1 %); an aim budget of no CPU time refines nothing."""
     from mjhop.verify import verdicts
 
     monkeypatch.setitem(verdicts.REINTEGRATION, "cost", 0.05)

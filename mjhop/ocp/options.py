@@ -143,7 +143,7 @@ class SolverOptions:
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
     local_refine_rounds: int = 2  # then local refinements where it still misses (see refine_locally_many)
-    aim_release: Budget = Budget(2000, 20.0)  # the one local refinement toward the accuracy aim (accuracy.refine)
+    aim_release: Budget = Budget(2000, 20.0)  # each local refinement toward the accuracy aim (toward_aim)
     tol: float = 1e-8
     stage_tol: float | None = None  # IPOPT's tol on every continuation stage but the last (None: tol)
     starts: int = 8

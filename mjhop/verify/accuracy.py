@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, replace
 
 from mjhop.ocp.fallbacks import refine_locally_many, refine_many
@@ -33,11 +34,14 @@ def check_file(path: str) -> dict:
     return check(load(path))
 
 
-def miss(record: dict) -> float:
-    """`verdicts.reintegration_miss` of a re-integration record (inf where it failed or is not there)."""
+def miss(record: dict, bounds: Mapping[str, float] | None = None) -> float:
+    """`verdicts.reintegration_miss` of a re-integration record against `bounds` (None: the requirement,
+    `verdicts.REINTEGRATION`); inf where it failed or is not there."""
     if "apex_error" not in record:
         return math.inf
-    return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"])
+    return verdicts.reintegration_miss(
+        record["apex_error"], record["cost_rel_error"], verdicts.REINTEGRATION if bounds is None else bounds
+    )
 
 
 def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
@@ -51,9 +55,7 @@ def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
 
 def aim_miss(record: dict) -> float:
     """`miss` against the accuracy aim (`verdicts.REINTEGRATION_AIM`)."""
-    if "apex_error" not in record:
-        return math.inf
-    return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"], verdicts.REINTEGRATION_AIM)
+    return miss(record, verdicts.REINTEGRATION_AIM)
 
 
 def needs_refinement(solution: Solution, record: dict) -> bool:

@@ -26,7 +26,7 @@ REINTEGRATION: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
 """Re-integration: |apex error| and |cost error| relative to the optimiser's."""
 
 REINTEGRATION_AIM: Mapping[str, float] = {"apex": 1e-4, "cost": 1e-3}
-"""Re-integration, what the studies refine toward where one short solve gets there (`accuracy.refine`): not a
+"""Re-integration, what the studies refine toward where short solves get there (`accuracy.toward_aim`): not a
 requirement, since on some optima only a slow solve or a different optimum meets it."""
 
 REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e-3}
