@@ -5,6 +5,7 @@ from dataclasses import replace
 
 from mjhop.model.trajectory import Grid, Step
 from mjhop.solution import Status
+from mjhop.verify import verdicts
 from mjhop.verify.accuracy import aim_miss, check, miss, refine, toward_aim
 from mjhop.verify.integrate import reintegrate
 from tests.conftest import COARSE
@@ -89,7 +90,6 @@ def test_an_optimum_short_of_the_aim_gets_a_local_refinement(coarse_solution, mo
     the collocation error), its cost moved by less than the cost error of the optimum's record. Here the
     record says apex 5e-4 and cost 2 %, under a requirement loosened to 5 % (the coarse test mesh's
     re-optimised cost moves by about 1 %); an aim budget of no CPU time refines nothing."""
-    from mjhop.verify import verdicts
 
     monkeypatch.setitem(verdicts.REINTEGRATION, "cost", 0.05)
     name = coarse_solution.name
@@ -104,11 +104,30 @@ def test_an_optimum_short_of_the_aim_gets_a_local_refinement(coarse_solution, mo
     assert toward_aim({name: (coarse_solution, record)}, idle) == {}
 
 
-def test_a_refinement_toward_the_aim_that_moves_the_cost_more_than_its_error_is_not_kept(coarse_solution):
-    """A refinement whose cost moves by more than the re-integrated cost error of the optimum it started from
-    found another optimum, not the same one resolved: it is left out (here a record that says the cost is
-    exact to 1e-12, and an apex error of 5e-4, within the requirement and five times the aim)."""
+def test_a_refinement_toward_the_aim_that_finds_a_cheaper_optimum_keeps_it(coarse_solution):
+    """A refinement whose cost falls by more than the aim's cost bound (and the optimum's own re-integrated cost
+    error) found another, cheaper optimum; where it meets the requirement it is kept, as the study reports the
+    cheapest accurate optimum it finds (here a record that says the cost is exact to 1e-12 and the apex error
+    is 5e-4, within the requirement and five times the aim; the coarse test mesh's refinement falls about 1 %)."""
     name = coarse_solution.name
     record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
     assert miss(record) < 1 <= aim_miss(record)
-    assert toward_aim({name: (coarse_solution, record)}, COARSE) == {}
+    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
+    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION_AIM["cost"])
+    assert got.converged and again == check(got) and miss(again) < 1
+
+
+def test_a_refinement_toward_the_aim_that_finds_a_dearer_optimum_is_not_kept(coarse_solution, monkeypatch):
+    """A refinement whose cost rises by more than the aim's cost bound found another, dearer optimum: it is
+    neither kept nor followed (one round, not two). Here the optimum claims a cost 3 % below its own (the
+    refinement from it falls about 1 %, so it lands about 2 % above the claim)."""
+    from mjhop.verify import accuracy
+
+    rounds = []
+    real = accuracy.refine_locally_many
+    monkeypatch.setattr(accuracy, "refine_locally_many", lambda *a, **kw: rounds.append(real(*a, **kw)) or rounds[-1])
+    name = coarse_solution.name
+    claimed = replace(coarse_solution, costs_smoothed={k: 0.97 * v for k, v in coarse_solution.costs_smoothed.items()})
+    record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
+    assert toward_aim({name: (claimed, record)}, COARSE) == {}
+    assert len(rounds) == 1 and rounds[0][name].cost > claimed.cost * (1 + verdicts.REINTEGRATION_AIM["cost"])

@@ -151,13 +151,15 @@ def refine_locally_many(
     progress: Progress | None = None,
     share: float = LOCAL_SHARE,
     split: int = LOCAL_SPLIT,
-    polish_fallback: bool = True,
+    fallback: str | None = "polish",
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on its own mesh refined where its collocation residual
     concentrates (`mesh.refined_grid` with `share` and `split`): one IPOPT call at the paper's
-    smoothing on the release budget (`release`), and where that fails (with `polish_fallback`) the polish's
-    continuation on that mesh (which the knee's sharp friction needs). Returns {name: refined solution, its
-    record grown by the attempts} for those that converged there.
+    smoothing on the release budget (`release`), and where that fails its `fallback`: "polish", the polish's
+    continuation on that mesh (which the knee's sharp friction needs); "rescaled", the same call with MUMPS's
+    permuting scaling the other way round (`SolverOptions.mumps_permuting_scaling`: from the knee SEA C_el
+    optimum, the call with the scaling stopped at 5000 iterations, without it converged in 137); None, none.
+    Returns {name: refined solution, its record grown by the attempts} for those that converged there.
 
     Why: where an optimum still misses the accuracy requirement on the uniformly finer mesh (`refine_many`),
     its error sits in a few intervals (the friction's stick-slip, the touchdown transient); refining only
@@ -175,8 +177,15 @@ def refine_locally_many(
     def polish(i: int) -> Task:
         return Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i]))
 
-    fallback = polish if polish_fallback else None
-    return _solved_again(solutions, tasks, fallback, options, "local mesh refinement", "polish", jobs, pool, progress)
+    def rescaled(i: int) -> Task:
+        other = replace(options, mumps_permuting_scaling=not options.mumps_permuting_scaling)
+        return replace(tasks[i], options=other)
+
+    fallbacks = {"polish": polish, "rescaled": rescaled, None: None}
+    if fallback not in fallbacks:
+        raise ValueError(f"refine_locally_many: fallback {fallback!r}: use 'polish', 'rescaled' or None")
+    stage = "local mesh refinement"
+    return _solved_again(solutions, tasks, fallbacks[fallback], options, stage, fallback, jobs, pool, progress)
 
 
 def chain_many(

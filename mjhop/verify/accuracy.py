@@ -118,17 +118,21 @@ def toward_aim(
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
     re-integration)}) that meet the requirement but miss the aim, each solved again on its mesh refined
-    locally, one IPOPT call on `options.aim_release` per round (no polish: where the knee's friction needs one,
-    it took 112-352 s, and the aim is not a requirement), up to `options.local_refine_rounds` rounds, each from
-    the last round's result while that misses the aim. The best result is kept where it converged, meets the
-    requirement and misses the aim by less; a result whose cost moved by more than the re-integrated cost
-    error of the optimum it started from is another optimum that a finer mesh opens, not the same one
-    resolved, and is neither kept nor followed (the ballscrew SEA C_el and C_therm optima fall 6-8 % there, to
-    the spring's bound: `tools/mesh_refinement.py` reports them). On the shipped knee and ballscrew SEA C_mech
-    optima, whose error sits in the friction's stick-slip, one call of 6-9 s met the aim (cost error 3.8e-3 ->
-    2.2e-4 and 4.4e-3 -> 7.4e-4); on a ballscrew SEA C_mech optimum of a whole study (0.0882213, cost error
-    -4.3e-3) the first round's result re-integrated worse (-5.4e-3) and the second met the aim (-9.8e-4, at
-    0.0880125), 11 s in all; the knee PEA C_therm, SEA C_el and SEA C_therm releases ran out their budget."""
+    locally, one IPOPT call on `options.aim_release` per round and, where it fails, the same call with MUMPS's
+    scaling the other way round (`refine_locally_many`'s "rescaled"; no polish: where the knee's friction needs
+    one, it took 112-352 s, and the aim is not a requirement), up to `options.local_refine_rounds` rounds, each
+    from the last round's result while that misses the aim.
+
+    A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
+    re-integrated cost error, or the aim's cost bound where that is larger (`tol`: a smaller move is within
+    the accuracy aimed at), telling the same optimum resolved (cost within `tol`) from another one that a finer
+    mesh opens. It is kept where it converged, meets the requirement and either is the same optimum
+    missing the aim by less or is another optimum cheaper by more than `tol`: the study reports the cheapest
+    accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm optima fall 8.7 and
+    8.3 % to the spring's bound k = 1000 (re-integrated to 1e-4 and confirmed by MuJoCo). A dearer other
+    optimum is neither kept nor followed. On the knee and ballscrew SEA C_mech optima, whose error sits in the
+    friction's stick-slip, one or two calls of 6-11 s met the aim; the knee SEA C_el optimum met it in two
+    rounds of about 2 s without MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
     if not options.aim_release.max_cpu_s:
         return {}
     todo = {key: (s, r) for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
@@ -136,23 +140,25 @@ def toward_aim(
         return {}
     aim_options = replace(options, release=options.aim_release)
     key_of = {s.name: key for key, (s, _) in todo.items()}
-    out: dict[str, tuple[Solution, dict]] = {}
+    best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
     for _ in range(max(1, options.local_refine_rounds)):
         refined = refine_locally_many(
-            list(starts.values()), aim_options, jobs=jobs, pool=pool, progress=progress, polish_fallback=False
+            list(starts.values()), aim_options, jobs=jobs, pool=pool, progress=progress, fallback="rescaled"
         )
         starts = {}
         for name, new in refined.items():
             key = key_of[name]
-            old, old_record = todo[key]
-            if abs(new.cost / old.cost - 1.0) > abs(old_record["cost_rel_error"]):
-                continue  # another optimum: not followed further
+            tol = max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION_AIM["cost"])
+            kept, kept_record = best[key]
+            change = new.cost / kept.cost - 1.0
+            if change > tol:
+                continue  # another, dearer optimum: not followed further
             record = check(new)
-            if miss(record) < 1 and aim_miss(record) < aim_miss(out.get(key, todo[key])[1]):
-                out[key] = (new, record)
+            if miss(record) < 1 and (change < -tol or aim_miss(record) < aim_miss(kept_record)):
+                best[key] = (new, record)
             if aim_miss(record) >= 1:
                 starts[key] = new
         if not starts:
             break
-    return out
+    return {key: got for key, got in best.items() if got[0] is not todo[key][0]}
