@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from mjhop.solution import load_dir
+from mjhop.studies import floor
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
 from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_met, steady_p95_met
@@ -37,9 +38,12 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     floorless = [
         n
         for n, row in rows.items()
-        if over_cost_bound(n, row) and (row.get("cost_floor") or {}).get("of", [None])[0] != shipped[n]
+        if over_cost_bound(n, row)
+        and ((of := (row.get("cost_floor") or {}).get("of", [None]))[0] != shipped[n] or of[-1] != floor.COMPUTATION)
     ]
-    assert not floorless, f"a cost over its bound without the shipped optimum's cost floor: {floorless}"
+    assert not floorless, (
+        f"a cost over its bound without the shipped optimum's cost floor of today's computation: {floorless}"
+    )
     unladdered = [n for n, row in rows.items() if not _on_its_resolution_ladder(row["nominal"]["lqr"])]
     assert not unladdered, f"a nominal check under the LQR not at the step its ladder resolves: {unladdered}"
     measure = rb.measurement_fingerprint()

@@ -33,3 +33,14 @@ def test_the_median_counts_only_converged_draws():
     draws = [floor.Floor(True, 0.1, 1.0), floor.Floor(False, float("nan"), 1.0), floor.Floor(True, 0.3, 1.0)]
     assert floor.median_increase(draws) == pytest.approx(0.2)
     assert np.isnan(floor.median_increase([floor.Floor(False, float("nan"), 1.0)]))
+
+
+def test_a_draw_built_stiffer_than_the_design_bound_has_its_problem():
+    """An optimum whose spring sits at the design space's bound (k = 1000, ballscrew SEA C_el) is built 2 %
+    stiffer in a draw: the draw's problem holds k = 1020 (the bound widens to the hopper built) and every other
+    bound stays the design space's."""
+    sol = load(OPTIMA / "ballscrew-sea-el.json")
+    assert sol.params.k == pytest.approx(sol.params.bounds.k[1], rel=1e-6)
+    problem = floor.perturbed_problem(sol, batch.errors_matrix([{"k": 0.02}])[0])
+    assert problem.fix_k == pytest.approx(1.02 * sol.params.k) == problem.params.k
+    assert problem.params.bounds.k[1] == problem.params.k and problem.params.bounds.n_r == sol.params.bounds.n_r
