@@ -178,8 +178,10 @@ def test_version_and_short_help():
 
 
 def test_a_pea_json_beside_a_sea_npz_is_refused_before_any_simulation(tmp_path):
-    path = copy_optimum("knee-pea-el", tmp_path)
-    shutil.copyfile(OPTIMA / "knee-sea-el.npz", tmp_path / "knee-pea-el.npz")
+    """A PEA optimum's metadata beside a SEA optimum's arrays of the same mesh (48/40/48) is refused on load by
+    the state count of the arrays (x_0)."""
+    path = copy_optimum("frictionless-pea-el", tmp_path)
+    shutil.copyfile(OPTIMA / "frictionless-sea-el.npz", tmp_path / "frictionless-pea-el.npz")
     t0 = time.perf_counter()
     res = run("validate", str(path))
     assert one_line_error(res) and "x_0" in res.stderr, res.stderr
