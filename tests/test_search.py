@@ -63,27 +63,6 @@ def test_polish_candidates_are_distinct_optima():
     assert [o.record.label for o in _polish_candidates(ranked[:2], 2)] == ["a"]
 
 
-def test_of_tied_starts_the_first_by_label_stands_for_the_optimum():
-    """Two starts whose costs agree to 1e-12 (the host's rounding, `search.TIE`) are one cost: whichever sorts
-    first by its last digits, the one first by origin label is polished; a cost apart by more than the tie
-    (here 1e-6, still the same optimum to `_distinct`) keeps the cost order."""
-    from mjhop.ocp.search import _polish_candidates
-    from mjhop.ocp.solver import StartOutcome
-    from mjhop.solution import StartRecord
-
-    def outcome(cost, label):
-        return StartOutcome(
-            "p", StartRecord(Origin.parse(label), Status.SOLVE_SUCCEEDED, True, cost, 1, 0.1, (2, 2, 2)), None
-        )
-
-    cost = 0.532506
-    for low, high in (("clamp(k=25)", "warm[q]"), ("warm[q]", "clamp(k=25)")):
-        ranked = [outcome(cost, low), outcome(cost * (1 + 1e-12), high)]
-        assert [o.record.label for o in _polish_candidates(ranked, 1)] == ["clamp(k=25)"]
-    apart = [outcome(cost, "warm[q]"), outcome(cost * (1 + 1e-6), "clamp(k=25)")]
-    assert [o.record.label for o in _polish_candidates(apart, 1)] == ["warm[q]"]
-
-
 def test_repeated_cold_starts_of_a_held_design_are_solved_once():
     """With k and n_r held, the cold starts' designs collapse onto the held one: the SEA's 8 specs give 6
     distinct guesses; the repeats (deterministic solves, nothing new to find) are dropped, the rest kept."""

@@ -232,8 +232,7 @@ def _polish_repeats(problems, candidates, chosen, polished, options: SolverOptio
     clamp(k=25, n_r=50) and from the knee SEA C_therm optimum with costs equal to 1e-12, and which of the two
     the study polishes, and the fine optimum that polish reaches (0.43192 or 0.43206; 0.43199 in a probe), has
     differed between whole runs of the same code: a difference in the last digits decides it, and ballscrew SEA
-    C_mech, warm-started from it, follows (0.0880975 or 0.0882213 on 72/60/72). `_distinct` breaks such ties
-    by the starts' labels."""
+    C_mech, warm-started from it, follows (0.0880975 or 0.0882213 on 72/60/72)."""
     tasks = []
     for p in problems:
         done = chosen[p.name]
@@ -288,33 +287,13 @@ def _polish_further(problems, outcomes, polished, options: SolverOptions, run: R
             polished.setdefault(name, []).extend(got)
 
 
-TIE = 1e-9
-"""Relative cost difference below which two outcomes are tied: the difference is the host's floating-point
-rounding, not the optimisation's (knee SEA C_mech's coarse optimum is reached from two starts whose costs agree
-to 1e-12, and which of them sorted first differed between machines; see `_polish_repeats`)."""
-
-
 def _distinct(ranked: list[StartOutcome], rtol: float = 1e-5) -> list[StartOutcome]:
-    """Drop outcomes whose cost repeats an earlier one's (the same optimum found twice). Of tied outcomes
-    (`TIE`) the first by origin label is kept, so which start stands for an optimum does not depend on the last
-    digits of its cost."""
+    """Drop outcomes whose cost repeats an earlier one's (the same optimum found twice)."""
     out: list[StartOutcome] = []
-    for o in _ties_by_label(ranked):
+    for o in ranked:
         if all(abs(o.record.cost - q.record.cost) > rtol * abs(q.record.cost) for q in out):
             out.append(o)
     return out
-
-
-def _ties_by_label(ranked: list[StartOutcome]) -> list[StartOutcome]:
-    """`ranked` (cheapest first) with each run of tied costs (`TIE`, against the run's first) ordered by
-    origin label."""
-    runs: list[list[StartOutcome]] = []
-    for o in ranked:
-        if runs and abs(o.record.cost - runs[-1][0].record.cost) <= TIE * abs(runs[-1][0].record.cost):
-            runs[-1].append(o)
-        else:
-            runs.append([o])
-    return [o for run in runs for o in sorted(run, key=lambda o: o.record.label)]
 
 
 def _polish_candidates(ranked: list[StartOutcome], count: int) -> list[StartOutcome]:
