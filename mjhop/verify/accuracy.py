@@ -128,7 +128,7 @@ def toward_aim(
     the accuracy aimed at), telling the same optimum resolved (cost within `tol`) from another one that a finer
     mesh opens. It is kept where it converged, meets the requirement and either is the same optimum
     missing the aim by less or is another optimum cheaper by more than `tol`: the study reports the cheapest
-    accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm optima fall 8.7 and
+    accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm optima fall 8.6 and
     8.3 % to the spring's bound k = 1000 (re-integrated to 1e-4 and confirmed by MuJoCo). A dearer other
     optimum is neither kept nor followed. On the knee and ballscrew SEA C_mech optima, whose error sits in the
     friction's stick-slip, one or two calls of 6-11 s met the aim; the knee SEA C_el optimum met it in two
