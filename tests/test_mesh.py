@@ -104,3 +104,19 @@ def test_a_polish_on_the_default_options_runs_on_the_uniform_mesh():
     """The search's meshes stay uniform: nothing in the default options asks for widths."""
     options = SolverOptions()
     assert all(g is None or g.widths is None for g in (options.grid, options.fine_grid, options.refine_grid))
+
+
+def test_a_refinement_below_a_share_of_the_worst_leaves_the_worst_intervals_whole(coarse_solution):
+    """`below` splits the intervals whose estimate is at least `share` and under `below` of the worst: the
+    worst interval keeps its width, the others of that band are split as without `below`."""
+    errors = mesh.interval_errors(coarse_solution)
+    worst = max(e.max() for e in errors)
+    full = mesh.refined_grid(coarse_solution, share=0.01, split=2)
+    spared = mesh.refined_grid(coarse_solution, share=0.01, split=2, below=0.5)
+    for ph, e in enumerate(errors):
+        widths = coarse_solution.grid.fractions(ph)
+        expect_full = sum(2 if err >= 0.01 * worst else 1 for err in e)
+        expect_spared = sum(2 if 0.01 * worst <= err < 0.5 * worst else 1 for err in e)
+        assert full.intervals[ph] == expect_full and spared.intervals[ph] == expect_spared
+        if e.max() == worst:
+            assert np.isclose(max(spared.fractions(ph)), widths[int(np.argmax(e))]) and expect_spared < expect_full

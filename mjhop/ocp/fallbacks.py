@@ -5,6 +5,7 @@ each optimum from its neighbours' polished optima."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import replace
@@ -151,6 +152,7 @@ def refine_locally_many(
     progress: Progress | None = None,
     share: float = LOCAL_SHARE,
     split: int = LOCAL_SPLIT,
+    below: float = math.inf,
     fallback: str | None = "polish",
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on its own mesh refined where its collocation residual
@@ -159,6 +161,7 @@ def refine_locally_many(
     continuation on that mesh (which the knee's sharp friction needs); "rescaled", the same call with MUMPS's
     permuting scaling the other way round (`SolverOptions.mumps_permuting_scaling`: from the knee SEA C_el
     optimum, the call with the scaling stopped at 5000 iterations, without it converged in 137); None, none.
+    `below` < 1 leaves the intervals at that share of the worst and above whole (`mesh.refined_grid`).
     Returns {name: refined solution, its record grown by the attempts} for those that converged there.
 
     Why: where an optimum still misses the accuracy requirement on the uniformly finer mesh (`refine_many`),
@@ -167,7 +170,7 @@ def refine_locally_many(
     solutions = [s for s in solutions if s.converged]
     if not solutions or not options.release.runs:
         return {}
-    grids = [mesh.refined_grid(s, share=share, split=split) for s in solutions]
+    grids = [mesh.refined_grid(s, share=share, split=split, below=below) for s in solutions]
     starts = [replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)) for s in solutions]
     tasks = [
         Task(Kind.RELEASE, s.problem, start, options, grid=grid)

@@ -59,15 +59,15 @@ def interval_errors(solution: Solution) -> list[np.ndarray]:
     return out
 
 
-def refined_grid(solution: Solution, *, share: float = 0.1, split: int = 3) -> Grid:
-    """The solution's grid with every interval whose error estimate is at least `share` of the hop's largest
-    split into `split` equal intervals."""
+def refined_grid(solution: Solution, *, share: float = 0.1, split: int = 3, below: float = np.inf) -> Grid:
+    """The solution's grid with every interval whose error estimate is at least `share` of the hop's largest,
+    and under `below` of it, split into `split` equal intervals (`below` < 1 leaves the worst intervals whole)."""
     errors = interval_errors(solution)
     worst = max(e.max() for e in errors)
     widths = []
     for ph, e in enumerate(errors):
         w = []
         for width, err in zip(solution.grid.fractions(ph), e, strict=True):
-            w += [width / split] * split if err >= share * worst else [width]
+            w += [width / split] * split if share * worst <= err < below * worst else [width]
         widths.append(w)
     return Grid.with_widths(widths, solution.grid.degree)

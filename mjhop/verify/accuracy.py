@@ -108,6 +108,16 @@ def refine(
     return out
 
 
+AIM_SPARE = 0.3
+"""Where a refinement toward the aim fails under either scaling, it is tried once more with the intervals whose
+error estimate is at least this share of the worst left whole. Why: the worst interval can hold a switch of
+the sharp friction sign that the refined NLP does not converge through, while the aim's misses sit elsewhere.
+The knee PEA C_therm optimum's worst interval (estimate 0.077, in flight up: the leg's stick-slip, which does
+not move the body's ballistic apex) split in four stopped at 5000 iterations; with it left whole and the
+intervals from 1 % to 30 % of the worst split, the release converged in 34 iterations and met the aim (apex
+-1.07e-4 -> -3.0e-5). The re-integration, not the estimate, judges the result."""
+
+
 def toward_aim(
     current: dict[str, tuple[Solution, dict]],
     options: SolverOptions,
@@ -119,9 +129,10 @@ def toward_aim(
     """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
     re-integration)}) that meet the requirement but miss the aim, each solved again on its mesh refined
     locally, one IPOPT call on `options.aim_release` per round and, where it fails, the same call with MUMPS's
-    scaling the other way round (`refine_locally_many`'s "rescaled"; no polish: where the knee's friction needs
-    one, it took 112-352 s, and the aim is not a requirement), up to `options.local_refine_rounds` rounds, each
-    from the last round's result while that misses the aim.
+    scaling the other way round (`refine_locally_many`'s "rescaled"), then one with the worst intervals left
+    whole (`AIM_SPARE`; no polish: where the knee's friction needs one, it took 112-352 s, and the aim is not a
+    requirement), up to `options.local_refine_rounds` rounds, each from the last round's result while that
+    misses the aim.
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
     re-integrated cost error, or the aim's cost bound where that is larger (`tol`: a smaller move is within
@@ -146,6 +157,11 @@ def toward_aim(
         refined = refine_locally_many(
             list(starts.values()), aim_options, jobs=jobs, pool=pool, progress=progress, fallback="rescaled"
         )
+        unrefined = [s for s in starts.values() if s.name not in refined]
+        if unrefined:  # the worst intervals left whole: AIM_SPARE
+            refined |= refine_locally_many(
+                unrefined, aim_options, jobs=jobs, pool=pool, progress=progress, below=AIM_SPARE, fallback=None
+            )
         starts = {}
         for name, new in refined.items():
             key = key_of[name]
