@@ -12,19 +12,19 @@
       <joint name="y" type="slide"/>
       <geom name="body_geom" size="0.12 0.12 0.06" type="box" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" mass="0.95"/>
       <body name="foot" pos="0 0 -1">
-        <joint name="l" type="slide" solreffriction="0.0002" range="0.5 1.15" ref="1" armature="0.146603" frictionloss="0.704087" axis="0 0 -1" limited="true"/>
+        <joint name="l" type="slide" solreffriction="0.0002" range="0.5 1.15" ref="1" armature="0.146561" frictionloss="0.703955" axis="0 0 -1" limited="true"/>
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
     </body>
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="34.1019" damping="0.522317" springlength="1">
+    <fixed name="spring" stiffness="34.1018" damping="0.522317" springlength="1">
       <joint joint="l" coef="1"/>
     </fixed>
   </tendon>
 
   <actuator>
-    <general name="motor" joint="l" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="99.5271"/>
+    <general name="motor" joint="l" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="99.5127"/>
   </actuator>
 </mujoco>
