@@ -220,6 +220,11 @@ def reach(sol, options: rb.StudyOptions) -> dict:
     }
 
 
+def _floor_key(sol, draws: int) -> list:
+    """What a cost floor was computed from: the optimum, the number of draws and how (`floor.COMPUTATION`)."""
+    return [sol.content_sha256(), draws, floor.COMPUTATION]
+
+
 def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
     """The cost floor (`mjhop.studies.floor`) of the first `draws` of the LQR's Monte Carlo (`samples` draws,
     seed 0): the perturbed hoppers' own optima at the optimum's design. Keyed by the optimum and the draws."""
@@ -227,7 +232,7 @@ def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
     task = progress.add_task(f"{sol.name}: cost floor", total=len(errors))
     found = floor.floors(sol, errors, progress=lambda done, total: progress.update(task, completed=done))
     return {
-        "of": [sol.content_sha256(), draws, floor.COMPUTATION],
+        "of": _floor_key(sol, draws),
         "draws": len(found),
         "converged": sum(f.converged for f in found),
         "median_increase": floor.median_increase(found),
@@ -599,11 +604,7 @@ def main() -> None:
         for name, row in results.items():
             if not _over_cost_bound(row, sols[name].problem.cost_fn):
                 row.pop("cost_floor", None)  # the LQR meets the bound: no floor needed (a ballscrew polish is slow)
-            elif (row.get("cost_floor") or {}).get("of") != [
-                sols[name].content_sha256(),
-                args.floor_draws,
-                floor.COMPUTATION,
-            ]:
+            elif (row.get("cost_floor") or {}).get("of") != _floor_key(sols[name], args.floor_draws):
                 row["cost_floor"] = cost_floor(sols[name], samples["lqr"], args.floor_draws, progress)
                 atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(path, dumps(results, indent=1))

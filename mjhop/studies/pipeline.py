@@ -172,11 +172,12 @@ REFINEMENTS = "refinements.json"
 
 def refinement_computation(options: SolverOptions) -> str:
     """What a refinement is computed by (part of its record's fingerprint): the mesh, the release budget, the
-    local refinement's settings, and the accuracy aim and its budget."""
+    local refinement's settings, and the accuracy aim, its budget and its retries."""
     return (
         f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r}, local rounds "
         f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}, "
-        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r})"
+        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r}, retried rescaled, then below "
+        f"{accuracy.AIM_SPARE} of the worst)"
     )
 
 

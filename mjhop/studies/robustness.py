@@ -204,14 +204,9 @@ def controller_fingerprint(mode: str) -> str:
     CONTROLLER_MODULES, `code_fingerprint`) and of MuJoCo's version: a published result records it, so a change
     to the controller's code, to the simulation and books that measure it, or to MuJoCo, shows the result as
     stale."""
-    import importlib
-    import inspect
-
     if mode not in MODES:
         raise ParameterError(f"mode {mode!r}: use one of {', '.join(MODES)}")
-    names = dict.fromkeys(SIMULATION_MODULES + CONTROLLER_MODULES[mode])
-    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
-    return code_fingerprint(mode, _simulator_source(), *sources)
+    return code_fingerprint(mode, _simulator_source(), *_sources(SIMULATION_MODULES + CONTROLLER_MODULES[mode]))
 
 
 MEASUREMENT_MODULES = ("studies.stability", "model.dynamics", "sim.actuation", "sim.trace")
@@ -224,12 +219,15 @@ def measurement_fingerprint() -> str:
     SIMULATION_MODULES, `code_fingerprint`) and of MuJoCo's version: a published multiplier records it, so a
     change to how the maps are measured, or to MuJoCo, shows every multiplier, and every choice made on one
     (`tuning.WeightTuning`), as stale."""
+    return code_fingerprint(_simulator_source(), *_sources(MEASUREMENT_MODULES + SIMULATION_MODULES))
+
+
+def _sources(modules: tuple[str, ...]) -> list[str]:
+    """The source of each of `modules` (names under mjhop, each once, in order), read from disk."""
     import importlib
     import inspect
 
-    names = dict.fromkeys(MEASUREMENT_MODULES + SIMULATION_MODULES)
-    sources = [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in names]
-    return code_fingerprint(_simulator_source(), *sources)
+    return [inspect.getsource(importlib.import_module(f"mjhop.{name}")) for name in dict.fromkeys(modules)]
 
 
 def _simulator_source() -> str:

@@ -34,14 +34,12 @@ def check_file(path: str) -> dict:
     return check(load(path))
 
 
-def miss(record: dict, bounds: Mapping[str, float] | None = None) -> float:
-    """`verdicts.reintegration_miss` of a re-integration record against `bounds` (None: the requirement,
-    `verdicts.REINTEGRATION`); inf where it failed or is not there."""
+def miss(record: dict, bounds: Mapping[str, float] = verdicts.REINTEGRATION) -> float:
+    """`verdicts.reintegration_miss` of a re-integration record against `bounds` (the requirement unless
+    given); inf where it failed or is not there."""
     if "apex_error" not in record:
         return math.inf
-    return verdicts.reintegration_miss(
-        record["apex_error"], record["cost_rel_error"], verdicts.REINTEGRATION if bounds is None else bounds
-    )
+    return verdicts.reintegration_miss(record["apex_error"], record["cost_rel_error"], bounds)
 
 
 def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
