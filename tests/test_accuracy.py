@@ -124,10 +124,65 @@ def test_a_refinement_toward_the_aim_that_finds_a_dearer_optimum_is_not_kept(coa
     from mjhop.verify import accuracy
 
     rounds = []
-    real = accuracy.refine_locally_many
-    monkeypatch.setattr(accuracy, "refine_locally_many", lambda *a, **kw: rounds.append(real(*a, **kw)) or rounds[-1])
+    real = accuracy.refine_locally_tried
+    monkeypatch.setattr(accuracy, "refine_locally_tried", lambda *a, **kw: rounds.append(real(*a, **kw)) or rounds[-1])
     name = coarse_solution.name
     claimed = replace(coarse_solution, costs_smoothed={k: 0.97 * v for k, v in coarse_solution.costs_smoothed.items()})
     record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
     assert toward_aim({name: (claimed, record)}, COARSE) == {}
-    assert len(rounds) == 1 and rounds[0][name].cost > claimed.cost * (1 + verdicts.REINTEGRATION_AIM["cost"])
+    assert len(rounds) == 1 and rounds[0][name][0].cost > claimed.cost * (1 + verdicts.REINTEGRATION_AIM["cost"])
+
+
+def test_a_refinement_toward_the_aim_that_fails_gets_the_next_try_and_the_next_round_starts_with_it(
+    coarse_solution, monkeypatch
+):
+    """Within a round the aim's tries run in order until one converges, every attempt joining the record; the
+    next round starts with the try that worked. Here every call with MUMPS's scaling on fails, the first try
+    keeps it on and the second flips it, and a check that always misses the aim keeps the rounds going: the
+    calls are on, off, then off again (and on only if that fails)."""
+    from mjhop.ocp import solver
+    from mjhop.ocp import tasks as ocp_tasks
+    from mjhop.ocp.fallbacks import LocalTry
+    from mjhop.solution import StartRecord
+    from mjhop.verify import accuracy
+
+    real = solver.release
+    scaling = []
+
+    def scaled_fails(problem, design, grid, options, *, hold=False):
+        scaling.append(options.mumps_permuting_scaling)
+        if options.mumps_permuting_scaling:
+            record = StartRecord(design.origin, Status.MAX_CPU_TIME, False, math.nan, 9, 1.0, grid.intervals)
+            return solver.StartOutcome(problem.name, record, None)
+        return real(problem, design, grid, options, hold=hold)
+
+    monkeypatch.setattr(ocp_tasks, "release", scaled_fails)
+    monkeypatch.setattr(accuracy, "AIM_TRIES", (LocalTry(), LocalTry(rescaled=True)))
+    monkeypatch.setattr(accuracy, "check", lambda sol: {"apex_error": 5e-4, "cost_rel_error": 0.0})
+    name = coarse_solution.name
+    record = {"apex_error": 5e-4, "cost_rel_error": 0.0}
+    got, _ = toward_aim({name: (coarse_solution, record)}, replace(COARSE, aim_rounds=2))[name]
+    assert scaling[:3] == [True, False, False] and len(scaling) <= 4
+    assert got.converged and sum(not r.converged for r in got.starts[len(coarse_solution.starts) :]) >= 1
+
+
+def test_an_optimum_within_the_aim_whose_mesh_refines_locally_is_refined_and_kept_where_cheaper(
+    coarse_solution, monkeypatch
+):
+    """An optimum that meets the aim is still refined where its refinement is local (`CONVERGENCE_SPLIT`, here
+    raised to every interval so the coarse test mesh counts as local): the coarse mesh's refinement falls about
+    1 %, another, cheaper optimum, kept with its own re-integration. Where no refinement counts as local
+    (`CONVERGENCE_SPLIT` 0) nothing is tried."""
+    from mjhop.verify import accuracy
+
+    name = coarse_solution.name
+    record = {"apex_error": 1e-6, "cost_rel_error": 1e-12}
+    assert aim_miss(record) < 1
+    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 1.0)
+    assert accuracy.refinable(coarse_solution, record)
+    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
+    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION_AIM["cost"])
+    assert got.converged and again == check(got) and miss(again) < 1
+    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 0.0)
+    assert not accuracy.refinable(coarse_solution, record)
+    assert toward_aim({name: (coarse_solution, record)}, COARSE) == {}

@@ -120,3 +120,14 @@ def test_a_refinement_below_a_share_of_the_worst_leaves_the_worst_intervals_whol
         assert full.intervals[ph] == expect_full and spared.intervals[ph] == expect_spared
         if e.max() == worst:
             assert np.isclose(max(spared.fractions(ph)), widths[int(np.argmax(e))]) and expect_spared < expect_full
+
+
+def test_the_split_share_counts_the_intervals_a_refinement_splits(coarse_solution):
+    """`split_share` is the share of the intervals whose estimate is at least `share` of the worst: all of them
+    at share 0, only the worst (and its ties) at share 1."""
+    errors = np.concatenate(mesh.interval_errors(coarse_solution))
+    total = len(errors)
+    assert mesh.split_share(coarse_solution, share=0.0, split=4) == 1.0
+    assert mesh.split_share(coarse_solution, share=1.0, split=2) == np.sum(errors >= errors.max()) / total
+    expect = np.sum(errors >= 0.1 * errors.max()) / total
+    assert np.isclose(mesh.split_share(coarse_solution, share=0.1, split=3), expect)

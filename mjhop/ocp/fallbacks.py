@@ -7,8 +7,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import time
-from collections.abc import Iterable
-from dataclasses import replace
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 from mjhop.model.trajectory import Step
 from mjhop.ocp import mesh
@@ -152,17 +152,13 @@ def refine_locally_many(
     progress: Progress | None = None,
     share: float = LOCAL_SHARE,
     split: int = LOCAL_SPLIT,
-    below: float = math.inf,
-    fallback: str | None = "polish",
+    polish: bool = True,
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on its own mesh refined where its collocation residual
-    concentrates (`mesh.refined_grid` with `share` and `split`): one IPOPT call at the paper's
-    smoothing on the release budget (`release`), and where that fails its `fallback`: "polish", the polish's
-    continuation on that mesh (which the knee's sharp friction needs); "rescaled", the same call with MUMPS's
-    permuting scaling the other way round (`SolverOptions.mumps_permuting_scaling`: from the knee SEA C_el
-    optimum, the call with the scaling stopped at 5000 iterations, without it converged in 137); None, none.
-    `below` < 1 leaves the intervals at that share of the worst and above whole (`mesh.refined_grid`).
-    Returns {name: refined solution, its record grown by the attempts} for those that converged there.
+    concentrates (`mesh.refined_grid` with `share` and `split`): one IPOPT call at the paper's smoothing on the
+    release budget (`release`) and, where that fails and `polish`, the polish's continuation on that mesh
+    (which the knee's sharp friction needs). Returns {name: refined solution, its record grown by the
+    attempts} for those that converged there.
 
     Why: where an optimum still misses the accuracy requirement on the uniformly finer mesh (`refine_many`),
     its error sits in a few intervals (the friction's stick-slip, the touchdown transient); refining only
@@ -170,25 +166,87 @@ def refine_locally_many(
     solutions = [s for s in solutions if s.converged]
     if not solutions or not options.release.runs:
         return {}
-    grids = [mesh.refined_grid(s, share=share, split=split, below=below) for s in solutions]
-    starts = [replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)) for s in solutions]
+    grids = [mesh.refined_grid(s, share=share, split=split) for s in solutions]
+    starts = [_refinement_start(s) for s in solutions]
     tasks = [
         Task(Kind.RELEASE, s.problem, start, options, grid=grid)
         for s, start, grid in zip(solutions, starts, grids, strict=True)
     ]
 
-    def polish(i: int) -> Task:
+    def polished(i: int) -> Task:
         return Task(Kind.POLISH, solutions[i].problem, starts[i], replace(options, fine_grid=grids[i]))
 
-    def rescaled(i: int) -> Task:
-        other = replace(options, mumps_permuting_scaling=not options.mumps_permuting_scaling)
-        return replace(tasks[i], options=other)
-
-    fallbacks = {"polish": polish, "rescaled": rescaled, None: None}
-    if fallback not in fallbacks:
-        raise ValueError(f"refine_locally_many: fallback {fallback!r}: use 'polish', 'rescaled' or None")
     stage = "local mesh refinement"
-    return _solved_again(solutions, tasks, fallbacks[fallback], options, stage, fallback, jobs, pool, progress)
+    return _solved_again(solutions, tasks, polished if polish else None, options, stage, "polish", jobs, pool, progress)
+
+
+def _refinement_start(solution: Solution):
+    return replace(solution.trajectory, origin=solution.trajectory.origin.then(Step.REFINE))
+
+
+@dataclass(frozen=True)
+class LocalTry:
+    """One way of refining an optimum's mesh locally (`refine_locally_tried`): every interval whose error
+    estimate is at least `share` of the hop's worst and under `below` of it split into `split` equal ones
+    (`mesh.refined_grid`), solved by one IPOPT call on the release budget, with MUMPS's permuting scaling the
+    other way round from the options' where `rescaled` (`SolverOptions.mumps_permuting_scaling`)."""
+
+    share: float = LOCAL_SHARE
+    split: int = LOCAL_SPLIT
+    below: float = math.inf
+    rescaled: bool = False
+
+    def __str__(self) -> str:
+        spared = f" under {self.below} of it" if self.below < math.inf else ""
+        scaling = ", rescaled" if self.rescaled else ""
+        return f"split {self.split} at {self.share} of the worst{spared}{scaling}"
+
+
+def refine_locally_tried(
+    solutions: Iterable[Solution],
+    tries: Mapping[str, Sequence[LocalTry]],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, tuple[Solution, LocalTry]]:
+    """Each converged solution solved again from itself by the first of its `tries` ({name: tries in order})
+    that converges, all solutions' first tries in parallel, then the second tries of those whose first
+    failed, and so on. Returns {name: (refined solution, its record grown by every attempt, the try that
+    made it)} for those that converged by one of their tries."""
+    pending = {s.name: s for s in solutions if s.converged and tries.get(s.name)}
+    if not pending or not options.release.runs:
+        return {}
+    attempts: dict[str, list] = {name: [] for name in pending}
+    out: dict[str, tuple[Solution, LocalTry]] = {}
+    t0 = time.perf_counter()
+    with open_pool(min(jobs, len(pending)), pool) as workers:
+        for depth in range(max(len(tries[name]) for name in pending)):
+            todo = [(name, tries[name][depth]) for name in pending if name not in out and depth < len(tries[name])]
+            if not todo:
+                break
+            tasks = [_local_task(pending[name], how, options) for name, how in todo]
+            outcomes = map_tasks(tasks, workers, "local mesh refinement", progress)
+            for (name, how), got in zip(todo, outcomes, strict=True):
+                attempts[name].append(got.record)
+                if got.record.converged and got.trajectory is not None:
+                    old = pending[name]
+                    solve_s = old.solve_s + time.perf_counter() - t0
+                    out[name] = (finish(old.problem, got, options, (*old.starts, *attempts[name]), solve_s), how)
+    return out
+
+
+def _local_task(solution: Solution, how: LocalTry, options: SolverOptions) -> Task:
+    grid = mesh.refined_grid(solution, share=how.share, split=how.split, below=how.below)
+    scaling = options.mumps_permuting_scaling != how.rescaled
+    return Task(
+        Kind.RELEASE,
+        solution.problem,
+        _refinement_start(solution),
+        replace(options, mumps_permuting_scaling=scaling),
+        grid=grid,
+    )
 
 
 def chain_many(

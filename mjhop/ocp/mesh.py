@@ -71,3 +71,10 @@ def refined_grid(solution: Solution, *, share: float = 0.1, split: int = 3, belo
             w += [width / split] * split if share * worst <= err < below * worst else [width]
         widths.append(w)
     return Grid.with_widths(widths, solution.grid.degree)
+
+
+def split_share(solution: Solution, *, share: float = 0.1, split: int = 3, below: float = np.inf) -> float:
+    """The share of the solution's intervals that `refined_grid` with these settings splits [-]: near 1 where the
+    error estimate is spread over the whole hop, small where it concentrates."""
+    added = sum(refined_grid(solution, share=share, split=split, below=below).intervals) - sum(solution.grid.intervals)
+    return added / (split - 1) / sum(solution.grid.intervals)

@@ -148,7 +148,7 @@ def accurate(
     todo = {key: solutions[key] for key in keys if fingerprint(solutions[key], computation) not in done}
     refined = accuracy.refine(todo, records, options, pool=workers.pool, progress=workers.progress)
     for key, sol in todo.items():
-        if accuracy.short_of_aim(sol, records.get(key, {})):
+        if accuracy.refinable(sol, records.get(key, {})):
             new = refined.get(key, (None,))[0]
             tried[key] = {
                 "fingerprint": fingerprint(sol, computation),
@@ -176,8 +176,9 @@ def refinement_computation(options: SolverOptions) -> str:
     return (
         f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r}, local rounds "
         f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}, "
-        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r}, retried rescaled, then below "
-        f"{accuracy.AIM_SPARE} of the worst)"
+        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r}, {options.aim_rounds} rounds of "
+        f"{'; '.join(str(t) for t in accuracy.AIM_TRIES)}, the optima within the aim refined where at most "
+        f"{accuracy.CONVERGENCE_SPLIT} of the intervals split)"
     )
 
 

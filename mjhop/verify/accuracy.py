@@ -10,7 +10,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, replace
 
-from mjhop.ocp.fallbacks import refine_locally_many, refine_many
+from mjhop.ocp import mesh
+from mjhop.ocp.fallbacks import LocalTry, refine_locally_many, refine_locally_tried, refine_many
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.tasks import Progress
 from mjhop.solution import Solution, load
@@ -81,7 +82,8 @@ def refine(
     and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
     to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
     misses by less than the best so far. Then each converged optimum that meets the requirement but not the aim
-    (`short_of_aim`) gets up to two local refinements on `options.aim_release` (`toward_aim`)."""
+    (`short_of_aim`), and each that meets it where its mesh refines locally, is refined toward the aim
+    (`toward_aim`)."""
     todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
@@ -107,13 +109,38 @@ def refine(
 
 
 AIM_SPARE = 0.3
-"""Where a refinement toward the aim fails under either scaling, it is tried once more with the intervals whose
-error estimate is at least this share of the worst left whole. Why: the worst interval can hold a switch of
-the sharp friction sign that the refined NLP does not converge through, while the aim's misses sit elsewhere.
-The knee PEA C_therm optimum's worst interval (estimate 0.077, in flight up: the leg's stick-slip, which does
-not move the body's ballistic apex) split in four stopped at 5000 iterations; with it left whole and the
-intervals from 1 % to 30 % of the worst split, the release converged in 34 iterations and met the aim (apex
--1.07e-4 -> -3.0e-5). The re-integration, not the estimate, judges the result."""
+"""The last refinement toward the aim leaves the intervals whose error estimate is at least this share of the
+worst whole. Why: the worst interval can hold a switch of the sharp friction sign that the refined NLP does not
+converge through, while the aim's misses sit elsewhere. The knee PEA C_therm optimum's worst interval
+(estimate 0.077, in flight up: the leg's stick-slip, which does not move the body's ballistic apex) split in
+four stopped at 5000 iterations; with it left whole and the intervals from 1 % to 30 % of the worst split, the
+release converged in 34 iterations and met the aim (apex -1.07e-4 -> -3.0e-5). The re-integration, not the
+estimate, judges the result."""
+
+AIM_TRIES: tuple[LocalTry, ...] = (
+    LocalTry(),
+    LocalTry(rescaled=True),
+    LocalTry(share=0.1, split=2),
+    LocalTry(share=0.1, split=2, rescaled=True),
+    LocalTry(below=AIM_SPARE),
+)
+"""The refinements toward the aim, in the order they are tried within a round (`toward_aim`): every interval
+from 1 % of the worst estimate split in four, with MUMPS's scaling as the options have it and the other way
+round; then only the intervals from 10 % of the worst, each halved; then the worst left whole (`AIM_SPARE`).
+Why the halving: from the knee SEA C_therm optimum (72/60/72) the splits in four stop at the aim's limit under
+either scaling, while halving its three worst intervals converges in about 3 s and, round after round, meets
+the aim in three rounds (apex -4.8e-4 -> -2.5e-5) at a cost 0.4 % lower. No polish: where the knee's
+friction needs one, it took 112-352 s, and the aim is not a requirement."""
+
+
+CONVERGENCE_SPLIT = 0.5
+"""An optimum that meets the aim is refined once too (`toward_aim`) where its first try splits at most this share
+of its intervals (`mesh.split_share`): there the error concentrates, the refined NLP stays small and a cheaper
+optimum can hide in the unresolved intervals. Measured on the optima of a whole study: the frictionless SEA
+optima on 48/40/48 fall 7.7 % (C_el), 2.3 % (C_mech) and 3.5 % (C_therm) in one call of 3-10 s each, the spring
+going to its bound k = 1000 (a stiff spring's fast flight oscillation is what the uniform mesh does not
+resolve), re-integrated to 1e-8 of the apex; where the error is spread over the hop (most PEA optima, every
+interval split) the finer mesh moves the cost by at most 0.5 %, at four times the NLP."""
 
 
 def toward_aim(
@@ -125,12 +152,12 @@ def toward_aim(
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
-    re-integration)}) that meet the requirement but miss the aim, each solved again on its mesh refined
-    locally, one IPOPT call on `options.aim_release` per round and, where it fails, the same call with MUMPS's
-    scaling the other way round (`refine_locally_many`'s "rescaled"), then one with the worst intervals left
-    whole (`AIM_SPARE`; no polish: where the knee's friction needs one, it took 112-352 s, and the aim is not a
-    requirement), up to `options.local_refine_rounds` rounds, each from the last round's result while that
-    misses the aim.
+    re-integration)}) that meet the requirement but miss the aim, and of those that meet the aim where the
+    refinement is local (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on its
+    mesh refined locally: per round, the `AIM_TRIES` in order until one converges (`fallbacks.refine_locally_tried`, one
+    IPOPT call each on `options.aim_release`; an optimum's next round starts with the try that worked last),
+    up to `options.aim_rounds` rounds, each from the last round's result while that misses the aim or is
+    cheaper than the one before by more than `tol` (the finer mesh still moving the optimum).
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
     re-integrated cost error, or the aim's cost bound where that is larger (`tol`: a smaller move is within
@@ -144,25 +171,23 @@ def toward_aim(
     rounds of about 2 s without MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
     if not options.aim_release.max_cpu_s:
         return {}
-    todo = {key: (s, r) for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
+    short = {key for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
+    local = {key for key, (s, r) in current.items() if key not in short and refinable(s, r)}
+    todo = {key: current[key] for key in sorted(short | local)}
     if not todo:
         return {}
     aim_options = replace(options, release=options.aim_release)
     key_of = {s.name: key for key, (s, _) in todo.items()}
     best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
-    for _ in range(max(1, options.local_refine_rounds)):
-        refined = refine_locally_many(
-            list(starts.values()), aim_options, jobs=jobs, pool=pool, progress=progress, fallback="rescaled"
-        )
-        unrefined = [s for s in starts.values() if s.name not in refined]
-        if unrefined:  # the worst intervals left whole: AIM_SPARE
-            refined |= refine_locally_many(
-                unrefined, aim_options, jobs=jobs, pool=pool, progress=progress, below=AIM_SPARE, fallback=None
-            )
+    order = {key: AIM_TRIES if key in short else AIM_TRIES[:1] for key in todo}
+    for _ in range(options.aim_rounds):
+        tries = {s.name: order[key] for key, s in starts.items()}
+        refined = refine_locally_tried(starts.values(), tries, aim_options, jobs=jobs, pool=pool, progress=progress)
         starts = {}
-        for name, new in refined.items():
+        for name, (new, how) in refined.items():
             key = key_of[name]
+            order[key] = (how, *(t for t in AIM_TRIES if t != how))
             tol = max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION_AIM["cost"])
             kept, kept_record = best[key]
             change = new.cost / kept.cost - 1.0
@@ -171,8 +196,20 @@ def toward_aim(
             record = check(new)
             if miss(record) < 1 and (change < -tol or aim_miss(record) < aim_miss(kept_record)):
                 best[key] = (new, record)
-            if aim_miss(record) >= 1:
+            if aim_miss(record) >= 1 or change < -tol:
                 starts[key] = new
         if not starts:
             break
     return {key: got for key, got in best.items() if got[0] is not todo[key][0]}
+
+
+def refinable(solution: Solution, record: dict) -> bool:
+    """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement or
+    the aim (`short_of_aim`), or it is a converged optimum within the requirement whose mesh refines locally
+    (`CONVERGENCE_SPLIT`)."""
+    return short_of_aim(solution, record) or (solution.converged and miss(record) < 1 and _refines_locally(solution))
+
+
+def _refines_locally(solution: Solution) -> bool:
+    first = AIM_TRIES[0]
+    return mesh.split_share(solution, share=first.share, split=first.split, below=first.below) <= CONVERGENCE_SPLIT
