@@ -156,8 +156,9 @@ def toward_aim(
     refinement is local (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on its
     mesh refined locally: per round, the `AIM_TRIES` in order until one converges (`fallbacks.refine_locally_tried`, one
     IPOPT call each on `options.aim_release`; an optimum's next round starts with the try that worked last),
-    up to `options.aim_rounds` rounds, each from the last round's result while that misses the aim or is
-    cheaper than the one before by more than `tol` (the finer mesh still moving the optimum).
+    up to `options.aim_rounds` rounds, each from the last round's result while that misses the aim (an optimum
+    within the aim gets one round: a second one moved none of the frictionless SEA optima by 1e-3, at 7-46 s
+    each).
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
     re-integrated cost error, or the aim's cost bound where that is larger (`tol`: a smaller move is within
@@ -196,7 +197,7 @@ def toward_aim(
             record = check(new)
             if miss(record) < 1 and (change < -tol or aim_miss(record) < aim_miss(kept_record)):
                 best[key] = (new, record)
-            if aim_miss(record) >= 1 or change < -tol:
+            if aim_miss(record) >= 1:
                 starts[key] = new
         if not starts:
             break
