@@ -6,7 +6,7 @@ from dataclasses import replace
 from mjhop.model.trajectory import Grid, Step
 from mjhop.solution import Status
 from mjhop.verify import verdicts
-from mjhop.verify.accuracy import aim_miss, check, miss, refine, toward_aim
+from mjhop.verify.accuracy import check, far_miss, miss, refine, toward_requirement
 from mjhop.verify.integrate import reintegrate
 from tests.conftest import COARSE
 
@@ -15,7 +15,7 @@ def test_an_optimum_that_misses_the_accuracy_requirement_is_refined_on_a_finer_m
     """An optimum whose check misses (here a check that says apex error 1 %) is solved again on `refine_grid`;
     the refined optimum comes back with its own re-integration, which misses by less. An optimum that meets the
     requirement is left alone, and a failed check misses without bound."""
-    options = replace(COARSE, refine_grid=Grid((24, 20, 24)), local_refine_rounds=0)  # the uniform mesh alone
+    options = replace(COARSE, refine_grid=Grid((24, 20, 24)), local_refine_rounds=0, final_rounds=0)  # uniform only
     name = coarse_solution.name
     refined = refine({name: coarse_solution}, {name: {"apex_error": 1e-2, "cost_rel_error": 0.0}}, options)
     got, record = refined[name]
@@ -83,42 +83,43 @@ def test_where_the_finer_mesh_still_misses_the_mesh_is_refined_where_the_residua
     assert reintegrate(got).miss < reintegrate(coarse_solution).miss
 
 
-def test_an_optimum_short_of_the_aim_gets_a_local_refinement(coarse_solution, monkeypatch):
-    """An optimum that meets the accuracy requirement but not the aim is solved again on its locally refined
-    mesh, one call on `aim_release` a round (here one: its result meets the aim), and comes back on a
-    non-uniform mesh whose own re-integration misses the aim by less (the law behind it: a finer mesh shrinks
-    the collocation error), its cost moved by less than the cost error of the optimum's record. Here the
-    record says apex 5e-4 and cost 2 %, under a requirement loosened to 5 % (the coarse test mesh's
-    re-optimised cost moves by about 1 %); an aim budget of no CPU time refines nothing."""
+def test_an_optimum_that_misses_the_requirement_by_little_gets_a_local_refinement(coarse_solution, monkeypatch):
+    """An optimum that misses the accuracy requirement by less than the uniform refinement's bounds is solved
+    again on its locally refined mesh, one call on `final_release` a round (here one: its result meets the
+    requirement), and comes back on a non-uniform mesh whose own re-integration misses by less (the law behind
+    it: a finer mesh shrinks the collocation error), its cost moved by less than the cost error of the optimum's
+    record. Here the record says apex 5e-4 and cost 2 %, under a uniform bound loosened to 5 % (the coarse test
+    mesh's re-optimised cost moves by about 1 %); a final budget of no CPU time refines nothing."""
 
-    monkeypatch.setitem(verdicts.REINTEGRATION, "cost", 0.05)
+    monkeypatch.setitem(verdicts.REINTEGRATION_UNIFORM, "cost", 0.05)
     name = coarse_solution.name
     record = {"apex_error": 5e-4, "cost_rel_error": 0.02}
-    assert miss(record) < 1 <= aim_miss(record)
-    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
+    assert far_miss(record) < 1 <= miss(record)
+    got, again = toward_requirement({name: (coarse_solution, record)}, COARSE)[name]
     assert got.converged and got.grid.widths is not None and got.starts[-1].label.startswith("release[refine[")
     assert sum(got.grid.intervals) > sum(coarse_solution.grid.intervals)
-    assert again == check(got) and aim_miss(again) < aim_miss(check(coarse_solution))
+    assert again == check(got) and miss(again) < miss(check(coarse_solution))
     assert abs(got.cost / coarse_solution.cost - 1) <= 0.02
-    idle = replace(COARSE, aim_release=replace(COARSE.aim_release, max_cpu_s=0.0))
-    assert toward_aim({name: (coarse_solution, record)}, idle) == {}
+    idle = replace(COARSE, final_release=replace(COARSE.final_release, max_cpu_s=0.0))
+    assert toward_requirement({name: (coarse_solution, record)}, idle) == {}
 
 
-def test_a_refinement_toward_the_aim_that_finds_a_cheaper_optimum_keeps_it(coarse_solution):
-    """A refinement whose cost falls by more than the aim's cost bound (and the optimum's own re-integrated cost
-    error) found another, cheaper optimum; where it meets the requirement it is kept, as the study reports the
-    cheapest accurate optimum it finds (here a record that says the cost is exact to 1e-12 and the apex error
-    is 5e-4, within the requirement and five times the aim; the coarse test mesh's refinement falls about 1 %)."""
+def test_a_final_refinement_that_finds_a_cheaper_optimum_keeps_it(coarse_solution):
+    """A refinement whose cost falls by more than the requirement's cost bound (and the optimum's own
+    re-integrated cost error) found another, cheaper optimum; where it misses by little it is kept, as the study
+    reports the cheapest accurate optimum it finds (here a record that says the cost is exact to 1e-12 and the
+    apex error is 5e-4, five times the requirement and within the uniform bound; the coarse test mesh's
+    refinement falls about 1 %)."""
     name = coarse_solution.name
     record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
-    assert miss(record) < 1 <= aim_miss(record)
-    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
-    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION_AIM["cost"])
-    assert got.converged and again == check(got) and miss(again) < 1
+    assert far_miss(record) < 1 <= miss(record)
+    got, again = toward_requirement({name: (coarse_solution, record)}, COARSE)[name]
+    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION["cost"])
+    assert got.converged and again == check(got) and far_miss(again) < 1
 
 
-def test_a_refinement_toward_the_aim_that_finds_a_dearer_optimum_is_not_kept(coarse_solution, monkeypatch):
-    """A refinement whose cost rises by more than the aim's cost bound found another, dearer optimum: it is
+def test_a_final_refinement_that_finds_a_dearer_optimum_is_not_kept(coarse_solution, monkeypatch):
+    """A refinement whose cost rises by more than the requirement's cost bound found another, dearer optimum: it is
     neither kept nor followed (one round, not two). Here the optimum claims a cost 3 % below its own (the
     refinement from it falls about 1 %, so it lands about 2 % above the claim)."""
     from mjhop.verify import accuracy
@@ -129,16 +130,16 @@ def test_a_refinement_toward_the_aim_that_finds_a_dearer_optimum_is_not_kept(coa
     name = coarse_solution.name
     claimed = replace(coarse_solution, costs_smoothed={k: 0.97 * v for k, v in coarse_solution.costs_smoothed.items()})
     record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
-    assert toward_aim({name: (claimed, record)}, COARSE) == {}
-    assert len(rounds) == 1 and rounds[0][name][0].cost > claimed.cost * (1 + verdicts.REINTEGRATION_AIM["cost"])
+    assert toward_requirement({name: (claimed, record)}, COARSE) == {}
+    assert len(rounds) == 1 and rounds[0][name][0].cost > claimed.cost * (1 + verdicts.REINTEGRATION["cost"])
 
 
-def test_a_refinement_toward_the_aim_that_fails_gets_the_next_try_and_the_next_round_starts_with_it(
+def test_a_final_refinement_that_fails_gets_the_next_try_and_the_next_round_starts_with_it(
     coarse_solution, monkeypatch
 ):
-    """Within a round the aim's tries run in order until one converges, every attempt joining the record; the
+    """Within a round the final tries run in order until one converges, every attempt joining the record; the
     next round starts with the try that worked. Here every call with MUMPS's scaling on fails, the first try
-    keeps it on and the second flips it, and a check that always misses the aim keeps the rounds going: the
+    keeps it on and the second flips it, and a check that always misses the requirement keeps the rounds going: the
     calls are on, off, then off again (and on only if that fails)."""
     from mjhop.ocp import solver
     from mjhop.ocp import tasks as ocp_tasks
@@ -157,19 +158,17 @@ def test_a_refinement_toward_the_aim_that_fails_gets_the_next_try_and_the_next_r
         return real(problem, design, grid, options, hold=hold)
 
     monkeypatch.setattr(ocp_tasks, "release", scaled_fails)
-    monkeypatch.setattr(accuracy, "AIM_TRIES", (LocalTry(), LocalTry(rescaled=True)))
+    monkeypatch.setattr(accuracy, "FINAL_TRIES", (LocalTry(), LocalTry(rescaled=True)))
     monkeypatch.setattr(accuracy, "check", lambda sol: {"apex_error": 5e-4, "cost_rel_error": 0.0})
     name = coarse_solution.name
     record = {"apex_error": 5e-4, "cost_rel_error": 0.0}
-    got, _ = toward_aim({name: (coarse_solution, record)}, replace(COARSE, aim_rounds=2))[name]
+    got, _ = toward_requirement({name: (coarse_solution, record)}, replace(COARSE, final_rounds=2))[name]
     assert scaling[:3] == [True, False, False] and len(scaling) <= 4
     assert got.converged and sum(not r.converged for r in got.starts[len(coarse_solution.starts) :]) >= 1
 
 
-def test_an_optimum_within_the_aim_whose_mesh_refines_locally_is_refined_and_kept_where_cheaper(
-    coarse_solution, monkeypatch
-):
-    """An optimum that meets the aim is still refined where its refinement is local (`CONVERGENCE_SPLIT`, here
+def test_an_accurate_optimum_whose_mesh_refines_locally_is_refined_and_kept_where_cheaper(coarse_solution, monkeypatch):
+    """An optimum that meets the requirement is still refined where its refinement is local (`CONVERGENCE_SPLIT`, here
     raised to every interval so the coarse test mesh counts as local): the coarse mesh's refinement falls about
     1 %, another, cheaper optimum, kept with its own re-integration. Where no refinement counts as local
     (`CONVERGENCE_SPLIT` 0) nothing is tried."""
@@ -177,12 +176,12 @@ def test_an_optimum_within_the_aim_whose_mesh_refines_locally_is_refined_and_kep
 
     name = coarse_solution.name
     record = {"apex_error": 1e-6, "cost_rel_error": 1e-12}
-    assert aim_miss(record) < 1
+    assert miss(record) < 1
     monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 1.0)
     assert accuracy.refinable(coarse_solution, record)
-    got, again = toward_aim({name: (coarse_solution, record)}, COARSE)[name]
-    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION_AIM["cost"])
-    assert got.converged and again == check(got) and miss(again) < 1
+    got, again = toward_requirement({name: (coarse_solution, record)}, COARSE)[name]
+    assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION["cost"])
+    assert got.converged and again == check(got) and far_miss(again) < 1
     monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 0.0)
     assert not accuracy.refinable(coarse_solution, record)
-    assert toward_aim({name: (coarse_solution, record)}, COARSE) == {}
+    assert toward_requirement({name: (coarse_solution, record)}, COARSE) == {}

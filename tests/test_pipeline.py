@@ -59,21 +59,26 @@ class _NoPool:
 
 def test_a_resumed_study_does_not_refine_again_what_it_refined(coarse_solution, tmp_path, monkeypatch):
     """refinements.json records each refinement by the solution it started from and the one it gave: a second
-    pass neither refines the refined optimum on the same mesh nor retries a refinement that did not help."""
+    pass neither refines the refined optimum on the same mesh nor retries a refinement that did not help; a
+    tighter requirement is another computation, so under it the refined optimum is asked about again."""
     store, name, _, options = _inaccurate(coarse_solution, tmp_path, monkeypatch)
     asked: list[set[str]] = []
     real = accuracy.refine
 
     def refine(todo, records, options, **kw):
-        asked.append({k for k, s in todo.items() if s.converged and accuracy.miss(records.get(k, {})) >= 1})
+        asked.append(set(todo))
         return real(todo, records, options, **kw)
 
     monkeypatch.setattr(accuracy, "refine", refine)
     solutions, _ = pipeline.accurate(store, {name: coarse_solution}, options, Workers())
     assert solutions[name].grid == Grid((24, 20, 24))
-    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-12)  # the refined optimum misses too now
     pipeline.accurate(store, solutions, options, Workers())
     assert asked == [{name}, set()]
+    monkeypatch.setattr(accuracy, "refine", lambda todo, records, options, **kw: asked.append(set(todo)) or {})
+    for bounds in (verdicts.REINTEGRATION, verdicts.REINTEGRATION_UNIFORM):
+        monkeypatch.setitem(bounds, "apex", 1e-12)
+    pipeline.accurate(store, solutions, options, Workers())
+    assert asked == [{name}, set(), {name}]
 
     monkeypatch.setattr(accuracy, "refine", lambda todo, records, options, **kw: asked.append(set(todo)) or {})
     asked.clear()
@@ -85,9 +90,10 @@ def test_a_resumed_study_does_not_refine_again_what_it_refined(coarse_solution, 
 
 
 def _inaccurate(solution, folder, monkeypatch):
-    """A store holding `solution` under an apex requirement it misses by 2x, and options that refine on a
-    24/20/24 mesh: (store, its key, its check, options)."""
+    """A store holding `solution` under an apex requirement (and uniform bound) it misses by 2x, and options that
+    refine on a 24/20/24 mesh: (store, its key, its check, options)."""
     solution.save(folder)
     before = accuracy.check(solution)
-    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", abs(before["apex_error"]) / 2)
+    for bounds in (verdicts.REINTEGRATION, verdicts.REINTEGRATION_UNIFORM):
+        monkeypatch.setitem(bounds, "apex", abs(before["apex_error"]) / 2)
     return Store(folder), solution.name, before, replace(COARSE, refine_grid=Grid((24, 20, 24)))

@@ -210,14 +210,15 @@ def test_refine_re_solves_the_points_inaccurate_optima_on_the_finer_mesh(therm_s
     """With refine, every optimum of a point is re-integrated (checks.json in the point's folder) and one that
     misses the accuracy requirement is re-solved on `refine_grid` (and, where that still misses, on its mesh
     refined locally); no optimum's miss grows. The coarse test grid's optima meet the re-integration
-    requirement, so the test asks for an apex within 1e-5 instead."""
+    requirement, so the test asks for an apex within 1e-5 instead (and refines uniformly beyond it)."""
     from mjhop.model.trajectory import Grid
     from mjhop.studies import pipeline
     from mjhop.studies.pipeline import Workers
     from mjhop.studies.store import Store
     from mjhop.verify import accuracy, verdicts
 
-    monkeypatch.setitem(verdicts.REINTEGRATION, "apex", 1e-5)
+    for bounds in (verdicts.REINTEGRATION, verdicts.REINTEGRATION_UNIFORM):
+        monkeypatch.setitem(bounds, "apex", 1e-5)
     shutil.copytree(therm_sweep[0], tmp_path, dirs_exist_ok=True)
     folders = [sweep._folder(tmp_path, "n_l", p.value) for p in therm_sweep[1]]
     misses = [

@@ -27,7 +27,7 @@ def check(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object per solution, one per line")] = False,
 ) -> None:
     """Re-integrate optima with an adaptive stiff integrator; exit 1 unless each one converged and meets the
-    re-integration requirement (`mjhop.verify.verdicts.REINTEGRATION`: apex within 0.1 %, cost within 0.5 %)."""
+    re-integration requirement (`mjhop.verify.verdicts.REINTEGRATION`: apex within 0.01 %, cost within 0.1 %)."""
     from mjhop.fileio import dumps
     from mjhop.verify import accuracy
 

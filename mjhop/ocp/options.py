@@ -143,8 +143,8 @@ class SolverOptions:
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
     local_refine_rounds: int = 2  # then local refinements where it still misses (see refine_locally_many)
-    aim_release: Budget = Budget(2000, 20.0)  # each local refinement toward the accuracy aim (toward_aim)
-    aim_rounds: int = 4  # rounds of those refinements at most (see accuracy.toward_aim)
+    final_release: Budget = Budget(2000, 20.0)  # each final local refinement (accuracy.toward_requirement)
+    final_rounds: int = 4  # rounds of those refinements at most (see accuracy.toward_requirement)
     tol: float = 1e-8
     stage_tol: float | None = None  # IPOPT's tol on every continuation stage but the last (None: tol)
     starts: int = 8
@@ -159,10 +159,10 @@ class SolverOptions:
     unscaled_step_max_iter: int = 100  # iterations of their polish's halvable steps' calls (`Budget.max_step_iter`)
 
     def __post_init__(self) -> None:
-        if self.local_refine_rounds < 0 or self.aim_rounds < 0:
+        if self.local_refine_rounds < 0 or self.final_rounds < 0:
             raise ParameterError(
-                f"SolverOptions: local_refine_rounds = {self.local_refine_rounds!r}, aim_rounds = "
-                f"{self.aim_rounds!r}: use 0 or more"
+                f"SolverOptions: local_refine_rounds = {self.local_refine_rounds!r}, final_rounds = "
+                f"{self.final_rounds!r}: use 0 or more"
             )
         if not set(self.unscaled_polish) <= {"pea", "sea"} or self.unscaled_step_max_iter < 1:
             raise ParameterError(

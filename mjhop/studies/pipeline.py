@@ -171,14 +171,15 @@ REFINEMENTS = "refinements.json"
 
 
 def refinement_computation(options: SolverOptions) -> str:
-    """What a refinement is computed by (part of its record's fingerprint): the mesh, the release budget, the
-    local refinement's settings, and the accuracy aim, its budget and its retries."""
+    """What a refinement is computed by (part of its record's fingerprint): the requirement, the mesh, the release
+    budget, the local refinements' settings, and the final local refinements, their budget and their tries."""
     return (
-        f"accuracy.refine(grid={options.refine_grid!r}, budget={options.release!r}, local rounds "
-        f"{options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}, "
-        f"aim {dict(verdicts.REINTEGRATION_AIM)} on {options.aim_release!r}, {options.aim_rounds} rounds of "
-        f"{'; '.join(str(t) for t in accuracy.AIM_TRIES)}, the optima within the aim refined where at most "
-        f"{accuracy.CONVERGENCE_SPLIT} of the intervals split)"
+        f"accuracy.refine(requirement {dict(verdicts.REINTEGRATION)}, uniformly beyond "
+        f"{dict(verdicts.REINTEGRATION_UNIFORM)}: grid={options.refine_grid!r}, budget={options.release!r}, local "
+        f"rounds {options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}; "
+        f"final on {options.final_release!r}, {options.final_rounds} rounds of "
+        f"{'; '.join(str(t) for t in accuracy.FINAL_TRIES)}, the optima within the requirement refined where at "
+        f"most {accuracy.CONVERGENCE_SPLIT} of the intervals split)"
     )
 
 

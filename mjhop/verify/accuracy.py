@@ -1,6 +1,7 @@
 """Whether an optimum is accurate, and what is done where it is not: the re-integration record of an optimum
 (`mjhop.verify.integrate`, as the studies cache it) and the refinement on a finer mesh of a converged optimum
-that misses the requirement (`verdicts.REINTEGRATION`). The studies keep the records in their folder
+that misses the requirement (`verdicts.REINTEGRATION`): uniformly finer where it misses by much
+(`verdicts.REINTEGRATION_UNIFORM`), then locally. The studies keep the records in their folder
 (`mjhop.studies.pipeline`); nothing here reads or writes files but the solution it is given the path of."""
 
 from __future__ import annotations
@@ -52,20 +53,21 @@ def verdict(record: dict, *, converged: bool) -> verdicts.Verdict:
     return verdicts.reintegration(record["apex_error"], record["cost_rel_error"], converged=converged)
 
 
-def aim_miss(record: dict) -> float:
-    """`miss` against the accuracy aim (`verdicts.REINTEGRATION_AIM`)."""
-    return miss(record, verdicts.REINTEGRATION_AIM)
+def far_miss(record: dict) -> float:
+    """`miss` against the bounds beyond which an optimum is first refined uniformly
+    (`verdicts.REINTEGRATION_UNIFORM`)."""
+    return miss(record, verdicts.REINTEGRATION_UNIFORM)
 
 
-def needs_refinement(solution: Solution, record: dict) -> bool:
+def needs_finer_mesh(solution: Solution, record: dict) -> bool:
+    """Whether a solution is a converged optimum whose re-integration `record` misses the requirement by so much
+    that it is solved again on a uniformly finer mesh first (`far_miss`)."""
+    return solution.converged and far_miss(record) >= 1
+
+
+def inaccurate(solution: Solution, record: dict) -> bool:
     """Whether a solution is a converged optimum whose re-integration `record` misses the requirement."""
     return solution.converged and miss(record) >= 1
-
-
-def short_of_aim(solution: Solution, record: dict) -> bool:
-    """Whether a solution is a converged optimum whose re-integration `record` misses the accuracy aim or the
-    requirement (every one that `needs_refinement`, and those that meet the requirement only)."""
-    return needs_refinement(solution, record) or (solution.converged and aim_miss(record) >= 1)
 
 
 def refine(
@@ -78,13 +80,12 @@ def refine(
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for each converged optimum of `solutions` whose check misses
-    the accuracy requirement (`miss` of at least 1), solved again on the finer mesh (`fallbacks.refine_many`)
+    the accuracy requirement by much (`needs_finer_mesh`), solved again on the finer mesh (`fallbacks.refine_many`)
     and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
     to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
-    misses by less than the best so far. Then each converged optimum that meets the requirement but not the aim
-    (`short_of_aim`), and each that meets it where its mesh refines locally, is refined toward the aim
-    (`toward_aim`)."""
-    todo = [s for key, s in solutions.items() if needs_refinement(s, checks.get(key, {}))]
+    misses by less than the best so far. Then each converged optimum that still misses the requirement, and each
+    that meets it where its mesh refines locally, is refined locally toward it (`toward_requirement`)."""
+    todo = [s for key, s in solutions.items() if needs_finer_mesh(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
     out = {}
@@ -93,57 +94,57 @@ def refine(
         for problem_name, new in refined.items():
             key = key_of[problem_name]
             record = check(new)
-            if miss(record) < miss(best[key][1]):
+            if far_miss(record) < far_miss(best[key][1]):
                 best[key] = out[key] = (new, record)
 
     keep_better(refine_many(todo, options, jobs=jobs, pool=pool, progress=progress))
     for _ in range(options.local_refine_rounds if options.refine_grid is not None else 0):
-        still = [sol for sol, record in best.values() if miss(record) >= 1]
+        still = [sol for sol, record in best.values() if far_miss(record) >= 1]
         if not still:
             break
         keep_better(refine_locally_many(still, options, jobs=jobs, pool=pool, progress=progress))
     if options.refine_grid is not None:  # None: no refinement at all (`mjhop reproduce --no-refine`)
         current = {key: (s, checks.get(key, {})) for key, s in solutions.items()} | best
-        out.update(toward_aim(current, options, jobs=jobs, pool=pool, progress=progress))
+        out.update(toward_requirement(current, options, jobs=jobs, pool=pool, progress=progress))
     return out
 
 
-AIM_SPARE = 0.3
-"""The last refinement toward the aim leaves the intervals whose error estimate is at least this share of the
-worst whole. Why: the worst interval can hold a switch of the sharp friction sign that the refined NLP does not
-converge through, while the aim's misses sit elsewhere. The knee PEA C_therm optimum's worst interval
-(estimate 0.077, in flight up: the leg's stick-slip, which does not move the body's ballistic apex) split in
-four stopped at 5000 iterations; with it left whole and the intervals from 1 % to 30 % of the worst split, the
-release converged in 34 iterations and met the aim (apex -1.07e-4 -> -3.0e-5). The re-integration, not the
-estimate, judges the result."""
+FINAL_SPARE = 0.3
+"""The last local refinement toward the requirement leaves the intervals whose error estimate is at least this
+share of the worst whole. Why: the worst interval can hold a switch of the sharp friction sign that the refined
+NLP does not converge through, while the errors that miss sit elsewhere. The knee PEA C_therm optimum's worst
+interval (estimate 0.077, in flight up: the leg's stick-slip, which does not move the body's ballistic apex)
+split in four stopped at 5000 iterations; with it left whole and the intervals from 1 % to 30 % of the worst
+split, the release converged in 34 iterations and met the requirement (apex -1.07e-4 -> -3.0e-5). The
+re-integration, not the estimate, judges the result."""
 
-AIM_TRIES: tuple[LocalTry, ...] = (
+FINAL_TRIES: tuple[LocalTry, ...] = (
     LocalTry(),
     LocalTry(rescaled=True),
     LocalTry(share=0.1, split=2),
     LocalTry(share=0.1, split=2, rescaled=True),
-    LocalTry(below=AIM_SPARE),
+    LocalTry(below=FINAL_SPARE),
 )
-"""The refinements toward the aim, in the order they are tried within a round (`toward_aim`): every interval
-from 1 % of the worst estimate split in four, with MUMPS's scaling as the options have it and the other way
-round; then only the intervals from 10 % of the worst, each halved; then the worst left whole (`AIM_SPARE`).
-Why the halving: from the knee SEA C_therm optimum (72/60/72) the splits in four stop at the aim's limit under
-either scaling, while halving its three worst intervals converges in about 3 s and, round after round, meets
-the aim in three rounds (apex -4.8e-4 -> -2.5e-5) at a cost 0.4 % lower. No polish: where the knee's
-friction needs one, it took 112-352 s, and the aim is not a requirement."""
+"""The local refinements toward the requirement, in the order they are tried within a round
+(`toward_requirement`): every interval from 1 % of the worst estimate split in four, with MUMPS's scaling as the
+options have it and the other way round; then only the intervals from 10 % of the worst, each halved; then the
+worst left whole (`FINAL_SPARE`). Why the halving: from the knee SEA C_therm optimum (72/60/72) the splits in
+four stop at their limit (20 CPU s) under either scaling, while halving its three worst intervals converges in
+about 3 s and, round after round, meets the requirement in three rounds (apex -4.8e-4 -> -2.5e-5) at a cost
+0.4 % lower. No polish: where the knee's friction needs one, it took 112-352 s."""
 
 
 CONVERGENCE_SPLIT = 0.5
-"""An optimum that meets the aim is refined once too (`toward_aim`) where its first try splits at most this share
-of its intervals (`mesh.split_share`): there the error concentrates, the refined NLP stays small and a cheaper
-optimum can hide in the unresolved intervals. Measured on the optima of a whole study: the frictionless SEA
-optima on 48/40/48 fall 7.7 % (C_el), 2.3 % (C_mech) and 3.5 % (C_therm) in one call of 3-10 s each, the spring
-going to its bound k = 1000 (a stiff spring's fast flight oscillation is what the uniform mesh does not
-resolve), re-integrated to 1e-8 of the apex; where the error is spread over the hop (most PEA optima, every
-interval split) the finer mesh moves the cost by at most 0.5 %, at four times the NLP."""
+"""An optimum that meets the requirement is refined once too (`toward_requirement`) where its first try splits
+at most this share of its intervals (`mesh.split_share`): there the error concentrates, the refined NLP stays
+small and a cheaper optimum can hide in the unresolved intervals. Measured on the optima of a whole study: the
+frictionless SEA optima on 48/40/48 fall 7.7 % (C_el), 2.3 % (C_mech) and 3.5 % (C_therm) in one call of 3-10 s
+each, the spring going to its bound k = 1000 (a stiff spring's fast flight oscillation is what the uniform mesh
+does not resolve), re-integrated to 1e-8 of the apex; where the error is spread over the hop (most PEA optima,
+every interval split) the finer mesh moves the cost by at most 0.5 %, at four times the NLP."""
 
 
-def toward_aim(
+def toward_requirement(
     current: dict[str, tuple[Solution, dict]],
     options: SolverOptions,
     *,
@@ -152,52 +153,52 @@ def toward_aim(
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
     """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
-    re-integration)}) that meet the requirement but miss the aim, and of those that meet the aim where the
-    refinement is local (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on its
-    mesh refined locally: per round, the `AIM_TRIES` in order until one converges (`fallbacks.refine_locally_tried`, one
-    IPOPT call each on `options.aim_release`; an optimum's next round starts with the try that worked last),
-    up to `options.aim_rounds` rounds, each from the last round's result while that misses the aim (an optimum
-    within the aim gets one round: a second one moved none of the frictionless SEA optima by 1e-3, at 7-46 s
-    each).
+    re-integration)}) that miss the requirement by little (`far_miss` below 1), and of those that meet it where
+    the refinement is local (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on
+    its mesh refined locally: per round, the `FINAL_TRIES` in order until one converges
+    (`fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`; an optimum's next round
+    starts with the try that worked last), up to `options.final_rounds` rounds, each from the last round's result
+    while that misses the requirement (an optimum within it gets one round: a second one moved none of the
+    frictionless SEA optima by 1e-3, at 7-46 s each).
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
-    re-integrated cost error, or the aim's cost bound where that is larger (`tol`: a smaller move is within
-    the accuracy aimed at), telling the same optimum resolved (cost within `tol`) from another one that a finer
-    mesh opens. It is kept where it converged, meets the requirement and either is the same optimum
-    missing the aim by less or is another optimum cheaper by more than `tol`: the study reports the cheapest
-    accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm optima fall 8.6 and
-    8.3 % to the spring's bound k = 1000 (re-integrated to 1e-4 and confirmed by MuJoCo). A dearer other
-    optimum is neither kept nor followed. On the knee and ballscrew SEA C_mech optima, whose error sits in the
-    friction's stick-slip, one or two calls of 6-11 s met the aim; the knee SEA C_el optimum met it in two
-    rounds of about 2 s without MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
-    if not options.aim_release.max_cpu_s:
+    re-integrated cost error, or the requirement's cost bound where that is larger (`tol`: a smaller move is
+    within the accuracy required), telling the same optimum resolved (cost within `tol`) from another one that a
+    finer mesh opens. It is kept where it converged, misses by little (`far_miss` below 1) and either is the
+    same optimum missing the requirement by less or is another optimum cheaper by more than `tol`: the study
+    reports the cheapest accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm
+    optima fall 8.6 and 8.3 % to the spring's bound k = 1000 (re-integrated to 1e-4 and confirmed by MuJoCo). A
+    dearer other optimum is neither kept nor followed. On the knee and ballscrew SEA C_mech optima, whose error
+    sits in the friction's stick-slip, one or two calls of 6-11 s met the requirement; the knee SEA C_el optimum
+    met it in two rounds of about 2 s without MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
+    if not options.final_release.max_cpu_s:
         return {}
-    short = {key for key, (s, r) in current.items() if miss(r) < 1 and short_of_aim(s, r)}
-    local = {key for key, (s, r) in current.items() if key not in short and refinable(s, r)}
+    short = {key for key, (s, r) in current.items() if far_miss(r) < 1 and inaccurate(s, r)}
+    local = {key for key, (s, r) in current.items() if s.converged and miss(r) < 1 and _refines_locally(s)}
     todo = {key: current[key] for key in sorted(short | local)}
     if not todo:
         return {}
-    aim_options = replace(options, release=options.aim_release)
+    final_options = replace(options, release=options.final_release)
     key_of = {s.name: key for key, (s, _) in todo.items()}
     best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
-    order = {key: AIM_TRIES if key in short else AIM_TRIES[:1] for key in todo}
-    for _ in range(options.aim_rounds):
+    order = {key: FINAL_TRIES if key in short else FINAL_TRIES[:1] for key in todo}
+    for _ in range(options.final_rounds):
         tries = {s.name: order[key] for key, s in starts.items()}
-        refined = refine_locally_tried(starts.values(), tries, aim_options, jobs=jobs, pool=pool, progress=progress)
+        refined = refine_locally_tried(starts.values(), tries, final_options, jobs=jobs, pool=pool, progress=progress)
         starts = {}
         for name, (new, how) in refined.items():
             key = key_of[name]
-            order[key] = (how, *(t for t in AIM_TRIES if t != how))
-            tol = max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION_AIM["cost"])
+            order[key] = (how, *(t for t in FINAL_TRIES if t != how))
+            tol = max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION["cost"])
             kept, kept_record = best[key]
             change = new.cost / kept.cost - 1.0
             if change > tol:
                 continue  # another, dearer optimum: not followed further
             record = check(new)
-            if miss(record) < 1 and (change < -tol or aim_miss(record) < aim_miss(kept_record)):
+            if far_miss(record) < 1 and (change < -tol or miss(record) < miss(kept_record)):
                 best[key] = (new, record)
-            if aim_miss(record) >= 1:
+            if miss(record) >= 1:
                 starts[key] = new
         if not starts:
             break
@@ -205,12 +206,11 @@ def toward_aim(
 
 
 def refinable(solution: Solution, record: dict) -> bool:
-    """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement or
-    the aim (`short_of_aim`), or it is a converged optimum within the requirement whose mesh refines locally
-    (`CONVERGENCE_SPLIT`)."""
-    return short_of_aim(solution, record) or (solution.converged and miss(record) < 1 and _refines_locally(solution))
+    """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement
+    (`inaccurate`), or it is a converged optimum within it whose mesh refines locally (`CONVERGENCE_SPLIT`)."""
+    return inaccurate(solution, record) or (solution.converged and far_miss(record) < 1 and _refines_locally(solution))
 
 
 def _refines_locally(solution: Solution) -> bool:
-    first = AIM_TRIES[0]
+    first = FINAL_TRIES[0]
     return mesh.split_share(solution, share=first.share, split=first.split, below=first.below) <= CONVERGENCE_SPLIT

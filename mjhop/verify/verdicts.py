@@ -22,12 +22,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-REINTEGRATION: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
+REINTEGRATION: Mapping[str, float] = {"apex": 1e-4, "cost": 1e-3}
 """Re-integration: |apex error| and |cost error| relative to the optimiser's."""
 
-REINTEGRATION_AIM: Mapping[str, float] = {"apex": 1e-4, "cost": 1e-3}
-"""Re-integration, what the studies refine toward where short solves get there (`accuracy.toward_aim`): not a
-requirement, since on some optima only a slow solve or a different optimum meets it."""
+REINTEGRATION_UNIFORM: Mapping[str, float] = {"apex": 1e-3, "cost": 5e-3}
+"""Re-integration errors beyond which a study first solves an optimum again on a uniformly finer mesh
+(`accuracy.refine`); within them, local refinements take it to REINTEGRATION (`accuracy.toward_requirement`)."""
 
 REPLAY: Mapping[str, float] = {"apex": 5e-3, "cost": 0.02, "energy_residual": 1e-3}
 """MuJoCo, one open-loop hop: |apex error|, the largest |cost error| of the three costs, and |energy residual|
