@@ -12,19 +12,19 @@
       <joint name="y" type="slide"/>
       <geom name="body_geom" size="0.12 0.12 0.06" type="box" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" mass="0.95"/>
       <body name="foot" pos="0 0 -1">
-        <joint name="l" type="slide" range="0.5 1.15" ref="1" armature="0.0265806" axis="0 0 -1" limited="true"/>
+        <joint name="l" type="slide" range="0.5 1.15" ref="1" armature="0.0260428" axis="0 0 -1" limited="true"/>
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
     </body>
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="58.6642" damping="0.685065" springlength="1">
+    <fixed name="spring" stiffness="58.1063" damping="0.681799" springlength="1">
       <joint joint="l" coef="1"/>
     </fixed>
   </tendon>
 
   <actuator>
-    <general name="motor" joint="l" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="42.3791"/>
+    <general name="motor" joint="l" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="41.9482"/>
   </actuator>
 </mujoco>

@@ -16,20 +16,20 @@
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
       <body name="motor">
-        <joint name="u" type="slide" range="-0.15 0.15" armature="6.44262" axis="0 0 -1" limited="true"/>
+        <joint name="u" type="slide" range="-0.15 0.15" armature="6.0903" axis="0 0 -1" limited="true"/>
         <geom name="motor_geom" size="0.03 0.03" type="cylinder" contype="0" conaffinity="0" rgba="0.3 0.8 0.3 1" mass="1e-09"/>
       </body>
     </body>
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="187.173" damping="1.22367" springlength="1">
+    <fixed name="spring" stiffness="999.998" damping="2.82842" springlength="1">
       <joint joint="l" coef="1"/>
       <joint joint="u" coef="-1"/>
     </fixed>
   </tendon>
 
   <actuator>
-    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="659.782"/>
+    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="641.488"/>
   </actuator>
 </mujoco>

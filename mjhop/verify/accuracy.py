@@ -158,8 +158,9 @@ def toward_requirement(
     its mesh refined locally: per round, the `FINAL_TRIES` in order until one converges
     (`fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`; an optimum's next round
     starts with the try that worked last), up to `options.final_rounds` rounds, each from the last round's result
-    while that misses the requirement (an optimum within it gets one round: a second one moved none of the
-    frictionless SEA optima by 1e-3, at 7-46 s each).
+    while that misses the requirement (an optimum within it gets one round: in a whole study a second one moved
+    none of the frictionless SEA optima by 1e-3, at 7-46 s each, and frictionless PEA C_mech by -0.45 %, 16 s on
+    652 intervals, while the accuracy stage grew from 331 to 420 s).
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
     re-integrated cost error, or the requirement's cost bound where that is larger (`tol`: a smaller move is
