@@ -139,3 +139,16 @@ def test_the_named_choices_are_the_paper_s():
     assert tuple(Actuator) == ACTUATORS == ("pea", "sea")
     assert tuple(CostFunction) == COST_FUNCTIONS == ("mech", "therm", "el")
     assert tuple(TransmissionName) == tuple(TRANSMISSIONS) == ("frictionless", "ballscrew", "knee")
+
+
+def test_a_hopper_built_stiffer_than_the_design_bound_widens_the_bound_to_hold_it():
+    """The bound on k is the optimiser's design space: `built_with_k` accepts a spring beyond it (the bound
+    widened to hold it), while `replace` keeps refusing it, and a spring of no stiffness stays refused."""
+    p = HopperParams(k=1000.0)
+    built = p.built_with_k(1100.0)
+    assert built.k == 1100.0 and built.bounds.k == (p.bounds.k[0], 1100.0)
+    assert p.built_with_k(500.0).bounds.k == p.bounds.k
+    with pytest.raises(ParameterError, match="k"):
+        p.replace(k=1100.0)
+    with pytest.raises(ParameterError):
+        p.built_with_k(0.0)

@@ -263,6 +263,14 @@ class HopperParams:
         """A validated copy with some fields changed."""
         return replace(self, **changes)
 
+    def built_with_k(self, k: float) -> HopperParams:
+        """A validated copy with spring stiffness `k` [m0 g / l0], the upper bound on k raised to hold it: that
+        bound is the optimiser's design space, not a limit of the hopper built (an optimum at the bound, k = 1000,
+        is built stiffer in half the draws of a Monte Carlo of its errors). The lower bound stays: it keeps a
+        spring a spring."""
+        lo, hi = self.bounds.k
+        return self.replace(k=k, bounds=replace(self.bounds, k=(lo, max(hi, k))))
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the transmission and bounds as nested dicts). The friction law's eta0 and T_c are left
         out where they are the paper's (1 and 0): a hopper on the paper's law then writes, and hashes, the same

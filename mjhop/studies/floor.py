@@ -43,9 +43,7 @@ def perturbed_problem(solution: Solution, errors: np.ndarray) -> Problem:
     bound (the ballscrew SEA C_el and C_therm springs, k = 1000) is built stiffer in half the draws, and the
     bound is the design space's, not a limit of the hopper built."""
     base = solution.params
-    built_k = base.k * (1.0 + float(errors[PARAMETERS.index("k")]))
-    lo, hi = base.bounds.k
-    base = base.replace(bounds=replace(base.bounds, k=(min(lo, built_k), max(hi, built_k))))
+    base = base.built_with_k(base.k * (1.0 + float(errors[PARAMETERS.index("k")]))).replace(k=base.k)
     params = perturbed_params(base, errors)
     return Problem(solution.problem.actuator, solution.problem.cost_fn, params, fix_k=params.k, fix_nr=params.n_r)
 

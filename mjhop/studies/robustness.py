@@ -82,13 +82,15 @@ _DESIGN_FIELDS = {"k": "k", "zeta": "zeta", "m1": "m1", "m2": "m2", "j_rot": "j_
 
 
 def check_errors(errors: np.ndarray, params, options: StudyOptions) -> None:
-    """Refuse errors that give a design outside the parameters' own bounds (`HopperParams`) or a time step
-    outside StudyOptions' range, naming the parameter and the error; checked at each column's extremes."""
+    """Refuse errors that give a hopper outside the parameters' own ranges (`HopperParams`; k beyond the design
+    bound is a hopper built stiffer, `HopperParams.built_with_k`) or a time step outside StudyOptions' range,
+    naming the parameter and the error; checked at each column's extremes."""
     for name, field_name in _DESIGN_FIELDS.items():
         col = errors[:, PARAMETERS.index(name)]
         for e in {float(col.min()), float(col.max())} if len(col) else ():
+            value = getattr(params, field_name) * (1.0 + e)
             try:
-                params.replace(**{field_name: getattr(params, field_name) * (1.0 + e)})
+                params.built_with_k(value) if field_name == "k" else params.replace(**{field_name: value})
             except ParameterError as exc:
                 raise ParameterError(f"{name} error {e:+.4g}: {exc}") from None
     col = errors[:, PARAMETERS.index("timestep")]
