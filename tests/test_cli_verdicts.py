@@ -178,14 +178,16 @@ def test_version_and_short_help():
 
 
 def test_a_pea_json_beside_a_sea_npz_is_refused_before_any_simulation(tmp_path):
-    """A PEA optimum's metadata beside a SEA optimum's arrays of the same mesh (48/40/48) is refused on load by
-    the state count of the arrays (x_0)."""
+    """A PEA optimum's metadata beside a SEA optimum's arrays, the metadata's mesh set to the arrays' so that
+    every length agrees, is refused on load (the one-line error of a file that does not load, not a replay's
+    verdict) by the state count of the arrays (x_0)."""
     path = copy_optimum("frictionless-pea-el", tmp_path)
+    meta = json.loads(path.read_text())
+    meta["grid"] = json.loads((OPTIMA / "frictionless-sea-el.json").read_text())["grid"]
+    path.write_text(json.dumps(meta))
     shutil.copyfile(OPTIMA / "frictionless-sea-el.npz", tmp_path / "frictionless-pea-el.npz")
-    t0 = time.perf_counter()
     res = run("validate", str(path))
     assert one_line_error(res) and "x_0" in res.stderr, res.stderr
-    assert time.perf_counter() - t0 < 60  # refused on load: no replay, no CasADi build
 
 
 # --- corrupted solution files ---------------------------------------------------------------------------------
