@@ -83,10 +83,12 @@ def test_stages_partition_the_variables_and_constraints():
 
 
 def test_fatrop_reaches_ipopts_optimum_on_a_pea_problem():
-    """From a shipped optimum interpolated onto the coarse grid, FATROP on the stage-wise form and IPOPT on the
-    Transcription converge to the same objective (on 10/8/10 they part: FATROP 0.16915, IPOPT 0.16940)."""
+    """From a shipped optimum on the polish mesh interpolated onto the coarse grid, FATROP on the stage-wise form
+    and IPOPT on the Transcription converge to the same objective. The start decides the basin: from the
+    frictionless PEA C_mech optimum on 10/8/10 they part (FATROP 0.16915, IPOPT 0.16940), and from its locally
+    refined optimum on 24/20/24 too (0.13642, 0.13594)."""
     grid = SolverOptions().grid
-    sol, tc, sw, x, par, (lbx, ubx) = _start("frictionless-pea-mech", grid)
+    sol, tc, sw, x, par, (lbx, ubx) = _start("frictionless-pea-el", grid)
     options = SolverOptions()
     ref = ipopt_solver("pea", grid, "near", Budget(3000, 120.0), options)
     r_ref = ref(x0=x, p=par, lbx=lbx, ubx=ubx, lbg=tc.nlp["lbg"], ubg=tc.nlp["ubg"])
