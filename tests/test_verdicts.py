@@ -19,11 +19,12 @@ def _replay_summary(apex=1e-4, cost=1e-3, residual=1e-5, failure=""):
 
 
 def test_reintegration_bounds():
-    assert verdicts.reintegration(5e-4, 4e-3, converged=True).passes
-    v = verdicts.reintegration(2e-3, 1e-3, converged=True)
-    assert not v.passes and v.misses == ("apex error +2.00e-03 outside +-0.001",)
+    assert verdicts.reintegration(5e-5, 4e-4, converged=True).passes
+    v = verdicts.reintegration(2e-4, 1e-4, converged=True)
+    assert not v.passes and v.misses == ("apex error +2.00e-04 outside +-0.0001",)
     assert not verdicts.reintegration(0.0, math.nan, converged=True).passes
-    assert verdicts.reintegration_miss(5e-4, 5e-3) == pytest.approx(1.0)
+    assert verdicts.reintegration_miss(5e-5, 1e-3) == pytest.approx(1.0)
+    assert verdicts.reintegration_miss(5e-4, 5e-3, verdicts.REINTEGRATION_UNIFORM) == pytest.approx(1.0)
 
 
 def test_an_unconverged_solution_never_passes():
