@@ -171,17 +171,17 @@ def test_an_accurate_optimum_whose_mesh_refines_locally_is_refined_and_kept_wher
     """An optimum that meets the requirement is still refined where its refinement is local (`CONVERGENCE_SPLIT`, here
     raised to every interval so the coarse test mesh counts as local): the coarse mesh's refinement falls about
     1 %, another, cheaper optimum, kept with its own re-integration. Where no refinement counts as local
-    (`CONVERGENCE_SPLIT` 0) nothing is tried."""
+    (`CONVERGENCE_SPLIT` (0, 0)) nothing is tried."""
     from mjhop.verify import accuracy
 
     name = coarse_solution.name
     record = {"apex_error": 1e-6, "cost_rel_error": 1e-12}
     assert miss(record) < 1
-    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 1.0)
+    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", (0.0, 1.0))
     assert accuracy.refinable(coarse_solution, record)
     got, again = toward_requirement({name: (coarse_solution, record)}, COARSE)[name]
     assert got.cost < coarse_solution.cost * (1 - verdicts.REINTEGRATION["cost"])
     assert got.converged and again == check(got) and far_miss(again) < 1
-    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", 0.0)
+    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", (0.0, 0.0))
     assert not accuracy.refinable(coarse_solution, record)
     assert toward_requirement({name: (coarse_solution, record)}, COARSE) == {}

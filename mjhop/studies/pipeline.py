@@ -178,8 +178,8 @@ def refinement_computation(options: SolverOptions) -> str:
         f"{dict(verdicts.REINTEGRATION_UNIFORM)}: grid={options.refine_grid!r}, budget={options.release!r}, local "
         f"rounds {options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}; "
         f"final on {options.final_release!r}, {options.final_rounds} rounds of "
-        f"{'; '.join(str(t) for t in accuracy.FINAL_TRIES)}, the optima within the requirement refined where at "
-        f"most {accuracy.CONVERGENCE_SPLIT} of the intervals split)"
+        f"{'; '.join(str(t) for t in accuracy.FINAL_TRIES)}, the optima within the requirement refined where "
+        f"{accuracy.CONVERGENCE_SPLIT} of the intervals split)"
     )
 
 

@@ -121,27 +121,31 @@ re-integration, not the estimate, judges the result."""
 FINAL_TRIES: tuple[LocalTry, ...] = (
     LocalTry(),
     LocalTry(rescaled=True),
+    LocalTry(below=FINAL_SPARE),
     LocalTry(share=0.1, split=2),
     LocalTry(share=0.1, split=2, rescaled=True),
-    LocalTry(below=FINAL_SPARE),
 )
 """The local refinements toward the requirement, in the order they are tried within a round
 (`toward_requirement`): every interval from 1 % of the worst estimate split in four, with MUMPS's scaling as the
-options have it and the other way round; then only the intervals from 10 % of the worst, each halved; then the
-worst left whole (`FINAL_SPARE`). Why the halving: from the knee SEA C_therm optimum (72/60/72) the splits in
-four stop at their limit (20 CPU s) under either scaling, while halving its three worst intervals converges in
-about 3 s and, round after round, meets the requirement in three rounds (apex -4.8e-4 -> -2.5e-5) at a cost
-0.4 % lower. No polish: where the knee's friction needs one, it took 112-352 s."""
+options have it and the other way round; the same with the worst left whole (`FINAL_SPARE`); then only the
+intervals from 10 % of the worst, each halved, under either scaling. Why the halving: from the knee SEA C_therm
+optimum (72/60/72) the splits in four stop at their limit (20 CPU s) under either scaling, while halving its
+three worst intervals converges in about 3 s and, round after round, meets the requirement in three rounds
+(apex -4.8e-4 -> -2.5e-5) at a cost 0.4 % lower. No polish: where the knee's friction needs one, it took
+112-352 s."""
 
 
-CONVERGENCE_SPLIT = 0.5
+CONVERGENCE_SPLIT = (0.1, 0.5)
 """An optimum that meets the requirement is refined once too (`toward_requirement`) where its first try splits
-at most this share of its intervals (`mesh.split_share`): there the error concentrates, the refined NLP stays
-small and a cheaper optimum can hide in the unresolved intervals. Measured on the optima of a whole study: the
-frictionless SEA optima on 48/40/48 fall 7.7 % (C_el), 2.3 % (C_mech) and 3.5 % (C_therm) in one call of 3-10 s
-each, the spring going to its bound k = 1000 (a stiff spring's fast flight oscillation is what the uniform mesh
-does not resolve), re-integrated to 1e-8 of the apex; where the error is spread over the hop (most PEA optima,
-every interval split) the finer mesh moves the cost by at most 0.5 %, at four times the NLP."""
+a share of its intervals within these bounds (`mesh.split_share`): the error then concentrates over a stretch
+of the hop, the refined NLP stays small and a cheaper optimum can hide in the unresolved intervals. Measured on
+the optima of a whole study: the frictionless SEA optima on 48/40/48 (a quarter to a third split) fall 7.7 %
+(C_el), 2.3 % (C_mech) and 3.5 % (C_therm) in one call of 3-18 s each, the spring going to its bound k = 1000
+(a stiff spring's fast flight oscillation is what the uniform mesh does not resolve), re-integrated to 1e-8 of
+the apex. Where the error is spread over the hop (most PEA optima, every interval split) the finer mesh moves
+the cost by at most 0.5 %, at four times the NLP; where a few intervals hold it (1-5 % split: the knee's
+stick-slip) the call ran out its 20 CPU s (knee PEA C_el) or moved the cost by -0.11 to +0.04 % (knee PEA and
+SEA C_mech, ballscrew SEA C_mech)."""
 
 
 def toward_requirement(
@@ -208,10 +212,12 @@ def toward_requirement(
 
 def refinable(solution: Solution, record: dict) -> bool:
     """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement
-    (`inaccurate`), or it is a converged optimum within it whose mesh refines locally (`CONVERGENCE_SPLIT`)."""
+    (`inaccurate`), or it is a converged optimum within it whose refinement splits a stretch of the hop
+    (`CONVERGENCE_SPLIT`)."""
     return inaccurate(solution, record) or (solution.converged and far_miss(record) < 1 and _refines_locally(solution))
 
 
 def _refines_locally(solution: Solution) -> bool:
     first = FINAL_TRIES[0]
-    return mesh.split_share(solution, share=first.share, split=first.split, below=first.below) <= CONVERGENCE_SPLIT
+    lo, hi = CONVERGENCE_SPLIT
+    return lo <= mesh.split_share(solution, share=first.share, split=first.split, below=first.below) <= hi
