@@ -8,7 +8,7 @@ python tools/mesh_refinement.py [--optima models/optima] [--names N ...] [--shar
     [--rounds 1] [--target 1e-4 1e-3] [--out DIR] [--uniform 48/40/48 72/60/72]
 
 Only the optima whose re-integration misses the target (apex error, cost error: default 1e-4 and 1e-3, the
-tighter accuracy the study aims at) are refined, each until it meets it or the rounds are used up. Prints per
+accuracy the study requires) are refined, each until it meets it or the rounds are used up. Prints per
 optimum and round: the mesh's intervals, the re-integration's apex and cost errors, the cost against the
 optimum's, and the solve's status, iterations and wall time. --out DIR saves each optimum's last refined
 solution there (its file keeps the non-uniform mesh), for `mjhop check` and `mjhop validate`. --uniform GRID
