@@ -101,7 +101,7 @@ def refine_many(
         Task(
             Kind.RELEASE,
             s.problem,
-            replace(s.trajectory, origin=s.trajectory.origin.then(Step.REFINE)),
+            _refinement_start(s),
             options,
             grid=options.refine_grid,
         )

@@ -214,7 +214,7 @@ def refinable(solution: Solution, record: dict) -> bool:
     """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement
     (`inaccurate`), or it is a converged optimum within it whose refinement splits a stretch of the hop
     (`CONVERGENCE_SPLIT`)."""
-    return inaccurate(solution, record) or (solution.converged and far_miss(record) < 1 and _refines_locally(solution))
+    return inaccurate(solution, record) or (solution.converged and miss(record) < 1 and _refines_locally(solution))
 
 
 def _refines_locally(solution: Solution) -> bool:
