@@ -16,9 +16,10 @@ $(BIN)/.installed: pyproject.toml constraints.txt
 reproduce: $(BIN)/.installed
 	$(BIN)/mjhop reproduce --out $(OUT)
 
+# One test worker per core (pytest-xdist): the tests are independent and most run on one core.
 test: $(BIN)/.installed
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n auto
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

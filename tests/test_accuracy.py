@@ -139,8 +139,9 @@ def test_a_final_refinement_that_fails_gets_the_next_try_and_the_next_round_star
 ):
     """Within a round the final tries run in order until one converges, every attempt joining the record; the
     next round starts with the try that worked. Here every call with MUMPS's scaling on fails, the first try
-    keeps it on and the second flips it, and a check that always misses the requirement keeps the rounds going: the
-    calls are on, off, then off again (and on only if that fails)."""
+    keeps it on and the second flips it, and a check that always misses the requirement keeps the rounds going:
+    the calls are on, off, then off again, and on only as that fails (every call after the first that converges
+    fails, so the second round ends without a result and the first round's optimum is the one kept)."""
     from mjhop.ocp import solver
     from mjhop.ocp import tasks as ocp_tasks
     from mjhop.ocp.fallbacks import LocalTry
@@ -149,13 +150,15 @@ def test_a_final_refinement_that_fails_gets_the_next_try_and_the_next_round_star
 
     real = solver.release
     scaling = []
+    converged = []
 
     def scaled_fails(problem, design, grid, options, *, hold=False):
         scaling.append(options.mumps_permuting_scaling)
-        if options.mumps_permuting_scaling:
+        if options.mumps_permuting_scaling or converged:
             record = StartRecord(design.origin, Status.MAX_CPU_TIME, False, math.nan, 9, 1.0, grid.intervals)
             return solver.StartOutcome(problem.name, record, None)
-        return real(problem, design, grid, options, hold=hold)
+        converged.append(real(problem, design, grid, options, hold=hold))
+        return converged[-1]
 
     monkeypatch.setattr(ocp_tasks, "release", scaled_fails)
     monkeypatch.setattr(accuracy, "FINAL_TRIES", (LocalTry(), LocalTry(rescaled=True)))
@@ -163,8 +166,8 @@ def test_a_final_refinement_that_fails_gets_the_next_try_and_the_next_round_star
     name = coarse_solution.name
     record = {"apex_error": 5e-4, "cost_rel_error": 0.0}
     got, _ = toward_requirement({name: (coarse_solution, record)}, replace(COARSE, final_rounds=2))[name]
-    assert scaling[:3] == [True, False, False] and len(scaling) <= 4
-    assert got.converged and sum(not r.converged for r in got.starts[len(coarse_solution.starts) :]) >= 1
+    assert scaling == [True, False, False, True] and converged[0].record.converged
+    assert got.converged and [r.converged for r in got.starts[len(coarse_solution.starts) :]] == [False, True]
 
 
 def test_an_accurate_optimum_whose_mesh_refines_locally_is_refined_and_kept_where_cheaper(coarse_solution, monkeypatch):
