@@ -12,8 +12,9 @@ from tests.conftest import OPTIMA
 
 
 def test_the_weight_tuning_picks_the_first_scale_that_meets_the_goals():
-    """The rule of `WeightTuning`: the chosen scale is the first that puts enough runs on target, keeps the
-    nominal hop within the cost limit and the closed loop's largest multiplier within its bound; where none
+    """The rule of `WeightTuning`: the chosen scale is the first that puts enough runs on target, keeps their
+    median cost increase and the nominal hop within their limits and the closed loop's largest multiplier
+    within its bound; where none
     does, the default or one within the cost limit whose share on target beats the default's by the margin.
     The row records the settings it was tuned with and every measurement the choice rests on."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
@@ -21,10 +22,12 @@ def test_the_weight_tuning_picks_the_first_scale_that_meets_the_goals():
     tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
     assert tuned["scale"] in tuning.scales and tuned.items() >= tuning.record().items()
     shares, ratios, mults = tuned["on_target"], tuned["nominal_cost_ratio"], tuned["multiplier"]
-    assert set(shares) == set(ratios) == set(mults)
+    increases = tuned["cost_increase"]
+    assert set(shares) == set(ratios) == set(mults) == set(increases)
 
     def meets(s: str) -> bool:
         ok = shares[s] >= rb.ON_TARGET_GOAL and ratios[s] <= tuning.cost_limit
+        ok = ok and increases[s] <= tuning.cost_increase_for("el")
         return ok and mults[s] is not None and mults[s] <= tuning.max_multiplier
 
     tried = [f"{s:g}" for s in tuning.scales][: len(shares)]
@@ -48,6 +51,20 @@ def test_a_scale_whose_closed_loop_is_too_slow_is_passed_over():
     for s, share in tuned["on_target"].items():
         met_others = share >= rb.ON_TARGET_GOAL and tuned["nominal_cost_ratio"][s] <= tuning.cost_limit
         assert (tuned["multiplier"][s] is not None) == met_others
+
+
+def test_a_scale_whose_monte_carlo_costs_too_much_is_passed_over():
+    """The Monte Carlo's cost goal acts: with a limit no run can meet (the cost per unit of fall energy halved),
+    no scale meets the goals, so no multiplier is measured, and the row records each scale's median increase,
+    that of a C_el optimum judged by `cost_increase_limit`."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    assert sol.problem.cost_fn == "el"
+    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3, cost_increase_limit=-0.5)
+    tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
+    assert set(tuned["cost_increase"]) == {"0.1", "10"}
+    assert all(-0.5 < v < 1.0 for v in tuned["cost_increase"].values())
+    assert all(m is None for m in tuned["multiplier"].values())
+    assert tuning.cost_increase_for("mech") == tuning.cost_increase_limit_mech != tuning.cost_increase_limit
 
 
 def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
@@ -79,6 +96,8 @@ def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
         {"margin": -0.1},
         {"max_multiplier": 0},
         {"check_timestep": 0.0},
+        {"cost_increase_limit": float("nan")},
+        {"cost_increase_limit_mech": float("inf")},
     ],
 )
 def test_tuning_settings_that_cannot_tune_are_refused(bad):

@@ -487,7 +487,9 @@ def _reach_section(results: dict) -> list[str]:
         "",
         f"The LQR's weight scale is picked per optimum (`tuning.WeightTuning`: {TUNING.samples} draws with "
         f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
-        f"first scale that meets the goals the weight decides is kept: at least {rb.ON_TARGET_GOAL:.0%} on target, "
+        f"first scale that meets the goals the weight decides is kept: at least {rb.ON_TARGET_GOAL:.0%} on target "
+        f"and the median cost increase at most {TUNING.cost_increase_limit:+.0%} "
+        f"({TUNING.cost_increase_limit_mech:+.0%} for C_mech) in those draws, "
         f"the nominal hop ({TUNING.hops} hops) at most {TUNING.cost_limit:g}x the optimiser's cost and the closed "
         f"loop's largest multiplier at most {TUNING.max_multiplier:g}, both at dt {TUNING.check_timestep:g}; "
         f"where none does, the default {TUNING.scales[0]:g} unless "
@@ -508,7 +510,7 @@ def _reach_section(results: dict) -> list[str]:
         "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
         "reach.",
         "",
-        "| optimum | weight scale (tuning: on target / nominal cost ratio / multiplier per scale) | "
+        "| optimum | weight scale (tuning: on target / cost increase / nominal cost ratio / multiplier per scale) | "
         "misses low / high | "
         "reach raise / lower [l0] | "
         "band [l0] | stance at T_mmax | foot at touchdown | verdict | steady p95: too low / too high only | "
@@ -519,7 +521,8 @@ def _reach_section(results: dict) -> list[str]:
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
         fl = row.get("cost_floor") or {}
         tuning = ", ".join(
-            f"{s}: {_pct(v)} / {w['nominal_cost_ratio'][s]:.3f} / {_m(w['multiplier'][s])}"
+            f"{s}: {_pct(v)} / {_pct(w.get('cost_increase', {}).get(s), '+.1%')} / "
+            f"{w['nominal_cost_ratio'][s]:.3f} / {_m(w['multiplier'][s])}"
             for s, v in w["on_target"].items()
         )
         lines.append(

@@ -23,6 +23,8 @@ from mjhop.verify.verdicts import ROBUSTNESS
 
 NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
 MAX_MULTIPLIER = ROBUSTNESS["multiplier"]  # the closed loop's largest return-map multiplier, at most
+COST_INCREASE = ROBUSTNESS["cost_increase"]  # the Monte Carlo's median cost-per-energy increase, at most
+COST_INCREASE_MECH = ROBUSTNESS["cost_increase_mech"]  # the same for a C_mech optimum
 
 
 @dataclass(frozen=True)
@@ -34,26 +36,34 @@ class WeightTuning:
     was 100 % on target and 94 % on the study's 1000; 200 draws put the standard error near 1.5 points.
 
     A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 %
-    of the fall height), its nominal hop costs at most `cost_limit` times the optimiser's, and the closed
-    loop's largest return-map multiplier (MuJoCo, nominal) is at most `max_multiplier`: the three checks of
-    `verdicts.ROBUSTNESS` that the weight decides, the Monte Carlo at the study's Monte Carlo step, the nominal
-    hop and the multiplier at `check_timestep` (the study's `robustness.NOMINAL_TIMESTEP`, where they are
-    resolved: at 1e-3, ballscrew-pea-therm's nominal hop at scale 1 costs 1.099x the optimiser's, at 2.5e-4
-    1.008x, at 1.25e-4 1.003x; frictionless-pea-therm needs finer still, `robustness.RESOLUTION`). The
-    default is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the
-    scale with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
-    optimiser's, if it beats the default by at least `margin`. The weight trades cost for robustness
-    (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the
-    apex closer and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights
-    the feed-forward harder wherever the simulation differs from the design model, which the cost limit keeps
-    from eating the optimum's saving."""
+    of the fall height), the runs' median cost per unit of fall energy rises over the optimum's by at most
+    `cost_increase_limit` (`cost_increase_limit_mech` for a C_mech optimum), its nominal hop costs at most
+    `cost_limit` times the optimiser's, and the closed loop's largest return-map multiplier (MuJoCo, nominal)
+    is at most `max_multiplier`: the four checks of `verdicts.ROBUSTNESS` that the weight decides, the Monte
+    Carlo at the study's Monte Carlo step, the nominal hop and the multiplier at `check_timestep` (the study's
+    `robustness.NOMINAL_TIMESTEP`, where they are resolved: at 1e-3, ballscrew-pea-therm's nominal hop at
+    scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at 1.25e-4 1.003x; frictionless-pea-therm needs
+    finer still, `robustness.RESOLUTION`). The default is kept when it meets them; otherwise the first scale
+    in `scales` that does; where none does, the scale with the most runs on target among those whose nominal
+    hop costs at most `cost_limit` times the optimiser's, if it beats the default by at least `margin`. The
+    weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the apex closer
+    and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights the
+    feed-forward harder wherever the simulation differs from the design model, which the cost goals keep from
+    eating the optimum's saving.
 
-    scales: tuple[float, ...] = (0.1, 1.0, 10.0)
+    The scales run from the default outwards, the lighter first, because the multiplier is not monotonic in
+    the scale while the cost rises with it: on ballscrew-sea-therm (200 draws) the median cost rises +1.3 %,
+    +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1 and the multiplier is 0.435, 0.558, 0.631, 0.420, so
+    only the lighter scale 0.03 meets both bounds."""
+
+    scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0)
     seed: int = 1
     samples: int = 200
     hops: int = 20
     margin: float = 0.05
     cost_limit: float = NOMINAL_COST_RATIO
+    cost_increase_limit: float = COST_INCREASE
+    cost_increase_limit_mech: float = COST_INCREASE_MECH
     max_multiplier: float = MAX_MULTIPLIER
     check_timestep: float = NOMINAL_TIMESTEP
 
@@ -70,11 +80,30 @@ class WeightTuning:
                 f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit {self.cost_limit!r}, "
                 f"max_multiplier {self.max_multiplier!r} and check_timestep {self.check_timestep!r} positive numbers"
             )
+        if not (math.isfinite(self.cost_increase_limit) and math.isfinite(self.cost_increase_limit_mech)):
+            raise ParameterError(
+                f"WeightTuning: cost_increase_limit {self.cost_increase_limit!r} and cost_increase_limit_mech "
+                f"{self.cost_increase_limit_mech!r} need finite numbers (a share of the optimum's cost: 0.15 for 15 %)"
+            )
+
+    def cost_increase_for(self, cost_fn: str) -> float:
+        """The bound on the Monte Carlo's median cost-per-energy increase [-] for an optimum of `cost_fn`."""
+        return self.cost_increase_limit_mech if cost_fn == "mech" else self.cost_increase_limit
 
     def record(self) -> dict:
         """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the
         fingerprint of the code that measures the multiplier (`robustness.measurement_fingerprint`)."""
-        names = ("seed", "samples", "hops", "margin", "cost_limit", "max_multiplier", "check_timestep")
+        names = (
+            "seed",
+            "samples",
+            "hops",
+            "margin",
+            "cost_limit",
+            "cost_increase_limit",
+            "cost_increase_limit_mech",
+            "max_multiplier",
+            "check_timestep",
+        )
         extra = {"scales": list(self.scales), "multiplier_measure": measurement_fingerprint()}
         return {f: getattr(self, f) for f in names} | extra
 
@@ -89,26 +118,31 @@ def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
 def tune_weights(
     solution: Solution, tuning: WeightTuning = WeightTuning(), options: StudyOptions | None = None
 ) -> dict:
-    """{"scale": the chosen scale, "on_target": {scale: share on target}, "nominal_cost_ratio": {scale:
-    ratio}, "multiplier": {scale: the closed loop's largest multiplier, None where not measured},
-    **tuning.record()} (`WeightTuning`). Scales are tried in order until one meets the goals; a multiplier is
-    measured only for a scale that meets the other two. `options`: the study's other settings (the Monte
+    """{"scale": the chosen scale, "on_target": {scale: share on target}, "cost_increase": {scale: the Monte
+    Carlo's median cost-per-energy increase}, "nominal_cost_ratio": {scale: ratio}, "multiplier": {scale: the
+    closed loop's largest multiplier, None where not measured}, **tuning.record()} (`WeightTuning`). Scales are
+    tried in order until one meets the goals; a multiplier is measured only for a scale that meets the other
+    three. `options`: the study's other settings (the Monte
     Carlo's time step, threads); its mode is the LQR's."""
     from mjhop.sim.lqr import Weights
 
     base = replace(options or StudyOptions(), mode="lqr", hops=tuning.hops)
     errors = monte_carlo(tuning.samples, tuning.seed, DEFAULT_SPREAD)
     shares: dict[float, float] = {}
+    increases: dict[float, float] = {}
     ratios: dict[float, float] = {}
     multipliers: dict[float, float | None] = {}
     met = None
     for scale in tuning.scales:
         opts = replace(base, weights=replace(Weights(), scale=scale))
-        shares[scale] = summary(simulate(solution, errors, opts), solution, tuning.hops)["on_target_fall_steady"]
+        runs = summary(simulate(solution, errors, opts), solution, tuning.hops)
+        shares[scale] = runs["on_target_fall_steady"]
+        increases[scale] = runs["cost_per_energy_increase_median"]
         checked = replace(opts, timestep=tuning.check_timestep)
         ratios[scale] = nominal_cost_ratio(solution, checked)
         multipliers[scale] = None
-        if shares[scale] >= ON_TARGET_GOAL and ratios[scale] <= tuning.cost_limit:
+        cheap = increases[scale] <= tuning.cost_increase_for(solution.problem.cost_fn)
+        if shares[scale] >= ON_TARGET_GOAL and cheap and ratios[scale] <= tuning.cost_limit:
             multipliers[scale] = _largest_multiplier(solution, checked)
             if multipliers[scale] is not None and multipliers[scale] <= tuning.max_multiplier:
                 met = scale
@@ -116,6 +150,7 @@ def tune_weights(
     return {
         "scale": met if met is not None else _most_on_target(shares, ratios, tuning),
         "on_target": {f"{s:g}": v for s, v in shares.items()},
+        "cost_increase": {f"{s:g}": v for s, v in increases.items()},
         "nominal_cost_ratio": {f"{s:g}": v for s, v in ratios.items()},
         "multiplier": {f"{s:g}": v for s, v in multipliers.items()},
         **tuning.record(),
