@@ -122,8 +122,8 @@ def tune_weights(
     Carlo's median cost-per-energy increase}, "nominal_cost_ratio": {scale: ratio}, "multiplier": {scale: the
     closed loop's largest multiplier, None where not measured}, **tuning.record()} (`WeightTuning`). Scales are
     tried in order until one meets the goals; a multiplier is measured only for a scale that meets the other
-    three. `options`: the study's other settings (the Monte
-    Carlo's time step, threads); its mode is the LQR's."""
+    three. `options`: the study's other settings (the Monte Carlo's time step, threads); its mode is the
+    LQR's."""
     from mjhop.sim.lqr import Weights
 
     base = replace(options or StudyOptions(), mode="lqr", hops=tuning.hops)
