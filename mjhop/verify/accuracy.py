@@ -110,13 +110,13 @@ def refine(
 
 
 FINAL_SPARE = 0.3
-"""The last local refinement toward the requirement leaves the intervals whose error estimate is at least this
-share of the worst whole. Why: the worst interval can hold a switch of the sharp friction sign that the refined
-NLP does not converge through, while the errors that miss sit elsewhere. The knee PEA C_therm optimum's worst
-interval (estimate 0.077, in flight up: the leg's stick-slip, which does not move the body's ballistic apex)
-split in four stopped at 5000 iterations; with it left whole and the intervals from 1 % to 30 % of the worst
-split, the release converged in 34 iterations and met the requirement (apex -1.07e-4 -> -3.0e-5). The
-re-integration, not the estimate, judges the result."""
+"""The third of the `FINAL_TRIES` leaves the intervals whose error estimate is at least this share of the worst
+whole. Why: the worst interval can hold a switch of the sharp friction sign that the refined NLP does not
+converge through, while the errors that miss sit elsewhere. The knee PEA C_therm optimum's worst interval
+(estimate 0.077, in flight up: the leg's stick-slip, which does not move the body's ballistic apex) split in
+four stopped at 5000 iterations; with it left whole and the intervals from 1 % to 30 % of the worst split, the
+release converged in 34 iterations and met the requirement (apex -1.07e-4 -> -3.0e-5). The re-integration, not
+the estimate, judges the result."""
 
 FINAL_TRIES: tuple[LocalTry, ...] = (
     LocalTry(),
@@ -179,7 +179,7 @@ def toward_requirement(
     if not options.final_release.max_cpu_s:
         return {}
     short = {key for key, (s, r) in current.items() if far_miss(r) < 1 and inaccurate(s, r)}
-    local = {key for key, (s, r) in current.items() if s.converged and miss(r) < 1 and _refines_locally(s)}
+    local = {key for key, (s, r) in current.items() if _accurate_and_local(s, r)}
     todo = {key: current[key] for key in sorted(short | local)}
     if not todo:
         return {}
@@ -214,7 +214,13 @@ def refinable(solution: Solution, record: dict) -> bool:
     """Whether `refine` solves this optimum again, given its re-integration `record`: it misses the requirement
     (`inaccurate`), or it is a converged optimum within it whose refinement splits a stretch of the hop
     (`CONVERGENCE_SPLIT`)."""
-    return inaccurate(solution, record) or (solution.converged and miss(record) < 1 and _refines_locally(solution))
+    return inaccurate(solution, record) or _accurate_and_local(solution, record)
+
+
+def _accurate_and_local(solution: Solution, record: dict) -> bool:
+    """Whether a converged optimum meets the requirement and its refinement splits a stretch of the hop
+    (`CONVERGENCE_SPLIT`): such an optimum gets one local refinement (`toward_requirement`)."""
+    return solution.converged and miss(record) < 1 and _refines_locally(solution)
 
 
 def _refines_locally(solution: Solution) -> bool:
