@@ -52,9 +52,9 @@ class WeightTuning:
     eating the optimum's saving.
 
     The scales run from the default outwards, the lighter first, because the multiplier is not monotonic in
-    the scale while the cost rises with it: on ballscrew-sea-therm (200 draws) the median cost rises +1.3 %,
-    +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1 and the multiplier is 0.435, 0.558, 0.631, 0.420, so
-    only the lighter scale 0.03 meets both bounds."""
+    the scale while the cost rises with it: on ballscrew-sea-therm (200 draws, `tools/lqr_tradeoff.py
+    --seed 1 --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1
+    and the multiplier is 0.435, 0.558, 0.631, 0.420, so only the lighter scale 0.03 meets both bounds."""
 
     scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0)
     seed: int = 1
@@ -143,7 +143,7 @@ def tune_weights(
         multipliers[scale] = None
         cheap = increases[scale] <= tuning.cost_increase_for(solution.problem.cost_fn)
         if shares[scale] >= ON_TARGET_GOAL and cheap and ratios[scale] <= tuning.cost_limit:
-            multipliers[scale] = _largest_multiplier(solution, checked)
+            multipliers[scale] = largest_multiplier(solution, checked)
             if multipliers[scale] is not None and multipliers[scale] <= tuning.max_multiplier:
                 met = scale
                 break
@@ -157,7 +157,7 @@ def tune_weights(
     }
 
 
-def _largest_multiplier(solution: Solution, options: StudyOptions) -> float | None:
+def largest_multiplier(solution: Solution, options: StudyOptions) -> float | None:
     """The closed loop's largest return-map multiplier in MuJoCo (None when a perturbed hop fails)."""
     try:
         return closed_loop_map(solution, options).largest
