@@ -188,3 +188,52 @@ def test_an_accurate_optimum_whose_mesh_refines_locally_is_refined_and_kept_wher
     monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", (0.0, 0.0))
     assert not accuracy.refinable(coarse_solution, record)
     assert toward_requirement({name: (coarse_solution, record)}, COARSE) == {}
+
+
+def test_with_a_pool_each_optimum_is_refined_in_its_own_chain(coarse_solution, monkeypatch):
+    """With a pool, `refine` hands each optimum to its own chain (the chains at once, all on the one pool), the
+    longest chains first (a finer mesh needed, then a miss of the requirement), and returns every chain's result."""
+    import concurrent.futures as cf
+    import threading
+
+    from mjhop.verify import accuracy
+
+    far = {"apex_error": 1e-2, "cost_rel_error": 0.0}  # refined on the finer mesh first
+    near = {"apex_error": 2e-4, "cost_rel_error": 0.0}  # misses by little: final tries only
+    met = {"apex_error": 1e-6, "cost_rel_error": 1e-6}
+    solutions = {key: coarse_solution for key in ("met", "near", "far")}
+    checks = {"met": met, "near": near, "far": far}
+    calls, lock = [], threading.Lock()
+    together = threading.Barrier(3)  # breaks (timeout) unless the three chains run at once
+
+    def chain(sols, records, options, *, jobs=1, pool=None, progress=None):
+        (key,) = sols
+        assert records[key] is checks[key] and pool is given
+        with lock:
+            calls.append(key)
+        together.wait(timeout=30)
+        return {key: (sols[key], records[key])}
+
+    monkeypatch.setattr(accuracy, "_refine_together", chain)
+    given = cf.ThreadPoolExecutor(1)
+    try:
+        got = refine(solutions, checks, COARSE, pool=given)
+    finally:
+        given.shutdown()
+    assert got == {key: (coarse_solution, checks[key]) for key in solutions}
+    assert sorted(calls) == ["far", "met", "near"]
+    assert sorted(solutions, key=lambda k: accuracy._chain_order(solutions[k], checks[k])) == ["far", "near", "met"]
+
+
+def test_the_chains_progress_is_summed_per_stage():
+    """Two chains' bars of one stage show as one: done and total summed over the chains."""
+    from mjhop.verify.accuracy import SummedProgress
+
+    seen = []
+    summed = SummedProgress(lambda stage, done, total: seen.append((stage, done, total)))
+    a, b = summed.part("a"), summed.part("b")
+    a("refine", 0, 2)
+    b("refine", 1, 3)
+    a("refine", 2, 2)
+    b("other", 0, 1)
+    assert seen == [("refine", 0, 2), ("refine", 1, 5), ("refine", 3, 5), ("other", 0, 1)]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import asdict, replace
 
@@ -84,7 +85,66 @@ def refine(
     and, where the best so far still misses, on its mesh refined locally (`fallbacks.refine_locally_many`, up
     to `options.local_refine_rounds` times): each where the refined optimum converged and its own re-integration
     misses by less than the best so far. Then each converged optimum that still misses the requirement, and each
-    that meets it where its mesh refines locally, is refined locally toward it (`toward_requirement`)."""
+    that meets it where its mesh refines locally, is refined locally toward it (`toward_requirement`).
+
+    With a pool, each optimum goes through these steps in a thread of its own, all submitting to the pool: an
+    optimum's refinements depend on its own results only, so the result is the same, and one optimum's long
+    chain (in a whole study knee SEA C_therm's: a 65 s solve on the finer mesh, three final tries stopping at
+    their limit, then three rounds) no longer holds the other optima's next steps back while a worker idles."""
+    if pool is None or len(solutions) < 2:
+        return _refine_together(solutions, checks, options, jobs=jobs, pool=pool, progress=progress)
+    summed = SummedProgress(progress) if progress else None
+    keys = sorted(solutions, key=lambda key: _chain_order(solutions[key], checks.get(key, {})))
+    with cf.ThreadPoolExecutor(len(keys)) as threads:
+        chains = [
+            threads.submit(
+                _refine_together,
+                {key: solutions[key]},
+                checks,
+                options,
+                pool=pool,
+                progress=summed.part(key) if summed else None,
+            )
+            for key in keys
+        ]
+        return {key: got for chain in chains for key, got in chain.result().items()}
+
+
+def _chain_order(solution: Solution, record: dict) -> tuple[bool, bool]:
+    """Sort key that starts the longest chains first: an optimum refined on the finer mesh first, then one that
+    misses the requirement (its final tries), then the rest."""
+    return (not needs_finer_mesh(solution, record), not inaccurate(solution, record))
+
+
+class SummedProgress:
+    """The progress of several threads as one bar per stage: each thread reports through its own `part`, and the
+    stage's done and total are the sums over the threads."""
+
+    def __init__(self, progress: Progress):
+        self._progress = progress
+        self._lock = threading.Lock()
+        self._parts: dict[tuple[str, str], tuple[int, int]] = {}
+
+    def part(self, key: str) -> Progress:
+        def report(stage: str, done: int, total: int) -> None:
+            with self._lock:
+                self._parts[key, stage] = (done, total)
+                counts = [v for (_, s), v in self._parts.items() if s == stage]
+                self._progress(stage, sum(d for d, _ in counts), sum(t for _, t in counts))
+
+        return report
+
+
+def _refine_together(
+    solutions: dict[str, Solution],
+    checks: dict[str, dict],
+    options: SolverOptions,
+    *,
+    jobs: int = 1,
+    pool: cf.Executor | None = None,
+    progress: Progress | None = None,
+) -> dict[str, tuple[Solution, dict]]:
+    """`refine` of `solutions` in this thread, the optima's steps in rounds over all of them."""
     todo = [s for key, s in solutions.items() if needs_finer_mesh(s, checks.get(key, {}))]
     key_of = {s.name: key for key, s in solutions.items()}
     best = {key_of[s.name]: (s, checks.get(key_of[s.name], {})) for s in todo}
