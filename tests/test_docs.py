@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mjhop.solution import load_dir
+from mjhop.solution import load, load_dir
 from mjhop.studies import floor
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
@@ -57,11 +57,17 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     assert (DOCS / "robustness" / "robustness.md").read_text().count("|") > 100
 
 
-def test_the_lqr_trade_off_is_of_todays_lqr():
-    """docs/robustness/lqr_tradeoff.md names the fingerprint of the LQR code it ran: a changed LQR fails here
-    (regenerate with tools/lqr_tradeoff.py)."""
+def test_the_lqr_trade_off_is_of_todays_lqr_and_optima():
+    """docs/robustness/lqr_tradeoff.md names the fingerprint of the LQR code it ran and the content hash of each
+    optimum it ran on: a changed LQR or optimum fails here (regenerate with tools/lqr_tradeoff.py)."""
+    import re
+
     text = (DOCS / "robustness" / "lqr_tradeoff.md").read_text()
     assert f"LQR code: `{rb.controller_fingerprint('lqr')}`" in text
+    named = re.findall(r"([a-z]+-[a-z]+-[a-z]+) `([0-9a-f]{64})`", text.split("Optima (content hashes", 1)[1])
+    assert named, "the trade-off names no optimum's content hash"
+    stale = [name for name, sha in named if load(OPTIMA / f"{name}.json").content_sha256() != sha]
+    assert not stale, f"the trade-off was run on other optima than models/optima's: {stale}"
 
 
 def _on_its_resolution_ladder(run: dict) -> bool:

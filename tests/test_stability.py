@@ -21,6 +21,50 @@ def test_variational_and_mujoco_multipliers_agree(name):
     assert simulated.largest == pytest.approx(exact.largest, rel=0.05)
 
 
+def test_on_a_stiff_floor_mujoco_meets_the_rigid_touchdown():
+    """The optimiser's touchdown stops the foot at once; MuJoCo's floor lets it sink for some ms while the stiff
+    spring (k at its bound) and the leg move on. The rigid touchdown is the stiff-floor limit of MuJoCo's
+    contact: on the study's floor the largest multipliers differ by a third, on the stiff one they agree."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    got = stability.compare_maps(sol)
+    assert not got.agrees(got.mujoco)
+    assert got.agreed_step == stability.DIFFERENCE_STEPS[0]
+    assert got.reason == "the floor's softness"
+    assert got.model_at_study_step is None  # not needed: the stiff floor agrees at the study's step
+
+
+@pytest.mark.slow
+def test_a_hop_not_linear_over_the_difference_step_agrees_at_a_smaller_one():
+    """knee-pea-therm's stick-slip makes its hop not linear over a perturbation of 1e-3: the optimiser's model's
+    own central differences at 1e-3 leave its exact (variational) map as MuJoCo's do, and both come back to
+    it as the step shrinks."""
+    sol = load(OPTIMA / "knee-pea-therm.json")
+    got = stability.compare_maps(sol)
+    assert not got.agrees(got.model_at_study_step)
+    assert got.model_at_study_step == pytest.approx(got.stiff[1e-3], rel=0.01)
+    assert got.agreed_step is not None and got.agreed_step < 1e-3
+    assert stability.model_difference_map(sol, 1e-5).largest == pytest.approx(got.variational, rel=0.01)
+
+
+def _comparison(mujoco, stiff, model=None):
+    return stability.MapComparison(1.0, mujoco, dict(zip(stability.DIFFERENCE_STEPS, stiff, strict=False)), model)
+
+
+def test_a_comparison_names_the_step_that_agrees_and_why_the_study_s_does_not():
+    """The rules of `MapComparison`: agreement within 5 % of the variational multiplier; the first step that
+    agrees; the reason from the stiff floor at the study's step and the model's own differences there."""
+    agreed = _comparison(1.04, [])
+    assert (agreed.agreed_step, agreed.reason) == (1e-3, "")
+    soft = _comparison(1.3, [1.01])
+    assert (soft.agreed_step, soft.reason) == (1e-3, "the floor's softness")
+    both = _comparison(0.7, [0.75, 0.98], model=0.76)
+    assert both.agreed_step == 1e-4 and "so are the optimiser's model's" in both.reason
+    mujoco_only = _comparison(1.3, [1.3, 1.1, 1.02], model=1.0)
+    assert mujoco_only.agreed_step == 1e-5 and "the optimiser's model's differences are" in mujoco_only.reason
+    assert _comparison(1.3, [1.3, 1.2, 1.1], model=1.0).agreed_step is None
+    assert stability.MapComparison.from_dict(both.to_dict()) == both
+
+
 @pytest.mark.slow
 def test_the_variational_map_matches_finite_differences_of_its_own_model():
     """The saltation matrices and the section's projection are right: differences of whole hops of the same

@@ -56,6 +56,13 @@ def main() -> None:
     ap.add_argument("--multipliers", action="store_true", help="measure each closed loop's largest multiplier")
     ap.add_argument("--out", type=Path, default=Path("docs/robustness"))
     args = ap.parse_args()
+    if args.samples < 1:
+        ap.error(f"--samples {args.samples}: need at least 1")
+    if not all(scale > 0 for scale in args.scales):
+        ap.error(f"--scales {' '.join(f'{s:g}' for s in args.scales)}: give positive weight scales")
+    missing = [name for name in args.names if not (args.optima / f"{name}.json").exists()]
+    if missing:
+        ap.error(f"no optimum {', '.join(missing)} in {args.optima}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,6 +70,7 @@ def main() -> None:
 
     from mjhop.present import figures
 
+    sols = {name: load(args.optima / f"{name}.json") for name in args.names}
     lines = [
         "# The LQR's weight: cost against robustness",
         "",
@@ -77,13 +85,17 @@ def main() -> None:
         "",
         f"LQR code: `{rb.controller_fingerprint('lqr')}` (`robustness.controller_fingerprint`).",
         "",
+        "Optima (content hashes, `Solution.content_sha256`): "
+        + ", ".join(f"{name} `{sols[name].content_sha256()}`" for name in args.names)
+        + ".",
+        "",
         "| optimum | scale | nominal hops | nominal cost ratio | MC on target | MC median cost increase | "
         "per unit of fall energy | multiplier |",
         "|---|---|---|---|---|---|---|---|",
     ]
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for name in args.names:
-        sol = load(args.optima / f"{name}.json")
+        sol = sols[name]
         points = [point(sol, s, args.samples, args.seed, args.multipliers) for s in args.scales]
         for p in points:
             mult = "–" if p["multiplier"] is None else f"{p['multiplier']:.3f}"

@@ -67,7 +67,8 @@ FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-1
 def multipliers(
     sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float], tuned: dict
 ) -> dict:
-    """The largest multipliers: open loop (variational and MuJoCo), and the closed loop under the baseline and
+    """The largest multipliers: open loop (variational and MuJoCo, `stability.compare_maps`), and the closed loop
+    under the baseline and
     the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`, measured at that
     step by today's measurement code (`robustness.measurement_fingerprint`), are taken from `previous`, and
     the LQR's from its weight tuning (`tuned`) where that measured it at its scale, at that step."""
@@ -75,10 +76,11 @@ def multipliers(
     if previous.get("measure") != measure:
         redo = set(CONTROLLERS)
     if "open-loop" in redo:
-        out = {"open-loop variational": stability.variational_map(sol).largest}
-        out["open-loop MuJoCo"] = stability.mujoco_map(sol).largest
+        comparison = stability.compare_maps(sol)
+        out = {"open-loop variational": comparison.variational, "open-loop MuJoCo": comparison.mujoco}
+        out["open-loop comparison"] = comparison.to_dict()
     else:
-        out = {key: previous[key] for key in ("open-loop variational", "open-loop MuJoCo")}
+        out = {key: previous[key] for key in ("open-loop variational", "open-loop MuJoCo", "open-loop comparison")}
     for mode in ("tracking", "lqr"):
         if mode not in redo and previous.get(f"{mode} MuJoCo timestep", step["tracking"]) == step[mode]:
             out[f"{mode} MuJoCo"] = previous[f"{mode} MuJoCo"]
@@ -332,6 +334,7 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
             + " | ".join(cells)
             + f" | {', '.join(r['single_failures_lqr']) or 'none'} |"
         )
+    lines += _bands_section(results)
     lines += _checks_section(results)
     lines += _reach_section(results)
     lines += [
@@ -339,7 +342,13 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "## Return-map multipliers (largest modulus)",
         "",
         "Open loop: the variational equations of the optimiser's model and central differences in MuJoCo "
-        "(callback friction, dt 5e-5); closed loop: central differences in MuJoCo under the controller "
+        "(callback friction, dt 5e-5, difference step 1e-3, the study's floor: contact time constant 1e-3); "
+        "where the two differ by more than 5 %, MuJoCo again on a stiffer floor nearer the optimiser's rigid one "
+        f"(time constant {stability.STIFF_FLOOR[0]:g}, dt {stability.STIFF_TIMESTEP:g}) at difference steps "
+        f"{', '.join(f'{s:g}' for s in stability.DIFFERENCE_STEPS)} until it agrees, and the optimiser's model's "
+        f"own central differences at {stability.DIFFERENCE_STEPS[0]:g}, which tell a hop that is not linear over "
+        "that step in both models from one where MuJoCo's alone is not (`stability.compare_maps`); "
+        "closed loop: central differences in MuJoCo under the controller "
         f"(the baseline at dt 1e-3, the LQR at dt {rb.NOMINAL_TIMESTEP:g} as its nominal check: at 1e-3 its "
         "multiplier moves with the difference step, `tools/closed_loop_convergence.py`), under the LQR piece "
         "by piece of its per-hop correction (raising and lowering are two "
@@ -348,14 +357,28 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         "image is clipped where the stance sits at the torque limit). "
         "Below 1: the hop returns to the optimum by itself.",
         "",
-        "| optimum | open loop (variational) | open loop (MuJoCo) | agree within 5 % | baseline | LQR |",
-        "|---|---|---|---|---|---|",
+        "| optimum | open loop (variational) | open loop (MuJoCo) | MuJoCo, stiff floor, by difference step | "
+        f"optimiser's model's differences ({stability.DIFFERENCE_STEPS[0]:g}) | agree within 5 % | baseline | LQR |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    comparisons = {
+        name: stability.MapComparison.from_dict(r["multipliers"]["open-loop comparison"]) for name, r in results.items()
+    }
     for name, r in results.items():
-        m = r["multipliers"]
-        v, e = m["open-loop variational"], m["open-loop MuJoCo"]
-        agree = "yes" if abs(e - v) <= 0.05 * v else f"**no** ({e / v - 1:+.0%})"
-        lines.append(f"| {name} | {_m(v)} | {_m(e)} | {agree} | {_m(m['tracking MuJoCo'])} | {_m(m['lqr MuJoCo'])} |")
+        m, c = r["multipliers"], comparisons[name]
+        stiff = ", ".join(f"{s:g}: {v:.3f}" for s, v in c.stiff.items()) or "–"
+        lines.append(
+            f"| {name} | {_m(c.variational)} | {_m(c.mujoco)} | {stiff} | {_m(c.model_at_study_step)} | "
+            f"{_agreement(c)} | {_m(m['tracking MuJoCo'])} | {_m(m['lqr MuJoCo'])} |"
+        )
+    at_study = sum(c.agrees(c.mujoco) for c in comparisons.values())
+    stiff_only = sum(c.agreed_step is not None and not c.agrees(c.mujoco) for c in comparisons.values())
+    lines += [
+        "",
+        f"The open-loop maps agree on {at_study} of {len(comparisons)} optima at the study's MuJoCo settings and on "
+        f"{stiff_only} more on the stiff floor"
+        + (f"; {apart} do not agree." if (apart := len(comparisons) - at_study - stiff_only) else "; none disagrees."),
+    ]
     lines += [
         "",
         "## The motor constant K (changes only the thermal loss)",
@@ -396,6 +419,36 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
             lines.append(f"| {t} | {c} | {cells[0]} | {cells[1]} | {verdict} |")
     lines += ["", *_in_words(winners)]
     return "\n".join(lines) + "\n"
+
+
+def _bands_section(results: dict) -> list[str]:
+    """On target three ways per controller: the check's (the fall-height band, hops 3 on), the fall-height band
+    over all hops (hop 1 and 2 too, before the per-hop correction has acted) and the apex-height band over all
+    hops (5 % of the apex height: four times the fall height's band on a PEA optimum, about eight on a SEA one)."""
+    lines = [
+        "",
+        "On target, counted three ways (`robustness.summary`): within 5 % of the fall height over hops 3-20 (the "
+        "check's count, above) / within 5 % of the fall height over all hops / within 5 % of the apex height over "
+        "all hops.",
+        "",
+        "| optimum | open loop | baseline | LQR |",
+        "|---|---|---|---|",
+    ]
+    counts = ("on_target_fall_steady", "on_target_fall", "on_target")
+    for name, r in results.items():
+        cells = [" / ".join(_pct(r["monte_carlo"][mode][key]) for key in counts) for mode in CONTROLLERS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _agreement(c: stability.MapComparison) -> str:
+    """The agreement cell: yes, where (the difference step on the stiff floor) and why not at the study's
+    settings, or no."""
+    if c.agrees(c.mujoco):
+        return "yes"
+    step = c.agreed_step
+    off = f"at the study's settings {c.mujoco / c.variational - 1:+.0%}, {c.reason}"
+    return f"on the stiff floor at step {step:g}; {off}" if step is not None else f"**no**; {off}"
 
 
 def reach_verdict(row: dict) -> str:

@@ -15,6 +15,9 @@ stroboscopic time-T map.
 - `mujoco_map`: central finite differences of one open-loop MuJoCo hop (callback actuation: the same
   smoothed friction), from perturbed apex states and clock phases to the next apex, located by linear
   interpolation between steps.
+
+`compare_maps` says whether the two agree and, where they do not at the study's MuJoCo settings, why: MuJoCo's
+soft floor, or a hop that is not linear over the difference step (`MapComparison`).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from mjhop.model.dynamics import LAYOUTS, Evaluator, HybridModel, dense, linearisation, param_vector
+from mjhop.sim.mjcf import CONTACT_SOLREF
 from mjhop.solution import Solution
 
 
@@ -207,9 +211,17 @@ def _saltation(DR: np.ndarray, F_plus: np.ndarray, F_minus: np.ndarray, guard_gr
 
 
 # --- MuJoCo -----------------------------------------------------------------------------------------------------
-def mujoco_map(solution: Solution, *, form: str = "callback", timestep: float = 5e-5, step: float = 1e-3) -> ReturnMap:
+def mujoco_map(
+    solution: Solution,
+    *,
+    form: str = "callback",
+    timestep: float = 5e-5,
+    step: float = 1e-3,
+    solref: tuple[float, float] = CONTACT_SOLREF,
+) -> ReturnMap:
     """The open-loop return map of `solution` in MuJoCo by central differences of size `step` [l0, l0 / time
-    or time] on each coordinate (module doc); `form`: the gear friction's actuation form.
+    or time] on each coordinate (module doc); `form`: the gear friction's actuation form; `solref`: the
+    floor's contact (time constant [time], damping ratio).
 
     The step is large against the time step on purpose: a smaller perturbation moves touchdown by less than a
     step, where the discrete contact's texture (which step first penetrates) dominates the difference."""
@@ -225,14 +237,22 @@ def mujoco_map(solution: Solution, *, form: str = "callback", timestep: float = 
         for sign in (1.0, -1.0):
             z = z0.copy()
             z[i] += sign * step
-            ends.append(mujoco_hop(solution, z, form=form, timestep=timestep)[keep])
+            ends.append(mujoco_hop(solution, z, form=form, timestep=timestep, solref=solref)[keep])
         jac[:, col] = (ends[0] - ends[1]) / (2 * step)
     return ReturnMap(solution.name, f"MuJoCo finite differences ({form}, dt {timestep:g})", names, jac)
 
 
-def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", timestep: float = 1e-4) -> np.ndarray:
+def mujoco_hop(
+    solution: Solution,
+    z0: np.ndarray,
+    *,
+    form: str = "callback",
+    timestep: float = 1e-4,
+    solref: tuple[float, float] = CONTACT_SOLREF,
+) -> np.ndarray:
     """One open-loop MuJoCo hop from the apex state and clock phase z0 = (x, theta): the next apex's (x,
-    theta - period), interpolated between the two steps around the yd zero crossing after lift-off."""
+    theta - period), interpolated between the two steps around the yd zero crossing after lift-off; `solref`:
+    the floor's contact."""
     import mujoco
 
     from mjhop.sim import actuation
@@ -241,7 +261,7 @@ def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", ti
 
     act, params, period = solution.problem.actuator, solution.params, solution.period
     dt = actuation.stable_timestep(params, form, timestep, solution.alpha)
-    model = actuation.stable_model(act, params, form, SimOptions(timestep=dt), solution.alpha)
+    model = actuation.stable_model(act, params, form, SimOptions(timestep=dt, solref=solref), solution.alpha)
     data = mujoco.MjData(model)
     nf = len(z0) - 1
     set_state(model, data, act, z0[:nf])
@@ -264,6 +284,124 @@ def mujoco_hop(solution: Solution, z0: np.ndarray, *, form: str = "callback", ti
     x = state[j - 1] + frac * (state[j] - state[j - 1])
     t_apex = trace.t[j - 1] + frac * (trace.t[j] - trace.t[j - 1])
     return np.append(x, t_apex + z0[nf] - period)
+
+
+def model_difference_map(solution: Solution, step: float) -> ReturnMap:
+    """The open-loop return map of `solution` by central differences of size `step` of whole hops of the
+    optimiser's own model (integrated with its events, no variational equations): at a step where the hop
+    is not linear, the differences leave the variational map, and so do MuJoCo's at that step."""
+    act = solution.problem.actuator
+    nf = HybridModel(act).nx_flight
+    keep = [i for i in range(nf + 1) if i != nf // 2]
+    z0 = np.append(solution.trajectory.phases[0].x[0], 0.0)
+
+    def hop(i: int, sign: float) -> np.ndarray:
+        z = z0.copy()
+        z[i] += sign * step
+        end = _hop(solution, z, np.zeros((nf + 1, 0)), rtol=1e-10, atol=1e-12)[0]
+        return np.append(end[:nf], end[nf] - solution.period)[keep]
+
+    jac = np.column_stack([(hop(i, 1.0) - hop(i, -1.0)) / (2 * step) for i in keep])
+    method = f"central differences of the optimiser's model (step {step:g})"
+    return ReturnMap(solution.name, method, coordinates(act), jac)
+
+
+AGREEMENT = 0.05  # two measurements of the largest multiplier agree within this share of the variational one
+
+
+def _agree(value: float, exact: float) -> bool:
+    return abs(value - exact) <= AGREEMENT * exact
+
+
+STIFF_FLOOR = (5e-5, 5.0)
+"""[time, -] The contact (solref) of `compare_maps`'s MuJoCo floor nearest the optimiser's rigid one, at
+STIFF_TIMESTEP: on the study's floor (time constant 1e-3) the foot sinks for some ms while the spring and the
+leg move on, where the optimiser's touchdown stops the foot at once. On frictionless-sea-el (k at its bound:
+a fast flight oscillation of the foot; its variational map 1.507) the largest multiplier is 1.000 on the
+study's floor at dt 5e-5, 1.573 at dt 2.5e-5, and on floors of time constant 1e-4 (dt 2.5e-5) and 5e-5 (dt
+1.25e-5) 1.526 and 1.516."""
+
+STIFF_TIMESTEP = 1.25e-5  # [time] a quarter of the stiff floor's time constant (MuJoCo clamps it to 2 dt)
+
+DIFFERENCE_STEPS = (1e-3, 1e-4, 1e-5)
+"""[l0, l0 / time or time] The difference steps `compare_maps` tries on the stiff floor, the study's first: where
+a hop is not linear over 1e-3 (a grazing touchdown, a stick-slip of the gear friction), a smaller step finds the
+linear map. knee-sea-el (variational 1.666): MuJoCo on the stiff floor 1.298 at 1e-3 and 1.595 at 1e-4, the
+optimiser's model's own differences 1.288, 1.573 and 1.666 at 1e-3, 1e-4 and 1e-5. The grazing touchdown of
+frictionless-pea-therm (variational 0.873) needs the smallest: MuJoCo 1.188, 0.935 and 0.875 at the three."""
+
+
+@dataclass(frozen=True)
+class MapComparison:
+    """The open-loop largest multiplier of one optimum measured three ways (`compare_maps`): `variational`
+    (the optimiser's model, exact), `mujoco` (MuJoCo at the study's settings: dt 5e-5, contact time
+    constant 1e-3, step 1e-3), `stiff` ({difference step: MuJoCo on STIFF_FLOOR}, the steps tried in
+    order) and `model_at_study_step` (the optimiser's model's own central differences at the study's step,
+    None where not needed)."""
+
+    variational: float
+    mujoco: float
+    stiff: dict[float, float]
+    model_at_study_step: float | None
+
+    def agrees(self, value: float) -> bool:
+        """Whether `value` agrees with the variational map's largest multiplier (within AGREEMENT)."""
+        return _agree(value, self.variational)
+
+    @property
+    def agreed_step(self) -> float | None:
+        """The first difference step at which MuJoCo agrees with the variational map (the study's own, 1e-3,
+        where it agrees at the study's settings), None where none does."""
+        if self.agrees(self.mujoco):
+            return DIFFERENCE_STEPS[0]
+        return next((s for s, v in self.stiff.items() if self.agrees(v)), None)
+
+    @property
+    def reason(self) -> str:
+        """Why MuJoCo at the study's settings does not agree ("" where it does): its soft floor, or a hop that
+        is not linear over the study's difference step, in both models or in MuJoCo's only."""
+        if self.agrees(self.mujoco):
+            return ""
+        first = DIFFERENCE_STEPS[0]
+        if self.agrees(self.stiff[first]):
+            return "the floor's softness"
+        if self.model_at_study_step is not None and _agree(self.model_at_study_step, self.stiff[first]):
+            return f"the hop is not linear over a step of {first:g} (so are the optimiser's model's differences)"
+        return f"MuJoCo's hop is not linear over a step of {first:g} (the optimiser's model's differences are)"
+
+    def to_dict(self) -> dict:
+        return {
+            "variational": self.variational,
+            "mujoco": self.mujoco,
+            "stiff": {f"{s:g}": v for s, v in self.stiff.items()},
+            "model_at_study_step": self.model_at_study_step,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MapComparison:
+        """The comparison `to_dict` wrote."""
+        stiff = {float(s): float(v) for s, v in d["stiff"].items()}
+        return cls(float(d["variational"]), float(d["mujoco"]), stiff, d["model_at_study_step"])
+
+
+def compare_maps(solution: Solution) -> MapComparison:
+    """The open-loop map of `solution` from the variational equations and from MuJoCo at the study's settings;
+    where the two largest multipliers differ by more than AGREEMENT, MuJoCo again on STIFF_FLOOR at each of
+    DIFFERENCE_STEPS until it agrees, and the optimiser's model's own differences at the study's step, which
+    tell a hop that is not linear over that step (both models' differences leave the exact map) from one
+    where MuJoCo's alone is not."""
+    var = variational_map(solution).largest
+    study = mujoco_map(solution).largest
+    stiff: dict[float, float] = {}
+    model = None
+    if not _agree(study, var):
+        for step in DIFFERENCE_STEPS:
+            stiff[step] = mujoco_map(solution, timestep=STIFF_TIMESTEP, step=step, solref=STIFF_FLOOR).largest
+            if _agree(stiff[step], var):
+                break
+        if not _agree(stiff[DIFFERENCE_STEPS[0]], var):
+            model = model_difference_map(solution, DIFFERENCE_STEPS[0]).largest
+    return MapComparison(var, study, stiff, model)
 
 
 def closed_loop_map(solution: Solution, options, *, step: float = 1e-3) -> ReturnMap:
