@@ -95,7 +95,7 @@ def refine(
         return _refine_together(solutions, checks, options, jobs=jobs, pool=pool, progress=progress)
     summed = SummedProgress(progress) if progress else None
     keys = sorted(solutions, key=lambda key: _chain_order(solutions[key], checks.get(key, {})))
-    with cf.ThreadPoolExecutor(len(keys)) as threads:
+    with cf.ThreadPoolExecutor(min(len(keys), MAX_CHAINS)) as threads:
         chains = [
             threads.submit(
                 _refine_together,
@@ -108,6 +108,9 @@ def refine(
             for key in keys
         ]
         return {key: got for chain in chains for key, got in chain.result().items()}
+
+
+MAX_CHAINS = 32  # chains at once, each a thread that mostly waits on the pool: the cap for a study of many optima
 
 
 def _chain_order(solution: Solution, record: dict) -> tuple[bool, bool]:
