@@ -16,8 +16,9 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
    and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
-4. return-map multipliers: open loop from the variational equations and from MuJoCo (`mjhop.studies.stability`),
-   and the closed loop in MuJoCo under the baseline (dt 1e-3) and the LQR (at `robustness.NOMINAL_TIMESTEP`);
+4. return-map multipliers: open loop from the variational equations and from MuJoCo, and where the two differ,
+   MuJoCo on a stiffer floor at smaller difference steps (`stability.compare_maps`), and the closed loop in
+   MuJoCo under the baseline (dt 1e-3) and the LQR (at `robustness.NOMINAL_TIMESTEP`);
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail;
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
