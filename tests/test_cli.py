@@ -151,6 +151,24 @@ def test_robustness_bad_arguments():
     assert res.exit_code == 2 and "NAME=FROM:TO:COUNT" in res.output
     res = runner.invoke(app, ["robustness", OPTIMUM, "--executor", "dask"])
     assert res.exit_code == 2 and "--address" in res.output
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--weight-scale", "1"])
+    assert res.exit_code == 2 and "--mode lqr" in res.output
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--mode", "lqr", "--weight-scale", "-1"])
+    assert res.exit_code == 2 and "positive" in res.output and "Traceback" not in res.output
+
+
+def test_robustness_runs_the_lqr_at_the_weight_scale_given():
+    """--weight-scale reaches the LQR: the nominal hop under a stiffer LQR costs another amount."""
+    import json
+
+    def cost(*extra):
+        args = ["robustness", "models/optima/frictionless-sea-el.json", "--mode", "lqr", "--hops", "3", "--json"]
+        res = runner.invoke(app, [*args, *extra])
+        assert res.exit_code == 0, res.output
+        return json.loads(res.output.strip().splitlines()[-1])["cost_increase_median"]
+
+    assert cost() == cost("--weight-scale", "0.1")  # the LQR's default weight
+    assert abs(cost("--weight-scale", "10") - cost()) > 1e-3
 
 
 def test_sweep_bad_arguments():

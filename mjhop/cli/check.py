@@ -131,6 +131,10 @@ def robustness(
     hops: Annotated[int, typer.Option(help="hops per run")] = 20,
     seed: Annotated[int, typer.Option(help="Monte Carlo seed")] = 0,
     timestep: Annotated[float, typer.Option(help="time step [time units]")] = 1e-3,
+    weight_scale: Annotated[
+        float | None,
+        typer.Option(help="the LQR's weight scale (--mode lqr; the study's tuned scale is in docs/robustness)"),
+    ] = None,
     executor: Annotated[str, typer.Option(help="local or dask")] = "local",
     address: Annotated[str | None, typer.Option(help="Dask scheduler, e.g. tcp://host:8786")] = None,
     out: Annotated[Path | None, typer.Option(help="folder for resumable chunks and the table")] = None,
@@ -144,9 +148,12 @@ def robustness(
 ) -> None:
     """Robustness of an optimum to parameter errors, open loop or under tracking control; with a
     --require-* option, a verdict: exit 1 when the study misses it."""
+    from dataclasses import replace
+
     import numpy as np
 
     from mjhop.fileio import atomic_write_text, check_output_folder, dumps
+    from mjhop.sim import lqr
     from mjhop.studies import robustness as rb
 
     check_executor(executor, address)
@@ -160,8 +167,11 @@ def robustness(
         fail(f"--samples {samples}: give 0 or more")
     if out is not None:
         check_output_folder(out)
+    if weight_scale is not None and mode != "lqr":
+        fail(f"--weight-scale {weight_scale:g}: only the LQR has a weight (add --mode lqr)")
     (sol,) = load_all([solution])
-    options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep)
+    weights = lqr.Weights() if weight_scale is None else replace(lqr.Weights(), scale=weight_scale)
+    options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep, weights=weights)
     grids = rb.parse_grids(param or [])
     rb.check_study_size(sum(len(v) for v in grids.values()) + samples, hops, sol.problem.actuator)
     parts = [rb.one_at_a_time(grids)] if grids else []
