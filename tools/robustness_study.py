@@ -69,10 +69,9 @@ def multipliers(
     sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float], tuned: dict
 ) -> dict:
     """The largest multipliers: open loop (variational and MuJoCo, `stability.compare_maps`), and the closed loop
-    under the baseline and
-    the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`, measured at that
-    step by today's measurement code (`robustness.measurement_fingerprint`), are taken from `previous`, and
-    the LQR's from its weight tuning (`tuned`) where that measured it at its scale, at that step."""
+    under the baseline and the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`,
+    measured at that step by today's measurement code (`robustness.measurement_fingerprint`), are taken from
+    `previous`, and the LQR's from its weight tuning (`tuned`) where that measured it at its scale, at that step."""
     measure = rb.measurement_fingerprint()
     if previous.get("measure") != measure:
         redo = set(CONTROLLERS)
