@@ -157,6 +157,23 @@ def test_robustness_bad_arguments():
     assert res.exit_code == 2 and "positive" in res.output and "Traceback" not in res.output
 
 
+def test_robustness_requires_the_studys_on_target_count():
+    """--require-on-target-fall is the robustness study's check (every apex of hops 3 on within 5 % of the fall
+    height): a share the runs reach passes (exit 0), one above it fails (exit 1, naming the count); a share
+    outside [0, 1] is refused (exit 2)."""
+    import json
+
+    args = ["robustness", "models/optima/frictionless-sea-el.json", "--mode", "lqr", "--hops", "4", "--json"]
+    res = runner.invoke(app, [*args, "--require-on-target-fall", "1"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output.strip().splitlines()[-1])["on_target_fall_steady"] == 1.0
+    res = runner.invoke(app, [*args, "--require-on-target-fall", "1", "--param", "k=-0.5:-0.5:1"])
+    out = json.loads(res.output.strip().splitlines()[-1])
+    assert res.exit_code == 1 and out["on_target_fall_steady"] < 1 and "on_target_fall_steady" in out["misses"][0]
+    res = runner.invoke(app, [*args, "--require-on-target-fall", "1.5"])
+    assert res.exit_code == 2 and "--require-on-target-fall 1.5" in res.output
+
+
 def test_robustness_runs_the_lqr_at_the_weight_scale_given():
     """--weight-scale reaches the LQR: the nominal hop under a stiffer LQR costs another amount."""
     import json

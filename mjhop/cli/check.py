@@ -142,7 +142,17 @@ def robustness(
         float | None, typer.Option(help="exit 1 unless at least this fraction of runs survives every hop")
     ] = None,
     require_on_target: Annotated[
-        float | None, typer.Option(help="exit 1 unless at least this fraction of runs stays on target")
+        float | None,
+        typer.Option(
+            help="exit 1 unless at least this fraction of runs keeps every apex within 5 % of the apex height"
+        ),
+    ] = None,
+    require_on_target_fall: Annotated[
+        float | None,
+        typer.Option(
+            help="exit 1 unless at least this fraction of runs keeps every apex of hops 3 on within 5 % of the fall "
+            "height (the robustness study's check)"
+        ),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
@@ -157,12 +167,15 @@ def robustness(
     from mjhop.studies import robustness as rb
 
     check_executor(executor, address)
-    requirements = {
-        k: v for k, v in (("survival", require_survival), ("on_target", require_on_target)) if v is not None
+    given = {
+        "survival": ("--require-survival", require_survival),
+        "on_target": ("--require-on-target", require_on_target),
+        "on_target_fall_steady": ("--require-on-target-fall", require_on_target_fall),
     }
-    for name, value in requirements.items():
+    requirements = {key: value for key, (_, value) in given.items() if value is not None}
+    for key, value in requirements.items():
         if not 0 <= value <= 1:
-            fail(f"--require-{name.replace('_', '-')} {value}: give a fraction in [0, 1]")
+            fail(f"{given[key][0]} {value}: give a fraction in [0, 1]")
     if samples < 0:
         fail(f"--samples {samples}: give 0 or more")
     if out is not None:
