@@ -47,7 +47,7 @@ def main() -> None:
     if args.records is not None:
         if not (args.records / "summary.md").exists():
             sys.exit(f"--records {args.records}: not a `mjhop reproduce` folder (no summary.md)")
-        print_records(args.records)
+        print_records(args.records, args.jobs)
         return
     out = args.out or Path(tempfile.mkdtemp(prefix="mjhop-bench-"))
     before = reference_solve()
@@ -59,7 +59,7 @@ def main() -> None:
     print(f"- command: `python tools/bench_reproduce.py --jobs {args.jobs}` (exit code {proc.returncode})")
     print(f"- wall time of the whole study: {wall:.0f} s ({wall / 60:.1f} min)")
     print(f"- reference solve before / after: {before:.2f} / {reference_solve():.2f} ms per iteration")
-    print_records(out)
+    print_records(out, args.jobs)
     if proc.returncode not in (0, 1):
         print(proc.stderr[-2000:], file=sys.stderr)
 
@@ -115,7 +115,7 @@ def solver_builds(*, share: bool) -> float:
         solver.DERIVATIVES = derivatives
 
 
-def print_records(out: Path) -> None:
+def print_records(out: Path, jobs: int) -> None:
     """Convergence, and the solves by step (`Origin.step` of each record: cold starts, warm starts and chains,
     polishes, holds, releases, refinements) with their count, share converged and solve time, over a study
     folder's solution files (free optima and fixed-design checks apart). The solve times are each IPOPT call's
@@ -143,6 +143,25 @@ def print_records(out: Path) -> None:
             )
     print(f"\nIPOPT calls in all: {total:.0f} s of worker time.")
     print_timings(out)
+    print_busy(out, free, fixed, jobs)
+
+
+def print_busy(out: Path, free: dict, fixed: dict, jobs: int) -> None:
+    """How busy the `jobs` workers were in the solve stage and in the window where the fixed designs and the
+    accuracy stage run beside each other: their IPOPT time over jobs x the stage's wall time (the refinements
+    and releases of the free optima are the accuracy stage's, every fixed-design solve the fixed designs')."""
+    path = out / "timings.json"
+    if not path.exists():
+        return
+    wall = json.loads(path.read_text())["wall_s"]
+    solve = sum(r.wall_s for s in free.values() for r in s.starts if str(r.origin.step) != "release")
+    beside = sum(r.wall_s for s in free.values() for r in s.starts if str(r.origin.step) == "release")
+    beside += sum(r.wall_s for s in fixed.values() for r in s.starts)
+    window = max(wall.get("accuracy", 0.0), wall.get("fixed designs", 0.0))
+    cells = [f"solve stage {solve / (jobs * wall['solve']):.0%}" if wall.get("solve") else ""]
+    if window:
+        cells.append(f"fixed designs beside accuracy {beside / (jobs * window):.0%}")
+    print(f"\nWorkers busy ({jobs} jobs; IPOPT time over jobs x wall): " + ", ".join(c for c in cells if c) + ".")
 
 
 def print_timings(out: Path) -> None:
