@@ -19,7 +19,7 @@ from mjhop.studies.robustness import (
     summary,
 )
 from mjhop.studies.stability import closed_loop_map
-from mjhop.verify.verdicts import ROBUSTNESS
+from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_key
 
 NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
 MAX_MULTIPLIER = ROBUSTNESS["multiplier"]  # the closed loop's largest return-map multiplier, at most
@@ -87,8 +87,10 @@ class WeightTuning:
             )
 
     def cost_increase_for(self, cost_fn: str) -> float:
-        """The bound on the Monte Carlo's median cost-per-energy increase [-] for an optimum of `cost_fn`."""
-        return self.cost_increase_limit_mech if cost_fn == "mech" else self.cost_increase_limit
+        """The bound on the Monte Carlo's median cost-per-energy increase [-] for an optimum of `cost_fn`: the
+        tuning's own limit for the bound `verdicts.cost_increase_key` names (C_mech has its own)."""
+        limits = {"cost_increase": self.cost_increase_limit, "cost_increase_mech": self.cost_increase_limit_mech}
+        return limits[cost_increase_key(cost_fn)]
 
     def record(self) -> dict:
         """The settings, as a study's row records them (so a row tuned otherwise is tuned again), with the
