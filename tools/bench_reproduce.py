@@ -142,34 +142,35 @@ def print_records(out: Path, jobs: int) -> None:
                 f"{statistics.median(times):.2f} | {max(times):.1f} | {sum(times):.0f} |"
             )
     print(f"\nIPOPT calls in all: {total:.0f} s of worker time.")
-    print_timings(out)
-    print_busy(out, free, fixed, jobs)
+    wall = print_timings(out)
+    if wall:
+        print_busy(wall, free, fixed, jobs)
 
 
-def print_busy(out: Path, free: dict, fixed: dict, jobs: int) -> None:
+def print_busy(wall: dict[str, float], free: dict, fixed: dict, jobs: int) -> None:
     """How busy the `jobs` workers were in the solve stage and in the window where the fixed designs and the
-    accuracy stage run beside each other: their IPOPT time over jobs x the stage's wall time (the refinements
-    and releases of the free optima are the accuracy stage's, every fixed-design solve the fixed designs')."""
-    path = out / "timings.json"
-    if not path.exists():
-        return
-    wall = json.loads(path.read_text())["wall_s"]
+    accuracy stage run beside each other (`wall`: the stages' wall times): their IPOPT time over jobs x the
+    stage's wall time (the refinements and releases of the free optima are the accuracy stage's, every
+    fixed-design solve the fixed designs')."""
     solve = sum(r.wall_s for s in free.values() for r in s.starts if str(r.origin.step) != "release")
     beside = sum(r.wall_s for s in free.values() for r in s.starts if str(r.origin.step) == "release")
     beside += sum(r.wall_s for s in fixed.values() for r in s.starts)
     window = max(wall.get("accuracy", 0.0), wall.get("fixed designs", 0.0))
-    cells = [f"solve stage {solve / (jobs * wall['solve']):.0%}" if wall.get("solve") else ""]
+    cells = []
+    if wall.get("solve"):
+        cells.append(f"solve stage {solve / (jobs * wall['solve']):.0%}")
     if window:
         cells.append(f"fixed designs beside accuracy {beside / (jobs * window):.0%}")
-    print(f"\nWorkers busy ({jobs} jobs; IPOPT time over jobs x wall): " + ", ".join(c for c in cells if c) + ".")
+    print(f"\nWorkers busy ({jobs} jobs; IPOPT time over jobs x wall): {', '.join(cells)}.")
 
 
-def print_timings(out: Path) -> None:
-    """The stages' wall time and the run's CPU time from OUT/timings.json (absent before the stage clock)."""
+def print_timings(out: Path) -> dict[str, float] | None:
+    """The stages' wall time and the run's CPU time from OUT/timings.json (absent before the stage clock);
+    returns the stages' wall times (None where not recorded)."""
     path = out / "timings.json"
     if not path.exists():
         print(f"\n(no {path}: the stages' times were not recorded)")
-        return
+        return None
     record = json.loads(path.read_text())
     print("\n| stage (wall s; fixed designs and accuracy run beside each other) | wall s |")
     print("|---|---|")
@@ -177,6 +178,7 @@ def print_timings(out: Path) -> None:
         print(f"| {stage} | {wall:.0f} |")
     cpu = record["cpu_s"]
     print(f"\nCPU: {cpu['workers']:.0f} s in the worker processes, {cpu['this process']:.0f} s in the main one.")
+    return record["wall_s"]
 
 
 if __name__ == "__main__":
