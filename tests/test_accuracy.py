@@ -54,6 +54,31 @@ def test_a_refinement_that_fails_set_free_is_held_first(coarse_solution, monkeyp
     assert fallbacks.refine_many([coarse_solution], options) == {}
 
 
+def test_the_uniform_refinement_starts_from_its_own_barrier_and_the_local_ones_from_the_near_one(
+    coarse_solution, monkeypatch
+):
+    """The refinement on `refine_grid` (and its held fallback) calls IPOPT from `refine_mu_init`, a local
+    refinement from `near_mu_init`: the smaller barrier is the uniform refinement's only (`SolverOptions`)."""
+    from mjhop.ocp import fallbacks, solver
+    from mjhop.ocp import tasks as ocp_tasks
+    from mjhop.solution import StartRecord
+
+    seen = []
+
+    def failing_release(problem, design, grid, options, *, hold=False):
+        seen.append((grid.intervals, hold, options.near_mu_init))
+        record = StartRecord(design.origin, Status.MAX_CPU_TIME, False, math.nan, 1, 0.0, grid.intervals)
+        return solver.StartOutcome(problem.name, record, None)
+
+    monkeypatch.setattr(ocp_tasks, "release", failing_release)
+    options = replace(COARSE, refine_grid=Grid((24, 20, 24)), near_mu_init=1e-4, refine_mu_init=1e-6)
+    assert fallbacks.refine_many([coarse_solution], options) == {}
+    assert seen == [((24, 20, 24), False, 1e-6), ((24, 20, 24), True, 1e-6)]
+    seen.clear()
+    assert fallbacks.refine_locally_many([coarse_solution], options, polish=False) == {}
+    assert [mu for _, _, mu in seen] == [1e-4]
+
+
 def test_where_the_finer_mesh_still_misses_the_mesh_is_refined_where_the_residual_concentrates(
     coarse_solution, monkeypatch
 ):

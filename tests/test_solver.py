@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from mjhop.model.params import ParameterError
 from mjhop.model.problem import make_problem
 from mjhop.model.trajectory import Grid
 from mjhop.ocp import search, solver
@@ -229,6 +230,23 @@ def test_a_pea_polish_runs_unscaled_with_capped_steps_and_the_rest_as_ipopt_defa
     assert "ipopt.mumps_permuting_scaling" not in solver.ipopt_options("warm", COARSE.polish, COARSE)
     off = replace(COARSE, mumps_permuting_scaling=False)
     assert solver.ipopt_options("warm", COARSE.polish, off)["ipopt.mumps_permuting_scaling"] == 0
+
+
+def test_a_call_near_an_optimum_starts_from_the_options_barrier_and_each_barrier_has_its_solver():
+    """The "near" calls (and their L-BFGS restart) take IPOPT's initial barrier from `near_mu_init`; a solver
+    is cached per barrier, so a refinement from another barrier does not reuse a polish's solver."""
+    from tests.conftest import COARSE
+
+    low = replace(COARSE, near_mu_init=1e-6)
+    for kind in ("near", "near-lbfgs"):
+        assert solver.ipopt_options(kind, COARSE.release, COARSE)["ipopt.mu_init"] == COARSE.near_mu_init
+        assert solver.ipopt_options(kind, COARSE.release, low)["ipopt.mu_init"] == 1e-6
+    grid = Grid((8, 6, 8))
+    assert solver.ipopt_solver("pea", grid, "near", COARSE.release, COARSE) is not solver.ipopt_solver(
+        "pea", grid, "near", COARSE.release, low
+    )
+    with pytest.raises(ParameterError, match="barrier"):
+        replace(COARSE, refine_mu_init=0.0)
 
 
 def test_no_halving_once_a_start_has_used_its_split_cpu_time(monkeypatch):

@@ -84,7 +84,8 @@ def refine_many(
     progress: Progress | None = None,
 ) -> dict[str, Solution]:
     """Each converged solution solved again from itself on the finer mesh `options.refine_grid` (one IPOPT
-    call at the paper's smoothing on the release budget, see `release`, with k and n_r free); where that
+    call at the paper's smoothing on the release budget, see `release`, with k and n_r free, from the initial
+    barrier `options.refine_mu_init`: `SolverOptions`); where that
     fails, once more with its own k and n_r held first on the finer mesh and then set free (`release` with
     hold). Returns {name: refined solution, its record grown by the attempts} for those that converged
     there; one that did not is left out (the caller keeps the solution as it was).
@@ -97,16 +98,8 @@ def refine_many(
     solutions = [s for s in solutions if s.converged]
     if options.refine_grid is None or not options.release.runs or not solutions:
         return {}
-    tasks = [
-        Task(
-            Kind.RELEASE,
-            s.problem,
-            _refinement_start(s),
-            options,
-            grid=options.refine_grid,
-        )
-        for s in solutions
-    ]
+    refining = replace(options, near_mu_init=options.refine_mu_init)
+    tasks = [Task(Kind.RELEASE, s.problem, _refinement_start(s), refining, grid=options.refine_grid) for s in solutions]
 
     def held(i: int) -> Task:
         return replace(tasks[i], hold=True)

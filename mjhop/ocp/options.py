@@ -121,6 +121,17 @@ class SolverOptions:
     the study found the same nine PEA optima with a quarter of the PEA polishes' time; the SEA's
     polishes (its motor sticking and slipping on the knee) reached other optima that way, knee SEA C_therm
     0.607 against 0.604, and stay as they are.
+
+    near_mu_init: IPOPT's initial barrier parameter of a call started from a point near an optimum (a polish's
+    first stage, a release, a local refinement). refine_mu_init: the same for the accuracy refinement on
+    `refine_grid` (`fallbacks.refine_many`), which starts from an optimum of a coarser mesh interpolated: a
+    smaller barrier keeps the iterate at the optimum's active bounds (the torque limit, the motor's stick)
+    instead of pushing it into the interior to find its way back. Measured on the accuracy stage of a whole
+    study from the same uniform-mesh optima: knee SEA C_therm's refinement took 1211 iterations (25 s) at
+    1e-5 against 3003 (58-80 s) at 1e-4, to a cheaper optimum (0.5802 against 0.5822; after the final local
+    refinements 0.5777 against 0.5799), ballscrew SEA C_mech's 0.08798 against 0.08801, every other optimum
+    the same, the stage 123 s against 200 s. The same barrier on every release moved two other optima to
+    dearer ones (frictionless SEA C_mech +1.1 %, ballscrew SEA C_therm +0.2 %), so it is the refinement's only.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -142,6 +153,8 @@ class SolverOptions:
     split_cpu_s: float = 180.0  # no more halving once a solve has used this much CPU time [s]
     release_siblings: bool = False  # release from siblings' optima too, each held first (see release())
     refine_grid: Grid | None = Grid((72, 60, 72))  # the accuracy refinement's mesh (see refine_many); None: none
+    near_mu_init: float = 1e-4  # IPOPT's initial barrier of a call started near an optimum (solver.ipopt_options)
+    refine_mu_init: float = 1e-5  # the same for the refinement on refine_grid (fallbacks.refine_many)
     local_refine_rounds: int = 2  # then local refinements where it still misses (see refine_locally_many)
     final_release: Budget = Budget(2000, 20.0)  # each final local refinement (accuracy.toward_requirement)
     final_rounds: int = 4  # rounds of those refinements at most (see accuracy.toward_requirement)
@@ -185,6 +198,11 @@ class SolverOptions:
         for name, value in limits.items():
             if not value > 0:
                 raise ParameterError(f"SolverOptions.{name} = {value!r}: IPOPT needs a CPU-time limit above 0 s")
+        if not (self.near_mu_init > 0 and self.refine_mu_init > 0):
+            raise ParameterError(
+                f"SolverOptions: near_mu_init = {self.near_mu_init!r}, refine_mu_init = {self.refine_mu_init!r}: "
+                "IPOPT's initial barrier parameter must be above 0"
+            )
         if not self.tol > 0 or (self.stage_tol is not None and not self.stage_tol > 0):
             raise ParameterError(f"SolverOptions: tol = {self.tol!r}, stage_tol = {self.stage_tol!r}: need above 0")
         if not self.split_cpu_s >= 0:

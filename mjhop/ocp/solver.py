@@ -119,6 +119,7 @@ def ipopt_solver(actuator: str, grid: Grid, kind: str, budget: Budget, options: 
         budget.max_cpu_s,
         options.linear_solver,
         options.mumps_permuting_scaling,
+        options.near_mu_init,
     )
     if key not in _SOLVERS:
         opts = ipopt_options(kind, budget, options)
@@ -159,7 +160,7 @@ def ipopt_options(kind: str, budget: Budget, options: SolverOptions) -> dict:
             }
         )
     elif kind.startswith("near"):
-        opts.update({"ipopt.mu_init": 1e-4, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+        opts.update({"ipopt.mu_init": options.near_mu_init, "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
     if kind == "near-lbfgs":
         opts["ipopt.hessian_approximation"] = "limited-memory"
     return opts

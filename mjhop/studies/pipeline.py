@@ -171,11 +171,13 @@ REFINEMENTS = "refinements.json"
 
 
 def refinement_computation(options: SolverOptions) -> str:
-    """What a refinement is computed by (part of its record's fingerprint): the requirement, the mesh, the release
-    budget, the local refinements' settings, and the final local refinements, their budget and their tries."""
+    """What a refinement is computed by (part of its record's fingerprint): the requirement, the mesh and its
+    initial barrier, the release budget, the local refinements' settings, and the final local refinements, their
+    budget and their tries."""
     return (
         f"accuracy.refine(requirement {dict(verdicts.REINTEGRATION)}, uniformly beyond "
-        f"{dict(verdicts.REINTEGRATION_UNIFORM)}: grid={options.refine_grid!r}, budget={options.release!r}, local "
+        f"{dict(verdicts.REINTEGRATION_UNIFORM)}: grid={options.refine_grid!r} from barrier "
+        f"{options.refine_mu_init!r}, budget={options.release!r}, local "
         f"rounds {options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}; "
         f"final on {options.final_release!r}, {options.final_rounds} rounds of "
         f"{'; '.join(str(t) for t in accuracy.FINAL_TRIES)}, the optima within the requirement refined where "

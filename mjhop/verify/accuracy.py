@@ -89,8 +89,8 @@ def refine(
 
     With a pool, each optimum goes through these steps in a thread of its own, all submitting to the pool: an
     optimum's refinements depend on its own results only, so the result is the same, and one optimum's long
-    chain (in a whole study knee SEA C_therm's: a 65 s solve on the finer mesh, three final tries stopping at
-    their limit, then three rounds) no longer holds the other optima's next steps back while a worker idles."""
+    chain (in a whole study knee SEA C_therm's: a 25 s solve on the finer mesh, a final try stopping at its
+    limit, then another one) no longer holds the other optima's next steps back while a worker idles."""
     if pool is None or len(solutions) < 2:
         return _refine_together(solutions, checks, options, jobs=jobs, pool=pool, progress=progress)
     summed = SummedProgress(progress) if progress else None
