@@ -16,20 +16,20 @@
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
       <body name="motor">
-        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.73552" frictionloss="0.510113" axis="0 0 -1" limited="true"/>
+        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.80365" frictionloss="0.525037" axis="0 0 -1" limited="true"/>
         <geom name="motor_geom" size="0.03 0.03" type="cylinder" contype="0" conaffinity="0" rgba="0.3 0.8 0.3 1" mass="1e-09"/>
       </body>
     </body>
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="117.408" damping="0.969158" springlength="1">
+    <fixed name="spring" stiffness="123.583" damping="0.994317" springlength="1">
       <joint joint="l" coef="1"/>
       <joint joint="u" coef="-1"/>
     </fixed>
   </tendon>
 
   <actuator>
-    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="429.922"/>
+    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="435.242"/>
   </actuator>
 </mujoco>

@@ -16,20 +16,20 @@
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
       <body name="motor">
-        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.31599" frictionloss="4.06327" axis="0 0 -1" limited="true"/>
+        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.20065" frictionloss="3.93647" axis="0 0 -1" limited="true"/>
         <geom name="motor_geom" size="0.03 0.03" type="cylinder" contype="0" conaffinity="0" rgba="0.3 0.8 0.3 1" mass="1e-09"/>
       </body>
     </body>
   </worldbody>
 
   <tendon>
-    <fixed name="spring" stiffness="429.364" damping="1.85335" springlength="1">
+    <fixed name="spring" stiffness="427.564" damping="1.84946" springlength="1">
       <joint joint="l" coef="1"/>
       <joint joint="u" coef="-1"/>
     </fixed>
   </tendon>
 
   <actuator>
-    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="395.583"/>
+    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="385.606"/>
   </actuator>
 </mujoco>

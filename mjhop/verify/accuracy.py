@@ -191,11 +191,11 @@ FINAL_TRIES: tuple[LocalTry, ...] = (
 """The local refinements toward the requirement, in the order they are tried within a round
 (`toward_requirement`): every interval from 1 % of the worst estimate split in four, with MUMPS's scaling as the
 options have it and the other way round; the same with the worst left whole (`FINAL_SPARE`); then only the
-intervals from 10 % of the worst, each halved, under either scaling. Why the halving: from the knee SEA C_therm
-optimum (72/60/72) the splits in four stop at their limit (20 CPU s) under either scaling, while halving its
-three worst intervals converges in about 3 s and, round after round, meets the requirement in three rounds
-(apex -4.8e-4 -> -2.5e-5) at a cost 0.4 % lower. No polish: where the knee's friction needs one, it took
-112-352 s."""
+intervals from 10 % of the worst, each halved, under either scaling. Why the halving: from a knee SEA C_therm
+optimum on 72/60/72 (0.5822, refined from a barrier of 1e-4) the splits in four stop at their limit (20 CPU s)
+under either scaling, while halving its three worst intervals converges in about 3 s and, round after round,
+meets the requirement in three rounds (apex -4.8e-4 -> -2.5e-5) at a cost 0.4 % lower. No polish: where the
+knee's friction needs one, it took 112-352 s."""
 
 
 CONVERGENCE_SPLIT = (0.1, 0.5)
