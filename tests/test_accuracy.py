@@ -143,20 +143,49 @@ def test_a_final_refinement_that_finds_a_cheaper_optimum_keeps_it(coarse_solutio
     assert got.converged and again == check(got) and far_miss(again) < 1
 
 
-def test_a_final_refinement_that_finds_a_dearer_optimum_is_not_kept(coarse_solution, monkeypatch):
-    """A refinement whose cost rises by more than the requirement's cost bound found another, dearer optimum: it is
-    neither kept nor followed (one round, not two). Here the optimum claims a cost 3 % below its own (the
-    refinement from it falls about 1 %, so it lands about 2 % above the claim)."""
+def test_a_final_refinement_that_finds_a_dearer_optimum_counts_as_failed_and_the_next_try_runs(
+    coarse_solution, monkeypatch
+):
+    """A try whose cost rises by more than the requirement's cost bound found another, dearer optimum: it is not
+    kept, and the round goes on to the next try as if it had not converged (whether a slow try converges within
+    its CPU-time limit depends on the machine's speed; a dearer result must not end the refinement where a
+    failure would not). Here the optimum claims a cost 3 % below its own, so every try lands about 2 % above the
+    claim: each of the tries runs once, nothing is kept, and no second round follows."""
+    from mjhop.ocp import solver
+    from mjhop.ocp import tasks as ocp_tasks
     from mjhop.verify import accuracy
 
-    rounds = []
-    real = accuracy.refine_locally_tried
-    monkeypatch.setattr(accuracy, "refine_locally_tried", lambda *a, **kw: rounds.append(real(*a, **kw)) or rounds[-1])
+    rounds, calls = [], []
+    real_tried, real_release = accuracy.refine_locally_tried, solver.release
+    monkeypatch.setattr(
+        accuracy, "refine_locally_tried", lambda *a, **kw: rounds.append(real_tried(*a, **kw)) or rounds[-1]
+    )
+    monkeypatch.setattr(ocp_tasks, "release", lambda *a, **kw: calls.append(real_release(*a, **kw)) or calls[-1])
     name = coarse_solution.name
     claimed = replace(coarse_solution, costs_smoothed={k: 0.97 * v for k, v in coarse_solution.costs_smoothed.items()})
     record = {"apex_error": 5e-4, "cost_rel_error": 1e-12}
     assert toward_requirement({name: (claimed, record)}, COARSE) == {}
-    assert len(rounds) == 1 and rounds[0][name][0].cost > claimed.cost * (1 + verdicts.REINTEGRATION["cost"])
+    assert rounds == [{}] and len(calls) == len(accuracy.FINAL_TRIES)
+    assert all(c.record.converged for c in calls)
+
+
+def test_a_local_refinement_not_accepted_gives_way_to_the_next_try(coarse_solution):
+    """`refine_locally_tried` with `accept`: a converged try that `accept` refuses counts as failed, the next try
+    runs, and the result is the first one taken, with every attempt in its record."""
+    from mjhop.ocp.fallbacks import LocalTry, refine_locally_tried
+
+    offered = []
+
+    def second_only(name, solution):
+        offered.append(solution)
+        return len(offered) > 1
+
+    tries = (LocalTry(), LocalTry(share=0.1, split=2))
+    options = replace(COARSE, release=COARSE.final_release)
+    name = coarse_solution.name
+    got, how = refine_locally_tried([coarse_solution], {name: tries}, options, accept=second_only)[name]
+    assert how == tries[1] and len(offered) == 2 and got is offered[1]
+    assert [r.converged for r in got.starts[len(coarse_solution.starts) :]] == [True, True]
 
 
 def test_a_final_refinement_that_fails_gets_the_next_try_and_the_next_round_starts_with_it(

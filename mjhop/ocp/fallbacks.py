@@ -7,7 +7,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from mjhop.model.trajectory import Step
@@ -203,11 +203,13 @@ def refine_locally_tried(
     jobs: int = 1,
     pool: cf.Executor | None = None,
     progress: Progress | None = None,
+    accept: Callable[[str, Solution], bool] | None = None,
 ) -> dict[str, tuple[Solution, LocalTry]]:
     """Each converged solution solved again from itself by the first of its `tries` ({name: tries in order})
-    that converges, all solutions' first tries in parallel, then the second tries of those whose first
-    failed, and so on. Returns {name: (refined solution, its record grown by every attempt, the try that
-    made it)} for those that converged by one of their tries."""
+    that converges to a result `accept(name, result)` takes (None: any), all solutions' first tries in
+    parallel, then the second tries of those whose first failed or was not taken, and so on. Returns {name:
+    (refined solution, its record grown by every attempt, the try that made it)} for those that one of their
+    tries refined."""
     pending = {s.name: s for s in solutions if s.converged and tries.get(s.name)}
     if not pending or not options.release.runs:
         return {}
@@ -226,7 +228,9 @@ def refine_locally_tried(
                 if got.record.converged and got.trajectory is not None:
                     old = pending[name]
                     solve_s = old.solve_s + time.perf_counter() - t0
-                    out[name] = (finish(old.problem, got, options, (*old.starts, *attempts[name]), solve_s), how)
+                    refined = finish(old.problem, got, options, (*old.starts, *attempts[name]), solve_s)
+                    if accept is None or accept(name, refined):
+                        out[name] = (refined, how)
     return out
 
 

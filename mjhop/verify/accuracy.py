@@ -219,15 +219,15 @@ def toward_requirement(
     pool: cf.Executor | None = None,
     progress: Progress | None = None,
 ) -> dict[str, tuple[Solution, dict]]:
-    """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its
-    re-integration)}) that miss the requirement by little (`far_miss` below 1), and of those that meet it where
-    the refinement is local (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on
-    its mesh refined locally: per round, the `FINAL_TRIES` in order until one converges
-    (`fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`; an optimum's next round
-    starts with the try that worked last), up to `options.final_rounds` rounds, each from the last round's result
-    while that misses the requirement (an optimum within it gets one round: in a whole study a second one moved
-    none of the frictionless SEA optima by 1e-3, at 7-46 s each, and frictionless PEA C_mech by -0.45 %, 16 s on
-    652 intervals, while the accuracy stage grew from 331 to 420 s).
+    """{key: (refined optimum, its re-integration)} for the optima of `current` ({key: (solution, its re-integration)})
+    that miss the requirement by little (`far_miss` below 1), and of those that meet it where the refinement is local
+    (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on its mesh refined locally: per
+    round, the `FINAL_TRIES` in order until one converges to a result no dearer than the best so far by more than `tol`
+    (below; `fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`; an optimum's next round
+    starts with the try that worked last), up to `options.final_rounds` rounds, each from the last round's result while
+    that misses the requirement (an optimum within it gets one round: in a whole study a second one moved none of the
+    frictionless SEA optima by 1e-3, at 7-46 s each, and frictionless PEA C_mech by -0.45 %, 16 s on 652 intervals,
+    while the accuracy stage grew from 331 to 420 s).
 
     A result is compared with the best so far (at first the optimum itself) by its cost, the optimum's own
     re-integrated cost error, or the requirement's cost bound where that is larger (`tol`: a smaller move is
@@ -236,9 +236,15 @@ def toward_requirement(
     same optimum missing the requirement by less or is another optimum cheaper by more than `tol`: the study
     reports the cheapest accurate optimum it finds, and a finer mesh is where the ballscrew SEA C_el and C_therm
     optima fall 8.6 and 8.3 % to the spring's bound k = 1000 (re-integrated to 1e-4 and confirmed by MuJoCo). A
-    dearer other optimum is neither kept nor followed. On the knee and ballscrew SEA C_mech optima, whose error
-    sits in the friction's stick-slip, one or two calls of 6-11 s met the requirement; the knee SEA C_el optimum
-    met it in two rounds of about 2 s without MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
+    try that reaches another, dearer optimum counts as one that did not converge: the round goes on to its next
+    try. Why: a try stops at its CPU-time limit, so whether a slow one converges depends on the machine's speed;
+    from the knee SEA C_therm optimum that the uniform refinement reaches from a barrier of 1e-4 (0.5822 on
+    72/60/72), the third try stopped at its limit after 894 iterations on one machine, and the halving after it
+    went on to 0.5799 within the requirement, while on a faster one it converged after 1101 iterations in 19.8
+    CPU s to 0.5830 (+0.14 %) and, a dearer optimum ending the refinement there, the study failed its accuracy
+    check. On the knee and ballscrew SEA C_mech optima, whose error sits in the friction's stick-slip, one or two
+    calls of 6-11 s met the requirement; the knee SEA C_el optimum met it in two rounds of about 2 s without
+    MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
     if not options.final_release.max_cpu_s:
         return {}
     short = {key for key, (s, r) in current.items() if far_miss(r) < 1 and inaccurate(s, r)}
@@ -251,20 +257,27 @@ def toward_requirement(
     best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
     order = {key: FINAL_TRIES if key in short else FINAL_TRIES[:1] for key in todo}
+
+    def tol(key: str) -> float:
+        return max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION["cost"])
+
+    def not_dearer(name: str, new: Solution) -> bool:
+        key = key_of[name]
+        return new.cost / best[key][0].cost - 1.0 <= tol(key)
+
     for _ in range(options.final_rounds):
         tries = {s.name: order[key] for key, s in starts.items()}
-        refined = refine_locally_tried(starts.values(), tries, final_options, jobs=jobs, pool=pool, progress=progress)
+        refined = refine_locally_tried(
+            starts.values(), tries, final_options, jobs=jobs, pool=pool, progress=progress, accept=not_dearer
+        )
         starts = {}
         for name, (new, how) in refined.items():
             key = key_of[name]
             order[key] = (how, *(t for t in FINAL_TRIES if t != how))
-            tol = max(abs(todo[key][1]["cost_rel_error"]), verdicts.REINTEGRATION["cost"])
             kept, kept_record = best[key]
             change = new.cost / kept.cost - 1.0
-            if change > tol:
-                continue  # another, dearer optimum: not followed further
             record = check(new)
-            if far_miss(record) < 1 and (change < -tol or miss(record) < miss(kept_record)):
+            if far_miss(record) < 1 and (change < -tol(key) or miss(record) < miss(kept_record)):
                 best[key] = (new, record)
             if miss(record) >= 1:
                 starts[key] = new
