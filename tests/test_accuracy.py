@@ -244,6 +244,31 @@ def test_an_accurate_optimum_whose_mesh_refines_locally_is_refined_and_kept_wher
     assert toward_requirement({name: (coarse_solution, record)}, COARSE) == {}
 
 
+def test_a_lone_final_try_runs_on_its_own_budget_and_the_others_on_the_final_one(coarse_solution, monkeypatch):
+    """An optimum within the requirement whose refinement is local gets one try, with no next one to give way to:
+    it runs on `single_release`; an optimum that misses by little runs its tries on `final_release`."""
+    from mjhop.ocp import solver
+    from mjhop.ocp import tasks as ocp_tasks
+    from mjhop.verify import accuracy
+
+    budgets = []
+    real = solver.release
+
+    def recording(problem, design, grid, options, *, hold=False):
+        budgets.append(options.release)
+        return real(problem, design, grid, options, hold=hold)
+
+    monkeypatch.setattr(ocp_tasks, "release", recording)
+    monkeypatch.setattr(accuracy, "CONVERGENCE_SPLIT", (0.0, 1.0))
+    options = replace(COARSE, single_release=replace(COARSE.final_release, max_cpu_s=33.0), final_rounds=1)
+    name = coarse_solution.name
+    toward_requirement({name: (coarse_solution, {"apex_error": 1e-6, "cost_rel_error": 1e-12})}, options)
+    assert budgets == [options.single_release]
+    budgets.clear()
+    toward_requirement({name: (coarse_solution, {"apex_error": 5e-4, "cost_rel_error": 1e-12})}, options)
+    assert budgets and set(budgets) == {options.final_release}
+
+
 def test_with_a_pool_each_optimum_is_refined_in_its_own_chain(coarse_solution, monkeypatch):
     """With a pool, `refine` hands each optimum to its own chain (the chains at once, all on the one pool), the
     longest chains first (a finer mesh needed, then a miss of the requirement), and returns every chain's result."""

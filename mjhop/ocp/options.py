@@ -132,6 +132,13 @@ class SolverOptions:
     refinements 0.5777 against 0.5799), ballscrew SEA C_mech's 0.08798 against 0.08801, every other optimum
     the same, the stage 123 s against 200 s. The same barrier on every release moved two other optima to
     dearer ones (frictionless SEA C_mech +1.1 %, ballscrew SEA C_therm +0.2 %), so it is the refinement's only.
+
+    final_release: each final local refinement's IPOPT call (`accuracy.toward_requirement`), where a try that
+    stops gives way to the next one; single_release: such a call that is its optimum's only try (an optimum
+    within the requirement whose refinement is local), which has none to give way to, so its CPU limit leaves
+    room for a slower machine: frictionless SEA C_el's (the 7.7 % that takes its spring to k = 1000) took 14.4
+    CPU s in 413 iterations while the reference solve ran at 5.08 ms per iteration, and the slowest hour
+    measured ran at 7.42 ms, so the 20 s of the other tries is too close.
     """
 
     grid: Grid = Grid((24, 20, 24))
@@ -157,6 +164,7 @@ class SolverOptions:
     refine_mu_init: float = 1e-5  # the same for the refinement on refine_grid (fallbacks.refine_many)
     local_refine_rounds: int = 2  # then local refinements where it still misses (see refine_locally_many)
     final_release: Budget = Budget(2000, 20.0)  # each final local refinement (accuracy.toward_requirement)
+    single_release: Budget = Budget(2000, 40.0)  # a final local refinement that is its optimum's only try
     final_rounds: int = 4  # rounds of those refinements at most (see accuracy.toward_requirement)
     tol: float = 1e-8
     stage_tol: float | None = None  # IPOPT's tol on every continuation stage but the last (None: tol)

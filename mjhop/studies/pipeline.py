@@ -179,7 +179,8 @@ def refinement_computation(options: SolverOptions) -> str:
         f"{dict(verdicts.REINTEGRATION_UNIFORM)}: grid={options.refine_grid!r} from barrier "
         f"{options.refine_mu_init!r}, budget={options.release!r}, local "
         f"rounds {options.local_refine_rounds} at share {fallbacks.LOCAL_SHARE}, split {fallbacks.LOCAL_SPLIT}; "
-        f"final on {options.final_release!r}, {options.final_rounds} rounds of "
+        f"final on {options.final_release!r} (a lone try on {options.single_release!r}), {options.final_rounds} "
+        "rounds of "
         f"{'; '.join(str(t) for t in accuracy.FINAL_TRIES)}, the optima within the requirement refined where "
         f"{accuracy.CONVERGENCE_SPLIT} of the intervals split)"
     )

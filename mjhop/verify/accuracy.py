@@ -223,7 +223,8 @@ def toward_requirement(
     that miss the requirement by little (`far_miss` below 1), and of those that meet it where the refinement is local
     (`CONVERGENCE_SPLIT`: their first round is the first try alone), each solved again on its mesh refined locally: per
     round, the `FINAL_TRIES` in order until one converges to a result no dearer than the best so far by more than `tol`
-    (below; `fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`; an optimum's next round
+    (below; `fallbacks.refine_locally_tried`, one IPOPT call each on `options.final_release`, or on
+    `options.single_release` where it is the optimum's only try; an optimum's next round
     starts with the try that worked last), up to `options.final_rounds` rounds, each from the last round's result while
     that misses the requirement (an optimum within it gets one round: in a whole study a second one moved none of the
     frictionless SEA optima by 1e-3, at 7-46 s each, and frictionless PEA C_mech by -0.45 %, 16 s on 652 intervals,
@@ -252,7 +253,10 @@ def toward_requirement(
     todo = {key: current[key] for key in sorted(short | local)}
     if not todo:
         return {}
-    final_options = replace(options, release=options.final_release)
+    budgets = {
+        True: replace(options, release=options.single_release),
+        False: replace(options, release=options.final_release),
+    }
     key_of = {s.name: key for key, (s, _) in todo.items()}
     best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
@@ -267,9 +271,13 @@ def toward_requirement(
 
     for _ in range(options.final_rounds):
         tries = {s.name: order[key] for key, s in starts.items()}
-        refined = refine_locally_tried(
-            starts.values(), tries, final_options, jobs=jobs, pool=pool, progress=progress, accept=not_dearer
-        )
+        refined = {}
+        for lone, budget in budgets.items():  # a lone try, with no next one to give way to, on its own budget
+            group = [s for s in starts.values() if (len(tries[s.name]) == 1) == lone]
+            if group:
+                refined |= refine_locally_tried(
+                    group, tries, budget, jobs=jobs, pool=pool, progress=progress, accept=not_dearer
+                )
         starts = {}
         for name, (new, how) in refined.items():
             key = key_of[name]
