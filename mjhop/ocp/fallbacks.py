@@ -221,7 +221,7 @@ def refine_locally_tried(
             todo = [(name, tries[name][depth]) for name in pending if name not in out and depth < len(tries[name])]
             if not todo:
                 break
-            tasks = [_local_task(pending[name], how, options) for name, how in todo]
+            tasks = [local_task(pending[name], how, options) for name, how in todo]
             outcomes = map_tasks(tasks, workers, "local mesh refinement", progress)
             for (name, how), got in zip(todo, outcomes, strict=True):
                 attempts[name].append(got.record)
@@ -234,7 +234,9 @@ def refine_locally_tried(
     return out
 
 
-def _local_task(solution: Solution, how: LocalTry, options: SolverOptions) -> Task:
+def local_task(solution: Solution, how: LocalTry, options: SolverOptions) -> Task:
+    """The release task of one local refinement (`LocalTry`): `solution` solved again from itself on its mesh refined
+    as `how` says, on `options`' release budget, with MUMPS's scaling flipped where `how.rescaled`."""
     grid = mesh.refined_grid(solution, share=how.share, split=how.split, below=how.below)
     scaling = options.mumps_permuting_scaling != how.rescaled
     return Task(

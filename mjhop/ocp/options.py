@@ -136,9 +136,10 @@ class SolverOptions:
     final_release: each final local refinement's IPOPT call (`accuracy.toward_requirement`), where a try that
     stops gives way to the next one; single_release: such a call that is its optimum's only try (an optimum
     within the requirement whose refinement is local), which has none to give way to, so its CPU limit leaves
-    room for a slower machine: frictionless SEA C_el's (the 7.7 % that takes its spring to k = 1000) took 14.4
-    CPU s in 413 iterations while the reference solve ran at 5.08 ms per iteration, and the slowest hour
-    measured ran at 7.42 ms, so the 20 s of the other tries is too close.
+    room for a slower machine: frictionless SEA C_el's (the 7.7 % that takes its spring to k = 1000) took
+    14.4-16.4 CPU s in 413 iterations while the reference solve ran at about 5 ms per iteration
+    (`tools/final_tries.py`), and the slowest hour measured ran at 7.42 ms, so the 20 s of the other tries is
+    too close.
     """
 
     grid: Grid = Grid((24, 20, 24))
