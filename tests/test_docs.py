@@ -27,6 +27,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     code = {mode: rb.controller_fingerprint(mode) for mode in rb.MODES}
     old = [name for name, row in rows.items() if row.get("controllers") != code]
     assert not old, f"computed with another controller's code: {old}"
+    summarised = [n for n, row in rows.items() if row.get("summary_code") != rb.summary_fingerprint()]
+    assert not summarised, f"Monte Carlo numbers summarised by other code than today's: {summarised}"
     tuning = WeightTuning().record()
     retuned = [n for n, row in rows.items() if {k: row.get("lqr_weights", {}).get(k) for k in tuning} != tuning]
     assert not retuned, f"the LQR's weight was picked with other tuning settings: {retuned}"

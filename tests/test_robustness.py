@@ -201,6 +201,35 @@ def test_the_summary_tells_a_low_miss_from_a_high_one():
     assert (s["on_target_fall_steady"], s["missed_high_steady"], s["missed_low_steady"]) == (0.25, 0.25, 0.25)
 
 
+def test_the_apex_band_counts_hops_three_on_apart_from_all_hops():
+    """on_target_steady counts only hops STEADY_FROM + 1 on, on_target every hop, both against the apex
+    height's band: a first hop 10 % high (before any hop-to-hop correction can act) leaves the run on target
+    over hops 3-H and off it over all hops; a fourth hop 10 % high, off both."""
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    apex = np.full((3, 6), 1.3)
+    apex[1, 0] *= 1.10
+    apex[2, 3] *= 1.10
+    n = len(apex)
+    runs = rb.Runs(np.zeros((n, 10)), np.full(n, 6), apex, np.zeros((n, 6, 3)), np.zeros(n), 1, 1.0)
+    s = rb.summary(runs, sol, 6)
+    assert s["on_target_steady"] == pytest.approx(2 / 3)
+    assert s["on_target"] == pytest.approx(1 / 3)
+
+
+def test_the_summary_fingerprint_follows_the_summary_code(monkeypatch):
+    """A published row records the fingerprint of the code that summarised its runs: a changed band or a
+    changed first steady hop changes it (so the rows are summarised again), the fingerprints of the
+    controllers' code do not move with it."""
+    before, controllers = rb.summary_fingerprint(), rb.controller_fingerprint("lqr")
+    monkeypatch.setattr(rb, "ON_TARGET", rb.ON_TARGET * 2)
+    assert rb.summary_fingerprint() != before
+    monkeypatch.undo()
+    monkeypatch.setattr(rb, "STEADY_FROM", rb.STEADY_FROM + 1)
+    assert rb.summary_fingerprint() != before
+    monkeypatch.undo()
+    assert rb.summary_fingerprint() == before and rb.controller_fingerprint("lqr") == controllers
+
+
 def test_the_steady_p95_by_side_leaves_the_other_sides_hops_on_the_apex():
     """`steady_p95_by_side`: with every hop of one side put on the apex, the steady p95 is that of the other
     side's errors alone, so 10 % of the steady hops 5 % too low and none too high give a low-side p95 of 5 %

@@ -1,7 +1,7 @@
 """The robustness study over the 18 optima: nominal hops, Monte Carlo, return-map multipliers, per controller.
 
 python tools/robustness_study.py [--optima models/optima] [--out results/robustness] [--samples 200]
-    [--lqr-samples N] [--hops 20] [--floor-draws 20]
+    [--lqr-samples N] [--hops 20] [--floor-draws 20] [--runs results/robustness-runs]
 
 Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.sim.control`: SEA
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
@@ -14,7 +14,9 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
    optimiser's;
 2. Monte Carlo: SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f; seed 0), HOPS hops, each
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
-   and over hops 3-H, steady apex error p95, cost and cost-per-energy increase);
+   and over hops 3-H, steady apex error p95, cost and cost-per-energy increase); the runs are kept in
+   RUNS/<optimum>/<controller> (chunks keyed by what they were computed from), so a changed summary
+   (`robustness.summary_fingerprint`, recorded in the row) summarises them again without simulating them;
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
 4. return-map multipliers: open loop from the variational equations and from MuJoCo, and where the two differ,
    MuJoCo on a stiffer floor at smaller difference steps (`stability.compare_maps`), and the closed loop in
@@ -51,7 +53,7 @@ from rich.progress import Progress
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.sim import batch, lqr
-from mjhop.solution import load_dir
+from mjhop.solution import load, load_dir
 from mjhop.studies import floor, stability
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning, tune_weights
@@ -105,11 +107,13 @@ def _tuning_multiplier(tuned: dict, timestep: float) -> float | None:
     return tuned["multiplier"].get(f"{tuned['scale']:g}")
 
 
-def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None) -> dict:
+def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None, runs: Path | None = None) -> dict:
     """One optimum's row, with samples[mode] Monte Carlo draws per controller; with `previous` (a row of the
-    same optimum), only the controllers whose code changed are computed again, and a Monte Carlo of another
-    size is run again."""
+    same optimum), only the controllers whose code changed are computed again, a Monte Carlo of another
+    size is run again, and every Monte Carlo is summarised again where the summary's code changed. runs: the
+    folder of the optimum's saved Monte Carlo runs (`monte_carlo_runs`)."""
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
+    summary_code = rb.summary_fingerprint()
     if previous is None or previous.get("content_sha256") != sol.content_sha256():
         previous = {"nominal": {}, "monte_carlo": {}, "multipliers": {}}
         out: dict = {"motor_constant": {f"{e:+.0%}": rb.motor_constant_effect(sol, e) for e in (-0.05, 0.05)}}
@@ -138,6 +142,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
             "converged": sol.converged,
             "content_sha256": sol.content_sha256(),
             "controllers": fingerprints,
+            "summary_code": summary_code,
             "cost": sol.cost,
             "k": sol.k,
             "n": sol.n,
@@ -157,12 +162,13 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         else previous["nominal_at_monte_carlo_step"]
     )
     out["monte_carlo"] = {}
+    summarise = previous.get("summary_code") != summary_code
     for mode in CONTROLLERS:
-        if mode in redo or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]:
-            runs = rb.simulate(sol, rb.monte_carlo(samples[mode], 0, rb.DEFAULT_SPREAD), options[mode])
-            out["monte_carlo"][mode] = rb.summary(runs, sol, hops)
+        if mode in redo or summarise or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]:
+            made = monte_carlo_runs(sol, samples[mode], options[mode], runs)
+            out["monte_carlo"][mode] = rb.summary(made, sol, hops)
             if mode == "lqr":  # the p95 verdict's sides, from the same runs (`p95_verdict`)
-                out["p95_sides"] = rb.steady_p95_by_side(runs, sol)
+                out["p95_sides"] = rb.steady_p95_by_side(made, sol)
         else:
             out["monte_carlo"][mode] = previous["monte_carlo"][mode]
             if mode == "lqr" and "p95_sides" in previous:
@@ -177,6 +183,26 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None)
         out["single_failures_lqr"] = previous["single_failures_lqr"]
         out["reach"] = previous["reach"] if "reach" in previous else reach(sol, options["lqr"])
     return out
+
+
+def monte_carlo_runs(sol, samples: int, options: rb.StudyOptions, runs: Path | None) -> rb.Runs:
+    """The Monte Carlo's runs (seed 0, `robustness.DEFAULT_SPREAD`) under options.mode; with `runs` (the
+    optimum's folder of saved runs), resumed from and saved to runs/MODE in chunks, each keyed by what it was
+    computed from (`robustness.run_study`), so a new summary of unchanged runs does not simulate them again."""
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
+    if runs is None:
+        return rb.simulate(sol, errors, options)
+    source = runs / f"{sol.name}.json"  # the runs' own copy of their optimum: run_study loads it by path
+    if not _same_solution(source, sol):
+        sol.save(runs)
+    return rb.run_study(source, errors, options, runs / options.mode)
+
+
+def _same_solution(path: Path, sol) -> bool:
+    try:
+        return load(path).content_sha256() == sol.content_sha256()
+    except (OSError, ValueError):
+        return False
 
 
 def nominal_lqr(sol, options: rb.StudyOptions, previous: dict | None) -> dict:
@@ -422,19 +448,20 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
 
 
 def _bands_section(results: dict) -> list[str]:
-    """On target three ways per controller: the check's (the fall-height band, hops 3 on), the fall-height band
-    over all hops (hop 1 and 2 too, before the per-hop correction has acted) and the apex-height band over all
-    hops (5 % of the apex height: four times the fall height's band on a PEA optimum, about eight on a SEA one)."""
+    """On target four ways per controller: the fall-height band and the apex-height band (5 % of the apex
+    height: four times the fall height's band on a PEA optimum, about eight on a SEA one), each over hops 3 on
+    (the check's count is the fall height's) and over all hops (hops 1 and 2 too, before the per-hop correction
+    has acted)."""
     lines = [
         "",
-        "On target, counted three ways (`robustness.summary`): within 5 % of the fall height over hops 3-20 (the "
+        "On target, counted four ways (`robustness.summary`): within 5 % of the fall height over hops 3-20 (the "
         "check's count, above) / within 5 % of the fall height over all hops / within 5 % of the apex height over "
-        "all hops.",
+        "hops 3-20 / within 5 % of the apex height over all hops.",
         "",
         "| optimum | open loop | baseline | LQR |",
         "|---|---|---|---|",
     ]
-    counts = ("on_target_fall_steady", "on_target_fall", "on_target")
+    counts = ("on_target_fall_steady", "on_target_fall", "on_target_steady", "on_target")
     for name, r in results.items():
         cells = [" / ".join(_pct(r["monte_carlo"][mode][key]) for key in counts) for mode in CONTROLLERS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -622,6 +649,12 @@ def main() -> None:
     ap.add_argument("--lqr-samples", type=int, help="draws under the LQR (default: --samples)")
     ap.add_argument("--hops", type=int, default=20)
     ap.add_argument("--floor-draws", type=int, default=FLOOR_DRAWS, help="draws re-optimised for the cost floor")
+    ap.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("results/robustness-runs"),
+        help="folder of the saved Monte Carlo runs, resumed from and kept per optimum and controller",
+    )
     args = ap.parse_args()
     for name in ("samples", "lqr_samples", "hops", "floor_draws"):
         value = getattr(args, name)
@@ -635,11 +668,13 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
     measure = rb.measurement_fingerprint()
+    summary_code = rb.summary_fingerprint()
     for name in [n for n in order if n in sols]:
         row = results.get(name, {})
         if (
             row.get("content_sha256") == sols[name].content_sha256()
             and row.get("controllers") == fingerprints
+            and row.get("summary_code") == summary_code
             and _tuned_as(row, TUNING)
             and "reach" in row
             and row["multipliers"].get("lqr MuJoCo timestep") == rb.NOMINAL_TIMESTEP
@@ -648,7 +683,7 @@ def main() -> None:
         ):
             continue
         t0 = time.perf_counter()
-        results[name] = study(sols[name], samples, args.hops, row or None)
+        results[name] = study(sols[name], samples, args.hops, row or None, args.runs / name)
         results[name]["wall_s"] = time.perf_counter() - t0
         results[name]["mujoco"] = mujoco.__version__  # also in the fingerprints: shown for the reader
         print(name, f"{results[name]['wall_s']:.0f} s", flush=True)

@@ -372,8 +372,9 @@ def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int 
 def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
     """A study's numbers, each over the runs.
 
-    survival: all hops, of any height. on_target: all hops, every apex within ON_TARGET of the apex height.
-    on_target_fall / on_target_fall_steady: every apex within ON_TARGET of the fall height (apex minus the
+    survival: all hops, of any height. on_target / on_target_steady: every apex within ON_TARGET of the apex
+    height, over all hops / over hops STEADY_FROM + 1 to H. on_target_fall / on_target_fall_steady: every apex
+    within ON_TARGET of the fall height (apex minus the
     optimum's touchdown body height: the same band for a PEA, which touches down near y = 1.00, and a SEA,
     near 1.13), over all hops / over hops STEADY_FROM + 1 to H. apex_error_p95 (all apexes) and
     apex_error_p95_steady (hops STEADY_FROM + 1 to H), relative to the apex height. cost_increase_median:
@@ -412,6 +413,7 @@ def summary(runs: Runs, solution: Solution, hops: int) -> dict[str, float]:
         "missed_low_steady": float(np.mean(missed & (worst < 0))) if n else math.nan,
         "missed_high_steady": float(np.mean(missed & (worst > 0))) if n else math.nan,
         "on_target": within(apex_err),
+        "on_target_steady": within(apex_err, STEADY_FROM),
         "on_target_fall": within(fall_err),
         "on_target_fall_steady": within(fall_err, STEADY_FROM),
         "apex_error_p95": _p95(apex_err),
@@ -433,6 +435,22 @@ def steady_p95_by_side(runs: Runs, solution: Solution) -> dict[str, float]:
     height = solution.params.apex_height
     deviation = (runs.apex[:, STEADY_FROM:] - height) / height
     return {"low": _p95(np.maximum(-deviation, 0.0)), "high": _p95(np.maximum(deviation, 0.0))}
+
+
+SUMMARY_CODE = ("summary", "steady_p95_by_side", "_p95", "_median", "_finite_mean")
+"""The functions that turn a study's runs into the numbers a published row holds (with ON_TARGET and
+STEADY_FROM: `summary_fingerprint`)."""
+
+
+def summary_fingerprint() -> str:
+    """The fingerprint of the code that summarises a study's runs (SUMMARY_CODE and its constants,
+    `code_fingerprint`): a published row records it, so a new count or a changed band shows its Monte Carlo
+    numbers as stale even where the runs themselves are not."""
+    import inspect
+
+    module = globals()
+    constants = f"ON_TARGET = {ON_TARGET!r}\nSTEADY_FROM = {STEADY_FROM!r}"
+    return code_fingerprint(constants, *(inspect.getsource(module[name]) for name in SUMMARY_CODE))
 
 
 def _p95(a: np.ndarray) -> float:
