@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from mjhop.solution import load, load_dir
-from mjhop.studies import floor
+from mjhop.studies import floor, stability
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
 from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_met, steady_p95_met
@@ -51,8 +51,13 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     measure = rb.measurement_fingerprint()
     remeasure = [n for n, row in rows.items() if row["multipliers"].get("measure") != measure]
     assert not remeasure, f"multipliers measured by other code than today's: {remeasure}"
-    coarse = [n for n, row in rows.items() if row["multipliers"].get("lqr MuJoCo timestep") != rb.NOMINAL_TIMESTEP]
-    assert not coarse, f"the LQR's closed-loop multiplier at another step than NOMINAL_TIMESTEP: {coarse}"
+    coarse = [
+        n
+        for n, row in rows.items()
+        if {row["multipliers"].get(f"{m} MuJoCo timestep") for m in ("tracking", "lqr")}
+        != {stability.CLOSED_LOOP_TIMESTEP}
+    ]
+    assert not coarse, f"a closed-loop multiplier at another step than CLOSED_LOOP_TIMESTEP: {coarse}"
     over_p95 = [n for n, row in rows.items() if not steady_p95_met(row["monte_carlo"]["lqr"]["apex_error_p95_steady"])]
     sideless = [n for n in over_p95 if "p95_sides" not in rows[n]]
     assert not sideless, f"a steady p95 over its bound without its p95 by side: {sideless}"

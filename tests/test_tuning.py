@@ -10,6 +10,8 @@ from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning, tune_weights
 from tests.conftest import OPTIMA
 
+FAST_MULTIPLIER = 2.5e-4  # the multiplier at a coarser step than the study's: these tests check the rule
+
 
 def test_the_weight_tuning_picks_the_first_scale_that_meets_the_goals():
     """The rule of `WeightTuning`: the chosen scale is the first that puts enough runs on target, keeps their
@@ -18,7 +20,7 @@ def test_the_weight_tuning_picks_the_first_scale_that_meets_the_goals():
     does, the default or one within the cost limit whose share on target beats the default's by the margin.
     The row records the settings it was tuned with and every measurement the choice rests on."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
-    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3)
+    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3, multiplier_timestep=FAST_MULTIPLIER)
     tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
     assert tuned["scale"] in tuning.scales and tuned.items() >= tuning.record().items()
     shares, ratios, mults = tuned["on_target"], tuned["nominal_cost_ratio"], tuned["multiplier"]
@@ -45,7 +47,9 @@ def test_a_scale_whose_closed_loop_is_too_slow_is_passed_over():
     """The multiplier goal acts: with a bound no closed loop can meet, no scale meets the goals and the
     multiplier is measured for every scale that met the other two."""
     sol = load(OPTIMA / "frictionless-sea-el.json")
-    tuning = WeightTuning(scales=(0.1, 10.0), samples=4, hops=3, max_multiplier=1e-9)
+    tuning = WeightTuning(
+        scales=(0.1, 10.0), samples=4, hops=3, max_multiplier=1e-9, multiplier_timestep=FAST_MULTIPLIER
+    )
     tuned = tune_weights(sol, tuning, rb.StudyOptions(threads=1))
     assert set(tuned["on_target"]) == {"0.1", "10"}
     for s, share in tuned["on_target"].items():
@@ -86,6 +90,27 @@ def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
     assert tuned["check_timestep"] == 5e-4
 
 
+def test_the_multiplier_goal_is_judged_at_its_own_step():
+    """A scale's multiplier is that of the closed loop at `multiplier_timestep` (where MuJoCo's hop map is
+    smooth over the difference step, `stability.CLOSED_LOOP_TIMESTEP` by default), not at the nominal check's
+    step; the row records it."""
+    from dataclasses import replace
+
+    from mjhop.sim.lqr import Weights
+    from mjhop.studies.stability import CLOSED_LOOP_TIMESTEP
+    from mjhop.studies.tuning import largest_multiplier
+
+    assert WeightTuning().multiplier_timestep == CLOSED_LOOP_TIMESTEP
+    sol = load(OPTIMA / "frictionless-sea-el.json")
+    tuning = WeightTuning(scales=(0.1,), samples=2, hops=3, multiplier_timestep=5e-4, cost_increase_limit=10.0)
+    study = rb.StudyOptions(threads=1)
+    tuned = tune_weights(sol, tuning, study)
+    lqr = replace(study, mode="lqr", hops=3, weights=replace(Weights(), scale=0.1))
+    assert tuned["multiplier"]["0.1"] == largest_multiplier(sol, replace(lqr, timestep=5e-4))
+    assert tuned["multiplier"]["0.1"] != largest_multiplier(sol, replace(lqr, timestep=tuning.check_timestep))
+    assert tuned["multiplier_timestep"] == 5e-4
+
+
 @pytest.mark.parametrize(
     "bad",
     [
@@ -96,6 +121,7 @@ def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
         {"margin": -0.1},
         {"max_multiplier": 0},
         {"check_timestep": 0.0},
+        {"multiplier_timestep": -1e-5},
         {"cost_increase_limit": float("nan")},
         {"cost_increase_limit_mech": float("inf")},
     ],

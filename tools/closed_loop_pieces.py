@@ -6,7 +6,7 @@ the study reports), central across c = 0 (the piece and its mirror image), and o
 study's law started at c = -C0 and +C0 from the nominal apex: c after the hop, and the apex error.
 
 python tools/closed_loop_pieces.py [--optima models/optima] [--study docs/robustness/robustness.json]
-    [--timestep 2.5e-4] [--step 1e-3] [--c0 0.01] [--jobs 2] [NAME ...]
+    [--timestep 1.25e-5] [--step 1e-3] [--c0 0.01] [--jobs 2] [NAME ...]
 
 The LQR at the weight scale the robustness study picked (`closed_loop_convergence.study_scales`); the study's
 multiplier is the "own side" column's largest (`verdicts.ROBUSTNESS`, at most 0.5). Where the stance torque
@@ -69,7 +69,7 @@ def row(path: str, scale: float, timestep: float, step: float, c0: float) -> str
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_study_arguments(ap)
-    ap.add_argument("--timestep", type=float, default=rb.NOMINAL_TIMESTEP)
+    ap.add_argument("--timestep", type=float, default=stability.CLOSED_LOOP_TIMESTEP)
     ap.add_argument("--step", type=float, default=1e-3, help="the apex error the differences are taken over [l0]")
     ap.add_argument("--c0", type=float, default=0.01, help="the correction the one-hop runs start from")
     args = ap.parse_args()

@@ -8,7 +8,7 @@ frictionless-pea-mech, frictionless-sea-el) and each `lqr.Weights.scale`: the no
 (at `robustness.NOMINAL_TIMESTEP`) against the optimiser's, and the Monte Carlo (SAMPLES draws, 5 % errors,
 seed SEED, 20 hops, dt 1e-3) share of runs on target over hops 3-20 and median cost increase, per run and per unit
 of fall energy (the study's measure); with --multipliers, the closed loop's largest return-map multiplier at
-`robustness.NOMINAL_TIMESTEP` (`tuning.largest_multiplier`, as the weight tuning measures it). Writes
+`stability.CLOSED_LOOP_TIMESTEP` (`tuning.largest_multiplier`, as the weight tuning measures it). Writes
 OUT/lqr_tradeoff.png (cost ratio against on target, one line per optimum) and OUT/lqr_tradeoff.md (the table).
 """
 
@@ -22,6 +22,7 @@ from mjhop.fileio import atomic_write_text
 from mjhop.sim import lqr
 from mjhop.solution import load
 from mjhop.studies import robustness as rb
+from mjhop.studies import stability
 from mjhop.studies.tuning import largest_multiplier
 
 DEFAULT = ("frictionless-pea-therm", "frictionless-pea-mech", "frictionless-sea-el")
@@ -30,7 +31,8 @@ DEFAULT = ("frictionless-pea-therm", "frictionless-pea-mech", "frictionless-sea-
 def point(sol, scale: float, samples: int, seed: int, multiplier: bool) -> dict:
     """One scale's nominal hop (20 hops at `robustness.NOMINAL_TIMESTEP`, where a grazing touchdown is
     resolved as the study checks it), Monte Carlo (at the study's dt 1e-3) and, if `multiplier`, the closed
-    loop's largest multiplier at the nominal hop's step (None where not measured or a perturbed hop fails)."""
+    loop's largest multiplier at `stability.CLOSED_LOOP_TIMESTEP` (None where not measured or a perturbed hop
+    fails)."""
     opts = rb.StudyOptions(mode="lqr", hops=20, weights=lqr.Weights(scale=scale))
     checked = replace(opts, timestep=rb.NOMINAL_TIMESTEP)
     nominal = rb.nominal(sol, checked)
@@ -42,7 +44,9 @@ def point(sol, scale: float, samples: int, seed: int, multiplier: bool) -> dict:
         "on_target": mc["on_target_fall_steady"],
         "cost_increase": mc["cost_increase_median"],
         "cost_per_energy_increase": mc["cost_per_energy_increase_median"],
-        "multiplier": largest_multiplier(sol, checked) if multiplier else None,
+        "multiplier": largest_multiplier(sol, replace(opts, timestep=stability.CLOSED_LOOP_TIMESTEP))
+        if multiplier
+        else None,
     }
 
 
@@ -78,10 +82,11 @@ def main() -> None:
         f"{' --multipliers' if args.multipliers else ''}`: nominal per-hop cost over 20 hops against the "
         "optimiser's, the Monte Carlo share on target (hops 3-20, 5 % of the fall height) and median cost increase "
         "(per run, and per unit of fall energy as the study measures it), and the closed loop's largest "
-        f"multiplier where measured, per `lqr.Weights.scale` (MuJoCo: the nominal hop and the multiplier at dt "
+        f"multiplier where measured, per `lqr.Weights.scale` (MuJoCo: the nominal hop at dt "
         f"{rb.NOMINAL_TIMESTEP:g}, "
-        "`robustness.NOMINAL_TIMESTEP`, where the study checks it, the Monte Carlo at 1e-3; frictionless-pea-"
-        "therm's nominal hop is resolved only at finer steps, `robustness.RESOLUTION`).",
+        "`robustness.NOMINAL_TIMESTEP`, where the study checks it, the multiplier at dt "
+        f"{stability.CLOSED_LOOP_TIMESTEP:g}, `stability.CLOSED_LOOP_TIMESTEP`, the Monte Carlo at 1e-3; "
+        "frictionless-pea-therm's nominal hop is resolved only at finer steps, `robustness.RESOLUTION`).",
         "",
         f"LQR code: `{rb.controller_fingerprint('lqr')}` (`robustness.controller_fingerprint`).",
         "",

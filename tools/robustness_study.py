@@ -20,7 +20,7 @@ PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) 
 3. the motor constant K apart (it changes only the thermal cost): the costs' change at K -5 % and +5 %;
 4. return-map multipliers: open loop from the variational equations and from MuJoCo, and where the two differ,
    MuJoCo on a stiffer floor at smaller difference steps (`stability.compare_maps`), and the closed loop in
-   MuJoCo under the baseline (dt 1e-3) and the LQR (at `robustness.NOMINAL_TIMESTEP`);
+   MuJoCo under the baseline and the LQR (at `stability.CLOSED_LOOP_TIMESTEP`);
 5. every single-parameter error of +-10 % under the LQR, HOPS hops: the runs that fail;
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
@@ -71,7 +71,7 @@ def multipliers(
     sol, redo: set[str], previous: dict, options: dict[str, rb.StudyOptions], step: dict[str, float], tuned: dict
 ) -> dict:
     """The largest multipliers: open loop (variational and MuJoCo, `stability.compare_maps`), and the closed loop
-    under the baseline and the LQR in MuJoCo at step[mode] (`check_steps`); those of controllers not in `redo`,
+    under the baseline and the LQR in MuJoCo at step[mode] (`multiplier_steps`); those of controllers not in `redo`,
     measured at that step by today's measurement code (`robustness.measurement_fingerprint`), are taken from
     `previous`, and the LQR's from its weight tuning (`tuned`) where that measured it at its scale, at that step."""
     measure = rb.measurement_fingerprint()
@@ -102,7 +102,7 @@ def multipliers(
 def _tuning_multiplier(tuned: dict, timestep: float) -> float | None:
     """The closed loop's largest multiplier at the chosen scale as the weight tuning measured it, if it did so
     at `timestep` (the same options as the study's: `tuning.tune_weights`)."""
-    if tuned.get("check_timestep") != timestep:
+    if tuned.get("multiplier_timestep") != timestep:
         return None
     return tuned["multiplier"].get(f"{tuned['scale']:g}")
 
@@ -173,7 +173,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None,
             out["monte_carlo"][mode] = previous["monte_carlo"][mode]
             if mode == "lqr" and "p95_sides" in previous:
                 out["p95_sides"] = previous["p95_sides"]
-    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, steps, tuned)
+    out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, multiplier_steps(), tuned)
     if "lqr" in redo:
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
         rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
@@ -219,10 +219,15 @@ def lqr_options(scale: float, hops: int) -> rb.StudyOptions:
 
 
 def check_steps(options: dict[str, rb.StudyOptions]) -> dict[str, float]:
-    """The time step of each closed-loop controller's multiplier, and of the baseline's nominal check: the
-    baseline at the Monte Carlo's, the LQR at `robustness.NOMINAL_TIMESTEP` (where its multiplier is
-    resolved)."""
+    """The time step of each controller's nominal check: the baseline at the Monte Carlo's, the LQR at
+    `robustness.NOMINAL_TIMESTEP` (the first of its ladder, `nominal_lqr`)."""
     return {"tracking": options["tracking"].timestep, "lqr": rb.NOMINAL_TIMESTEP}
+
+
+def multiplier_steps() -> dict[str, float]:
+    """The time step of each closed-loop controller's multiplier: `stability.CLOSED_LOOP_TIMESTEP`, where
+    MuJoCo's one-hop map is smooth over the difference step."""
+    return {mode: stability.CLOSED_LOOP_TIMESTEP for mode in ("tracking", "lqr")}
 
 
 def _tuned_as(row: dict, tuning: WeightTuning) -> bool:
@@ -375,8 +380,9 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         f"own central differences at {stability.DIFFERENCE_STEPS[0]:g}, which tell a hop that is not linear over "
         "that step in both models from one where MuJoCo's alone is not (`stability.compare_maps`); "
         "closed loop: central differences in MuJoCo under the controller "
-        f"(the baseline at dt 1e-3, the LQR at dt {rb.NOMINAL_TIMESTEP:g} as its nominal check: at 1e-3 its "
-        "multiplier moves with the difference step, `tools/closed_loop_convergence.py`), under the LQR piece "
+        f"(the baseline and the LQR at dt {stability.CLOSED_LOOP_TIMESTEP:g}, `stability.CLOSED_LOOP_TIMESTEP`: "
+        "at coarser steps the texture of MuJoCo's contact on the step grid moves the multiplier with the "
+        "difference step, `tools/hop_texture.py`, `tools/closed_loop_convergence.py`), under the LQR piece "
         "by piece of its per-hop correction (raising and lowering are two "
         "families, so the loop is piecewise linear at c = 0; `stability.closed_loop_map`), the largest piece, "
         "the correction's column of each piece a one-sided difference on the piece's own side (its mirror "
@@ -550,7 +556,7 @@ def _checks_section(results: dict) -> list[str]:
         f"optimiser's; Monte Carlo survival {b['survival']:.0%}, on target at least {b['on_target']:.0%}, steady "
         f"p95 at most {b['steady_p95']:.0%}, median cost-per-energy increase at most {b['cost_increase']:.0%} "
         f"(C_therm, C_el) / {b['cost_increase_mech']:.0%} (C_mech); closed-loop multiplier (dt "
-        f"{rb.NOMINAL_TIMESTEP:g}) at most {b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**"
+        f"{stability.CLOSED_LOOP_TIMESTEP:g}) at most {b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**"
         + (f": {', '.join(passed)}." if passed else "."),
         "",
         "| optimum | verdict |",
@@ -571,7 +577,8 @@ def _reach_section(results: dict) -> list[str]:
         f"and the median cost increase at most {TUNING.cost_increase_limit:+.0%} "
         f"({TUNING.cost_increase_limit_mech:+.0%} for C_mech) in those draws, "
         f"the nominal hop ({TUNING.hops} hops) at most {TUNING.cost_limit:g}x the optimiser's cost and the closed "
-        f"loop's largest multiplier at most {TUNING.max_multiplier:g}, both at dt {TUNING.check_timestep:g}; "
+        f"loop's largest multiplier at most {TUNING.max_multiplier:g}, at dt {TUNING.check_timestep:g} and "
+        f"{TUNING.multiplier_timestep:g}; "
         f"where none does, the default {TUNING.scales[0]:g} unless "
         f"a scale within the cost limit beats it on target by {TUNING.margin:.0%}). Misses: runs of the Monte "
         "Carlo above that survive off target, by the sign of "
@@ -677,7 +684,7 @@ def main() -> None:
             and row.get("summary_code") == summary_code
             and _tuned_as(row, TUNING)
             and "reach" in row
-            and row["multipliers"].get("lqr MuJoCo timestep") == rb.NOMINAL_TIMESTEP
+            and row["multipliers"].get("lqr MuJoCo timestep") == stability.CLOSED_LOOP_TIMESTEP
             and row["multipliers"].get("measure") == measure
             and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
         ):

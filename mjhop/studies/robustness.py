@@ -302,9 +302,7 @@ frictionless-pea-therm's nominal hop (100 hops) under the LQR costs 1.845x the o
 5e-4 and 1.05x at 2.5e-4 (ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step
 takes about 40 s. The Monte Carlo stays at 1e-3: frictionless-pea-therm's misses are not the step's (100 draws
 of seed 0 at 1e-3 / 2.5e-4 / 1.25e-4: on target 9 / 10 / 10 %, median cost 31x / 29x / 28x the optimiser's).
-The study's closed-loop multiplier under the LQR is measured at this step too: at 1e-3 it
-moves with the difference step where the torque saturates (knee-sea-therm 0.37, 0.74, 0.31, 0.23 at steps
-3e-4, 1e-3, 3e-3, 1e-2; at 2.5e-4 0.22, 0.28, 0.22, 0.30; `tools/closed_loop_convergence.py`)."""
+The closed loop's multiplier needs a finer step still (`stability.CLOSED_LOOP_TIMESTEP`)."""
 
 RESOLUTION = 0.01
 """A time step resolves an optimum's nominal hop when halving it moves the nominal per-hop cost by less than this

@@ -18,7 +18,7 @@ from mjhop.studies.robustness import (
     nominal,
     summary,
 )
-from mjhop.studies.stability import closed_loop_map
+from mjhop.studies.stability import CLOSED_LOOP_TIMESTEP, closed_loop_map
 from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_key
 
 NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cost's bound, x the optimiser's
@@ -40,12 +40,14 @@ class WeightTuning:
     `cost_increase_limit` (`cost_increase_limit_mech` for a C_mech optimum), its nominal hop costs at most
     `cost_limit` times the optimiser's, and the closed loop's largest return-map multiplier (MuJoCo, nominal)
     is at most `max_multiplier`: the four checks of `verdicts.ROBUSTNESS` that the weight decides, the Monte
-    Carlo at the study's Monte Carlo step, the nominal hop and the multiplier at `check_timestep` (the study's
-    `robustness.NOMINAL_TIMESTEP`, where they are resolved: at 1e-3, ballscrew-pea-therm's nominal hop at
+    Carlo at the study's Monte Carlo step, the nominal hop at `check_timestep` (the study's
+    `robustness.NOMINAL_TIMESTEP`, where it is resolved: at 1e-3, ballscrew-pea-therm's nominal hop at
     scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at 1.25e-4 1.003x; frictionless-pea-therm needs
-    finer still, `robustness.RESOLUTION`). The default is kept when it meets them; otherwise the first scale
-    in `scales` that does; where none does, the scale with the most runs on target among those whose nominal
-    hop costs at most `cost_limit` times the optimiser's, if it beats the default by at least `margin`. The
+    finer still, `robustness.RESOLUTION`), the multiplier at `multiplier_timestep` (the study's
+    `stability.CLOSED_LOOP_TIMESTEP`, where MuJoCo's hop map is smooth over the difference step). The default
+    is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the scale
+    with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
+    optimiser's, if it beats the default by at least `margin`. The
     weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the apex closer
     and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights the
     feed-forward harder wherever the simulation differs from the design model, which the cost goals keep from
@@ -66,6 +68,7 @@ class WeightTuning:
     cost_increase_limit_mech: float = COST_INCREASE_MECH
     max_multiplier: float = MAX_MULTIPLIER
     check_timestep: float = NOMINAL_TIMESTEP
+    multiplier_timestep: float = CLOSED_LOOP_TIMESTEP
 
     def __post_init__(self) -> None:
         if not self.scales or not all(math.isfinite(x) and x > 0 for x in self.scales):
@@ -75,10 +78,12 @@ class WeightTuning:
                 f"WeightTuning: samples = {self.samples} (need at least 1), hops = {self.hops} (need at least 3: "
                 "on target counts hops 3 on)"
             )
-        if not (self.margin >= 0 and self.cost_limit > 0 and self.max_multiplier > 0 and self.check_timestep > 0):
+        steps = (self.check_timestep, self.multiplier_timestep)
+        if not (self.margin >= 0 and self.cost_limit > 0 and self.max_multiplier > 0 and min(steps) > 0):
             raise ParameterError(
                 f"WeightTuning: margin {self.margin!r} needs 0 or more, cost_limit {self.cost_limit!r}, "
-                f"max_multiplier {self.max_multiplier!r} and check_timestep {self.check_timestep!r} positive numbers"
+                f"max_multiplier {self.max_multiplier!r}, check_timestep {self.check_timestep!r} and "
+                f"multiplier_timestep {self.multiplier_timestep!r} positive numbers"
             )
         if not (math.isfinite(self.cost_increase_limit) and math.isfinite(self.cost_increase_limit_mech)):
             raise ParameterError(
@@ -105,6 +110,7 @@ class WeightTuning:
             "cost_increase_limit_mech",
             "max_multiplier",
             "check_timestep",
+            "multiplier_timestep",
         )
         extra = {"scales": list(self.scales), "multiplier_measure": measurement_fingerprint()}
         return {f: getattr(self, f) for f in names} | extra
@@ -145,7 +151,7 @@ def tune_weights(
         multipliers[scale] = None
         cheap = increases[scale] <= tuning.cost_increase_for(solution.problem.cost_fn)
         if shares[scale] >= ON_TARGET_GOAL and cheap and ratios[scale] <= tuning.cost_limit:
-            multipliers[scale] = largest_multiplier(solution, checked)
+            multipliers[scale] = largest_multiplier(solution, replace(opts, timestep=tuning.multiplier_timestep))
             if multipliers[scale] is not None and multipliers[scale] <= tuning.max_multiplier:
                 met = scale
                 break
