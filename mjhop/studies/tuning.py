@@ -53,10 +53,11 @@ class WeightTuning:
     feed-forward harder wherever the simulation differs from the design model, which the cost goals keep from
     eating the optimum's saving.
 
-    The scales run from the default outwards, the lighter first, because the multiplier is not monotonic in
-    the scale while the cost rises with it: on ballscrew-sea-therm (200 draws, `tools/lqr_tradeoff.py
-    --seed 1 --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1
-    and the multiplier is 0.435, 0.558, 0.631, 0.420, so only the lighter scale 0.03 meets both bounds."""
+    The scales run from the default outwards, the lighter first, because the cost rises with the scale while
+    the multiplier need not fall: on ballscrew-sea-therm (200 draws, `tools/lqr_tradeoff.py --seed 1
+    --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1 and the
+    multiplier is 0.245, 0.198, 0.244, 0.266 (dt 1.25e-5), so of two scales that meet the goals the lighter
+    is the cheaper."""
 
     scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0)
     seed: int = 1
