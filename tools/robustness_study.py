@@ -648,6 +648,20 @@ def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
     ]
 
 
+def _fresh(row: dict, sol, fingerprints: dict, summary_code: str, measure: str, samples: dict[str, int]) -> bool:
+    """Whether a published row is of this optimum, today's code and settings, and these sample sizes."""
+    return (
+        row.get("content_sha256") == sol.content_sha256()
+        and row.get("controllers") == fingerprints
+        and row.get("summary_code") == summary_code
+        and _tuned_as(row, TUNING)
+        and "reach" in row
+        and row["multipliers"].get("lqr MuJoCo timestep") == stability.CLOSED_LOOP_TIMESTEP
+        and row["multipliers"].get("measure") == measure
+        and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--optima", type=Path, default=Path("models/optima"))
@@ -676,25 +690,20 @@ def main() -> None:
     fingerprints = {mode: rb.controller_fingerprint(mode) for mode in CONTROLLERS}
     measure = rb.measurement_fingerprint()
     summary_code = rb.summary_fingerprint()
-    for name in [n for n in order if n in sols]:
-        row = results.get(name, {})
-        if (
-            row.get("content_sha256") == sols[name].content_sha256()
-            and row.get("controllers") == fingerprints
-            and row.get("summary_code") == summary_code
-            and _tuned_as(row, TUNING)
-            and "reach" in row
-            and row["multipliers"].get("lqr MuJoCo timestep") == stability.CLOSED_LOOP_TIMESTEP
-            and row["multipliers"].get("measure") == measure
-            and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
-        ):
-            continue
-        t0 = time.perf_counter()
-        results[name] = study(sols[name], samples, args.hops, row or None, args.runs / name)
-        results[name]["wall_s"] = time.perf_counter() - t0
-        results[name]["mujoco"] = mujoco.__version__  # also in the fingerprints: shown for the reader
-        print(name, f"{results[name]['wall_s']:.0f} s", flush=True)
-        atomic_write_text(path, dumps(results, indent=1))
+    names = [n for n in order if n in sols]
+    with Progress() as progress:
+        rows = progress.add_task("rows", total=len(names))
+        for name in names:
+            row = results.get(name, {})
+            progress.update(rows, description=name)
+            if not _fresh(row, sols[name], fingerprints, summary_code, measure, samples):
+                t0 = time.perf_counter()
+                results[name] = study(sols[name], samples, args.hops, row or None, args.runs / name)
+                results[name]["wall_s"] = time.perf_counter() - t0
+                results[name]["mujoco"] = mujoco.__version__  # also in the fingerprints: shown for the reader
+                progress.console.print(name, f"{results[name]['wall_s']:.0f} s")
+                atomic_write_text(path, dumps(results, indent=1))
+            progress.advance(rows)
     results = {n: results[n] for n in order if n in results and n in sols}
     for name, row in results.items():  # a property of the optimum itself: cheap, always from the shipped one
         row["touchdown_foot_speed"] = lqr.touchdown_foot_speed(sols[name])
