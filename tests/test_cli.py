@@ -146,6 +146,22 @@ def test_robustness_json_reports_the_study(tmp_path):
     assert (tmp_path / "summary.json").exists() and list(tmp_path.glob("chunk-*.npz"))
 
 
+def test_robustness_text_says_the_share_on_target_by_both_bands():
+    """The text summary gives the share of runs on target from hop 3 on within both bands, the fall height's
+    (the robustness study's check) and the apex height's, as `robustness.summary` counts them."""
+    import json
+
+    args = ["robustness", "models/optima/frictionless-sea-el.json", "--param", "k=-0.1:0.1:2", "--hops", "4"]
+    text = runner.invoke(app, args)
+    data = json.loads(runner.invoke(app, [*args, "--json"]).output.strip().splitlines()[-1])
+    assert text.exit_code == 0, text.output
+    expected = (
+        f"on target from hop 3 {data['on_target_fall_steady']:.1%} (within 5% of the fall height) / "
+        f"{data['on_target_steady']:.1%} (of the apex height)"
+    )
+    assert expected in text.output
+
+
 def test_robustness_bad_arguments():
     res = runner.invoke(app, ["robustness", OPTIMUM, "--param", "q=0:1:2"])
     assert res.exit_code == 2 and "NAME=FROM:TO:COUNT" in res.output

@@ -205,7 +205,9 @@ def robustness(
         typer.echo(dumps(summary))
     else:
         typer.echo(
-            f"{sol.name}{not_optimum_note(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, apex "
+            f"{sol.name}{not_optimum_note(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, on "
+            f"target from hop {rb.STEADY_FROM + 1} {summary['on_target_fall_steady']:.1%} (within "
+            f"{rb.ON_TARGET:.0%} of the fall height) / {summary['on_target_steady']:.1%} (of the apex height), apex "
             f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "
             f"{_pct(summary['cost_increase_median'], '+.2%')}, "
             f"{summary['steps_per_s']:.3g} steps/s"
