@@ -204,10 +204,12 @@ def refine_locally_tried(
     pool: cf.Executor | None = None,
     progress: Progress | None = None,
     accept: Callable[[str, Solution], bool] | None = None,
+    own_options: Mapping[str, SolverOptions] | None = None,
 ) -> dict[str, tuple[Solution, LocalTry]]:
     """Each converged solution solved again from itself by the first of its `tries` ({name: tries in order})
     that converges to a result `accept(name, result)` takes (None: any), all solutions' first tries in
-    parallel, then the second tries of those whose first failed or was not taken, and so on. Returns {name:
+    parallel, then the second tries of those whose first failed or was not taken, and so on; a solution named
+    in `own_options` runs its tries on those options (another budget), the others on `options`. Returns {name:
     (refined solution, its record grown by every attempt, the try that made it)} for those that one of their
     tries refined."""
     pending = {s.name: s for s in solutions if s.converged and tries.get(s.name)}
@@ -215,20 +217,21 @@ def refine_locally_tried(
         return {}
     attempts: dict[str, list] = {name: [] for name in pending}
     out: dict[str, tuple[Solution, LocalTry]] = {}
+    options_of = {name: (own_options or {}).get(name, options) for name in pending}
     t0 = time.perf_counter()
     with open_pool(min(jobs, len(pending)), pool) as workers:
         for depth in range(max(len(tries[name]) for name in pending)):
             todo = [(name, tries[name][depth]) for name in pending if name not in out and depth < len(tries[name])]
             if not todo:
                 break
-            tasks = [local_task(pending[name], how, options) for name, how in todo]
+            tasks = [local_task(pending[name], how, options_of[name]) for name, how in todo]
             outcomes = map_tasks(tasks, workers, "local mesh refinement", progress)
             for (name, how), got in zip(todo, outcomes, strict=True):
                 attempts[name].append(got.record)
                 if got.record.converged and got.trajectory is not None:
                     old = pending[name]
                     solve_s = old.solve_s + time.perf_counter() - t0
-                    refined = finish(old.problem, got, options, (*old.starts, *attempts[name]), solve_s)
+                    refined = finish(old.problem, got, options_of[name], (*old.starts, *attempts[name]), solve_s)
                     if accept is None or accept(name, refined):
                         out[name] = (refined, how)
     return out

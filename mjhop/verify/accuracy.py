@@ -253,10 +253,8 @@ def toward_requirement(
     todo = {key: current[key] for key in sorted(short | local)}
     if not todo:
         return {}
-    budgets = {
-        True: replace(options, release=options.single_release),
-        False: replace(options, release=options.final_release),
-    }
+    final_options = replace(options, release=options.final_release)
+    lone_options = replace(options, release=options.single_release)  # a lone try has no next one to give way to
     key_of = {s.name: key for key, (s, _) in todo.items()}
     best = dict(todo)
     starts = {key: s for key, (s, _) in todo.items()}
@@ -271,13 +269,17 @@ def toward_requirement(
 
     for _ in range(options.final_rounds):
         tries = {s.name: order[key] for key, s in starts.items()}
-        refined = {}
-        for lone, budget in budgets.items():  # a lone try, with no next one to give way to, on its own budget
-            group = [s for s in starts.values() if (len(tries[s.name]) == 1) == lone]
-            if group:
-                refined |= refine_locally_tried(
-                    group, tries, budget, jobs=jobs, pool=pool, progress=progress, accept=not_dearer
-                )
+        lone = {name: lone_options for name, t in tries.items() if len(t) == 1}
+        refined = refine_locally_tried(
+            starts.values(),
+            tries,
+            final_options,
+            jobs=jobs,
+            pool=pool,
+            progress=progress,
+            accept=not_dearer,
+            own_options=lone,
+        )
         starts = {}
         for name, (new, how) in refined.items():
             key = key_of[name]
