@@ -59,6 +59,28 @@ def test_resume_keeps_a_saved_optimum_and_writes_the_summary(coarse_solution, tm
     assert timings["wall_s"]["fixed designs"] > timings["wall_s"]["solve"]  # resumed: nothing solved; fixed: solved
 
 
+def test_a_fixed_design_problem_is_warm_started_from_its_own_free_optimum(coarse_solution, tmp_path, monkeypatch):
+    """Each held-design problem gets its own free optimum as a warm start, not the related free optima a free
+    problem gets (the neighbours' coarse optima come in the multistart's own round)."""
+    asked = {}
+
+    def solve(store, missing, existing, options, workers, warm):
+        asked.update(warm)
+        return {}
+
+    monkeypatch.setattr(pipeline, "solve", solve)
+    problems = [reproduce.make_problem("pea", cost, "frictionless") for cost in ("el", "mech")]
+    solutions = {p.name: coarse_solution for p in problems}  # one solution standing for both free optima
+    reproduce._fixed_designs(
+        tmp_path, problems, solutions, summary.published(), COARSE, Workers(), force=True, retry_unconverged=True
+    )
+    labels = {name: [str(g.origin) for g in guesses] for name, guesses in asked.items()}
+    assert len(labels) == 2
+    for name, got in labels.items():
+        free = name.split("-k")[0]
+        assert got == [f"warm[free:{free}]"], name
+
+
 def test_the_refinement_runs_beside_the_fixed_design_problems():
     """`_beside` runs its two jobs at once where there is a pool (the side job here can only finish once the
     main one has started), and one after the other without one."""

@@ -115,18 +115,24 @@ class ReproduceResult:
         return out
 
 
-def _solve_missing(store: Store, problems: dict[str, Problem], existing, options, workers, warm_from=None):
+def _solve_missing(store: Store, problems: dict[str, Problem], existing, options, workers, own_sources=None):
     """`existing` with the problems it lacks solved, each warm-started from the related optima among
-    `existing` and `warm_from` (`search.warm_guesses`)."""
+    `existing` and its own sources (`own_sources`: {problem name: {label: solution}}; `search.warm_guesses`)."""
     missing = {name: p for name, p in problems.items() if name not in existing}
-    sources = {**existing, **(warm_from or {})}
-    warm = {p.name: warm_guesses(p, sources, related_only=True) for p in missing.values()}
+    own = own_sources or {}
+    warm = {p.name: warm_guesses(p, {**existing, **own.get(p.name, {})}, related_only=True) for p in missing.values()}
     return pipeline.solve(store, missing, existing, options, workers, warm=warm)
 
 
 def _fixed_designs(out, problems, solutions, pub, options, workers, *, force, retry_unconverged):
     """{free problem name: its problem solved with k and n_r held at the paper's values (`pub`)} for the
-    published problems (saved in OUT/fixed, resumable as the free optima), warm-started from the free optima."""
+    published problems (saved in OUT/fixed, resumable as the free optima), each warm-started from its own free
+    optimum (and, as any problem of the multistart, from its neighbours' coarse optima).
+
+    Why its own free optimum only, not the related free optima as a free problem's: in a whole study every
+    fixed-design warm start from a related free optimum reached a coarse optimum that the one from the problem's
+    own free optimum or a cold start reached too (or, on the two infeasible held designs, failed with them),
+    at about a quarter of the fixed designs' IPOPT time."""
     store = Store(out / "fixed")
     fixed_problems = {
         p.name: fixed_problem(p, pub[p.transmission][p.actuator][p.cost_fn]) for p in problems if p.transmission in pub
@@ -134,9 +140,8 @@ def _fixed_designs(out, problems, solutions, pub, options, workers, *, force, re
     by_name = {fp.name: fp for fp in fixed_problems.values()}
     existing = {} if force else store.load_all(by_name, unconverged=not retry_unconverged)
     existing = pipeline.feasible(store, existing, existing.values())
-    solved = _solve_missing(
-        store, by_name, existing, options, workers, warm_from={f"free:{n}": s for n, s in solutions.items()}
-    )
+    twins = {fp.name: {f"free:{free}": solutions[free]} for free, fp in fixed_problems.items() if free in solutions}
+    solved = _solve_missing(store, by_name, existing, options, workers, own_sources=twins)
     return {free: solved[fp.name] for free, fp in fixed_problems.items() if fp.name in solved}
 
 
