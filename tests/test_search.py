@@ -27,12 +27,12 @@ def test_adapt_keeps_the_overall_ratio():
 
 
 def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_small():
-    """eps_max = n_r^gamma: the ballscrew's guesses (n_r <= 4) keep the sharp path on every odd start; the
+    """eps_max = n_r^gamma: the ballscrew's PEA guesses (n_r <= 4) keep the sharp path on every odd start; the
     knee's (n_r >= 20, eps_max <= 0.75) take the gentle one throughout; without friction (frictionless, or n_r
-    held at 1: T_f = 0) alpha multiplies nothing and no start is sharp."""
+    held at 1: T_f = 0) alpha multiplies nothing and no start is sharp. The SEA's starts are gentle unless
+    `sharp_actuators` names it, and then follow the same rule."""
     from mjhop.ocp.search import _sharp, cold_guesses
 
-    opts = SolverOptions()
     cases = (
         ("frictionless", None, False),
         ("ballscrew", None, True),
@@ -40,12 +40,18 @@ def test_odd_cold_starts_take_the_sharp_path_only_where_the_gear_friction_is_sma
         ("ballscrew", 2.5, True),
         ("knee", None, False),
     )
-    for transmission, fix_nr, odd_sharp in cases:
-        p = make_problem("sea", "mech", transmission, fix_nr=fix_nr)
-        flags = [_sharp(p, g, i, opts) for i, g in enumerate(cold_guesses(p, 8))]
-        assert flags == [odd_sharp and i % 2 == 1 for i in range(8)], (transmission, fix_nr)
+    for actuators in (("pea",), ("pea", "sea")):
+        opts = SolverOptions(sharp_actuators=actuators)
+        for actuator in ("pea", "sea"):
+            for transmission, fix_nr, odd_sharp in cases:
+                p = make_problem(actuator, "mech", transmission, fix_nr=fix_nr)
+                flags = [_sharp(p, g, i, opts) for i, g in enumerate(cold_guesses(p, 8))]
+                expected = [odd_sharp and actuator in actuators and i % 2 == 1 for i in range(8)]
+                assert flags == expected, (actuators, actuator, transmission, fix_nr)
     with pytest.raises(ValueError, match="sharp_min_efficiency"):
         SolverOptions(sharp_min_efficiency=1.5)
+    with pytest.raises(ValueError, match="sharp_actuators"):
+        SolverOptions(sharp_actuators=("SEA",))
 
 
 def test_polish_candidates_are_distinct_optima():

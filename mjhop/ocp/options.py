@@ -175,6 +175,7 @@ class SolverOptions:
     extra_polish_margin: float = 0.1
     sharp_alpha_start: float = 10.0
     sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
+    sharp_actuators: tuple[str, ...] = ("pea", "sea")  # and only for these actuators (see _sharp)
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
     mumps_permuting_scaling: bool = True  # IPOPT's default; see the class doc
     unscaled_polish: tuple[str, ...] = ("pea",)  # actuators polished without the permuting scaling; class doc
@@ -185,6 +186,10 @@ class SolverOptions:
             raise ParameterError(
                 f"SolverOptions: local_refine_rounds = {self.local_refine_rounds!r}, final_rounds = "
                 f"{self.final_rounds!r}: use 0 or more"
+            )
+        if not set(self.sharp_actuators) <= {"pea", "sea"}:
+            raise ParameterError(
+                f"SolverOptions.sharp_actuators = {self.sharp_actuators!r}: name actuators among 'pea' and 'sea'"
             )
         if not set(self.unscaled_polish) <= {"pea", "sea"} or self.unscaled_step_max_iter < 1:
             raise ParameterError(

@@ -179,7 +179,8 @@ def _rounds(problems, options, run: Runner, warm, *, cold: bool = True, polished
 
 def _sharp(problem: Problem, guess: Trajectory, index: int, options: SolverOptions) -> bool:
     """Whether cold start `index` takes the sharp path (`SolverOptions.schedule`): every odd one whose guess's
-    gearbox efficiency eps_max (1 when frictionless) is at least `options.sharp_min_efficiency`.
+    gearbox efficiency eps_max (1 when frictionless) is at least `options.sharp_min_efficiency`, of a problem
+    whose actuator is among `options.sharp_actuators`.
 
     Why the threshold: the ballscrew's guesses (n_r 1-4, eps_max 0.88-1) need both paths (the gentle one
     misses ballscrew PEA C_mech's clamping basin), while on the knee (n_r 20-400, eps_max 0.56-0.75) 22 of
@@ -187,10 +188,16 @@ def _sharp(problem: Problem, guess: Trajectory, index: int, options: SolverOptio
     found nothing new; the same 24 guesses on the gentle path converged in 23 cases (3.3 s CPU median),
     knee SEA C_therm's cheapest basin from 3 of its 4.
 
+    Why both actuators: in a whole study none of the ballscrew SEA's 12 sharp cold starts reached its problem's
+    cheapest coarse optimum and four ran out their CPU limit (74 s of worker time in all), yet with them run on
+    the gentle path instead (`sharp_actuators` = ("pea",)) the solve stage took 157 s against 201 s and 17
+    optima came out the same, while ballscrew SEA C_therm, its polish tied between other starts, refined to
+    an optimum 0.65 % cheaper that misses the re-integration requirement (apex -1.21e-4 against 1e-4).
+
     Where the gear friction is zero throughout (`_friction_free`) alpha multiplies nothing: both paths are the
     same sequence of NLPs, so the start is not marked sharp and a repeat of a guess is dropped as one
     (`_unique_starts`: 2 of the 6 cold starts of each frictionless SEA fixed-design problem)."""
-    if index % 2 == 0 or _friction_free(problem, guess):
+    if index % 2 == 0 or problem.actuator not in options.sharp_actuators or _friction_free(problem, guess):
         return False
     return problem.params.with_design(guess.k, guess.n_r).eps_max >= options.sharp_min_efficiency
 
