@@ -166,7 +166,7 @@ class SolverOptions:
     local_refine_rounds: int = 2  # then local refinements where it still misses (see refine_locally_many)
     final_release: Budget = Budget(2000, 20.0)  # each final local refinement (accuracy.toward_requirement)
     single_release: Budget = Budget(2000, 40.0)  # a final local refinement that is its optimum's only try
-    final_rounds: int = 4  # rounds of those refinements at most (see accuracy.toward_requirement)
+    final_rounds: int = 6  # rounds of those refinements at most (see accuracy.toward_requirement)
     tol: float = 1e-8
     stage_tol: float | None = None  # IPOPT's tol on every continuation stage but the last (None: tol)
     starts: int = 8
@@ -175,7 +175,7 @@ class SolverOptions:
     extra_polish_margin: float = 0.1
     sharp_alpha_start: float = 10.0
     sharp_min_efficiency: float = 0.8  # odd cold starts take the sharp path only above this eps_max (see _sharp)
-    sharp_actuators: tuple[str, ...] = ("pea", "sea")  # and only for these actuators (see _sharp)
+    sharp_actuators: tuple[str, ...] = ("pea",)  # and only for these actuators (see _sharp)
     linear_solver: str = "mumps"  # IPOPT's linear solver, one of LINEAR_SOLVERS
     mumps_permuting_scaling: bool = True  # IPOPT's default; see the class doc
     unscaled_polish: tuple[str, ...] = ("pea",)  # actuators polished without the permuting scaling; class doc

@@ -188,11 +188,11 @@ def _sharp(problem: Problem, guess: Trajectory, index: int, options: SolverOptio
     found nothing new; the same 24 guesses on the gentle path converged in 23 cases (3.3 s CPU median),
     knee SEA C_therm's cheapest basin from 3 of its 4.
 
-    Why both actuators: in a whole study none of the ballscrew SEA's 12 sharp cold starts reached its problem's
-    cheapest coarse optimum and four ran out their CPU limit (74 s of worker time in all), yet with them run on
-    the gentle path instead (`sharp_actuators` = ("pea",)) the solve stage took 157 s against 201 s and 17
-    optima came out the same, while ballscrew SEA C_therm, its polish tied between other starts, refined to
-    an optimum 0.65 % cheaper that misses the re-integration requirement (apex -1.21e-4 against 1e-4).
+    Why the PEA only (`options.sharp_actuators`): in a whole study with the SEA's too, none of the ballscrew
+    SEA's 12 sharp cold starts reached its problem's cheapest coarse optimum and four ran out their CPU limit
+    (74 s of worker time of the solve stage's 400 s); with them on the gentle path the solve stage took 147 s
+    against 201 s, 17 optima came out the same to 1e-6 and ballscrew SEA C_therm, from the same coarse basin,
+    refined to an optimum 0.94 % cheaper (0.061108, `accuracy.toward_requirement`).
 
     Where the gear friction is zero throughout (`_friction_free`) alpha multiplies nothing: both paths are the
     same sequence of NLPs, so the start is not marked sharp and a repeat of a guess is dropped as one

@@ -245,7 +245,10 @@ def toward_requirement(
     CPU s to 0.5830 (+0.14 %) and, a dearer optimum ending the refinement there, the study failed its accuracy
     check. On the knee and ballscrew SEA C_mech optima, whose error sits in the friction's stick-slip, one or two
     calls of 6-11 s met the requirement; the knee SEA C_el optimum met it in two rounds of about 2 s without
-    MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5)."""
+    MUMPS's scaling (cost error -3.6e-3 -> -7.4e-5). Why six rounds: where a finer mesh keeps opening cheaper
+    optima, each round may keep one that still misses; ballscrew SEA C_therm's refinement went 0.061692 (72/46/150,
+    apex -1.0e-4) -> 0.061457 -> 0.061293 (apex -1.21e-4) in rounds 2-4 and met the requirement in round 6
+    (0.061108 on 96/52/168, apex -5.8e-6), rounds 5 and 6 taking 9 s."""
     if not options.final_release.max_cpu_s:
         return {}
     short = {key for key, (s, r) in current.items() if far_miss(r) < 1 and inaccurate(s, r)}
