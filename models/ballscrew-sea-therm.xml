@@ -16,7 +16,7 @@
         <geom name="foot_geom" size="0.02" pos="0 0 0.02" condim="1" solref="0.001 5" solimp="0.99 0.99" rgba="0.9 0.3 0.2 1" mass="0.05"/>
       </body>
       <body name="motor">
-        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.92351" frictionloss="0.55113" axis="0 0 -1" limited="true"/>
+        <joint name="u" type="slide" solreffriction="0.0002" range="-0.15 0.15" armature="2.94001" frictionloss="0.554706" axis="0 0 -1" limited="true"/>
         <geom name="motor_geom" size="0.03 0.03" type="cylinder" contype="0" conaffinity="0" rgba="0.3 0.8 0.3 1" mass="1e-09"/>
       </body>
     </body>
@@ -30,6 +30,6 @@
   </tendon>
 
   <actuator>
-    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="444.449"/>
+    <general name="motor" joint="u" ctrlrange="-0.0157 0.0157" ctrllimited="true" gear="445.701"/>
   </actuator>
 </mujoco>

@@ -50,8 +50,8 @@ def perturbed_problem(solution: Solution, errors: np.ndarray) -> Problem:
 
 COMPUTATION = "polish on the optimum's own mesh"
 """How a floor is computed (part of a cached floor's key): the perturbed problem is polished on the mesh that
-resolves the optimum. On the uniform fine grid instead, none of 20 draws of the ballscrew SEA C_therm optimum
-(k = 1000, its flight up resolved on a locally refined 72/46/150) converged."""
+resolves the optimum. On the uniform fine grid instead, none of 20 draws of a ballscrew SEA C_therm
+optimum (k = 1000, its flight up resolved on a locally refined 72/46/150) converged."""
 
 
 def floor(solution: Solution, errors: np.ndarray, options: SolverOptions | None = None) -> Floor:

@@ -333,8 +333,9 @@ under the LQR on ballscrew-sea-el 9.3e-5 / 2.1e-5 / 5.5e-6 l0 at dt 2.5e-4 / 5e-
 of 0.05 (5e-5 over a step of 1e-3), open loop 6.4e-4 / 1.2e-4 / 3.3e-5. So at 2.5e-4 the LQR's multiplier
 moved with the difference step (`tools/closed_loop_convergence.py`, steps 1e-3 / 3e-3: ballscrew-sea-el
 0.480 / 0.299, frictionless-pea-therm 0.678 / 0.642); at 1.25e-5 it holds across steps and against half the
-time step (ballscrew-sea-therm 0.218 / 0.245 / 0.241 at steps 3e-4 / 1e-3 / 3e-3, 0.240 at dt 6.25e-6;
-knee-sea-el 0.509 / 0.499 / 0.367, 0.505 at 6.25e-6: its map bends over 3e-3, its gear's stick-slip)."""
+time step (ballscrew-sea-therm at its optimum of cost 0.061692: 0.218 / 0.245 / 0.241 at steps 3e-4 / 1e-3 /
+3e-3, 0.240 at dt 6.25e-6; knee-sea-el 0.509 / 0.499 / 0.367, 0.505 at 6.25e-6: its map bends over 3e-3, its
+gear's stick-slip)."""
 
 DIFFERENCE_STEPS = (1e-3, 1e-4, 1e-5)
 """[l0, l0 / time or time] The difference steps `compare_maps` tries on the stiff floor, the study's first: where

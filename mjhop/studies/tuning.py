@@ -54,10 +54,10 @@ class WeightTuning:
     eating the optimum's saving.
 
     The scales run from the default outwards, the lighter first, because the cost rises with the scale while
-    the multiplier need not fall: on ballscrew-sea-therm (200 draws, `tools/lqr_tradeoff.py --seed 1
-    --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at scales 0.03, 0.1, 0.3, 1 and the
-    multiplier is 0.245, 0.198, 0.244, 0.266 (dt 1.25e-5), so of two scales that meet the goals the lighter
-    is the cheaper."""
+    the multiplier need not fall: on ballscrew-sea-therm (its optimum of cost 0.061692, 200 draws,
+    `tools/lqr_tradeoff.py --seed 1 --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at
+    scales 0.03, 0.1, 0.3, 1 and the multiplier is 0.245, 0.198, 0.244, 0.266 (dt 1.25e-5), so of two scales
+    that meet the goals the lighter is the cheaper."""
 
     scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0)
     seed: int = 1
