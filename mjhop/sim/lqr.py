@@ -264,7 +264,8 @@ optima whose touchdown does not graze, the robustness study (1000 draws of 5 % e
 1e-3; on target within 5 % of the fall height over hops 3-20) measured, without / with it: on target 94-100 %
 -> 99-100 % on six (knee-pea-el 94 -> 98 %) and 71 % either way on knee-pea-mech, whose raising the torque
 limit closes; steady apex p95 0.4-1.3 % -> 0.1-0.7 % on the six; the median cost increase within 0.2 points;
-the largest closed-loop multiplier up from 0.004-0.14 to 0.19-0.48, the correction's own hop-to-hop mode."""
+the largest closed-loop multiplier (measured at dt 2.5e-4) up from 0.004-0.14 to 0.19-0.48, the correction's
+own hop-to-hop mode."""
 GRAZING = 0.1
 """A touchdown whose foot arrives at less than this share of the body's speed (`touchdown_foot_speed`) is
 grazing: its time is ill-conditioned in every error that moves the foot, and the per-hop correction there
