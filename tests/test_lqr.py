@@ -27,6 +27,28 @@ def test_the_design_stabilises_its_own_linear_model(name):
         assert np.all(np.isfinite(table.K)) and table.K.shape == table.x.shape
 
 
+def test_the_state_weight_leaves_the_flow_unweighted_but_for_the_pea_legs_factor():
+    """Q f = 0 for the flow direction f at the full leg weight (the gains do not fight timing); a PEA flight
+    phase's leg rows and columns (l, ld) are then scaled by pea_leg_flight, the body's left as they are; the
+    SEA's and the stance phases' weights do not depend on it."""
+    from mjhop.model.params import ParameterError
+
+    rng = np.random.default_rng(0)
+    full, light = lqr.Weights(pea_leg_flight=1.0), lqr.Weights(pea_leg_flight=0.3)
+    for actuator, phase, n in (("pea", "flight", 4), ("pea", "stance", 2), ("sea", "flight", 6), ("sea", "stance", 4)):
+        f = rng.normal(size=n)
+        q_full, q_light = (lqr._state_weight(actuator, phase, f, w) for w in (full, light))
+        np.testing.assert_allclose(q_full @ f, 0.0, atol=1e-9 * np.abs(q_full).max())
+        if actuator == "pea" and phase == "flight":
+            d = np.sqrt([1.0, 0.3, 1.0, 0.3])  # (y, l, yd, ld)
+            np.testing.assert_allclose(q_light, d[:, None] * q_full * d[None, :])
+            assert np.linalg.norm(q_light @ f) > 0  # part of the weight lies on the flow now
+        else:
+            np.testing.assert_array_equal(q_light, q_full)
+    with pytest.raises(ParameterError, match="pea_leg_flight"):
+        lqr.Weights(pea_leg_flight=-0.3)
+
+
 def test_the_jump_at_touchdown_absorbs_a_timing_error():
     """A deviation along the flow just before touchdown is only a timing error: the re-indexed reference
     restarts at the actual touchdown, so the deviation after the jump is zero (J f- = 0)."""

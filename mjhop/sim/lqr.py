@@ -29,7 +29,8 @@ over `cycles` periods with these jumps, until the gains repeat.
 Weights: R = 1/K per unit time (the thermal cost's own weight on torque); Q = scale x the flow-projected
 diag(1 / position_scale^2, 1 / velocity_scale^2) per unit time, projected off the flow direction so that
 the gains do not fight a timing error the re-indexing already absorbs. `scale` trades cost against
-robustness (larger: stiffer tracking, more torque).
+robustness (larger: stiffer tracking, more torque). In the PEA's flight phases the leg's rows and columns
+(l, ld) of that projected weight are then scaled by `Weights.pea_leg_flight` (`_state_weight`).
 
 The per-hop correction c (integral action on the apex height, `BatchLaw.correction_step`) moves the whole
 reference, not only the torque: per unit c a stance torque along the motor's own motion (T_mmax
@@ -63,14 +64,17 @@ SATURATED = 0.99  # a feed-forward at this share of T_mmax leaves no room for mo
 @dataclass(frozen=True)
 class Weights:
     """scale [-] of the state weight; position_scale [l0] and velocity_scale [l0 / time]: the deviations that
-    weigh as much as a torque of sqrt(K) [m0 g l0 / rad] (R = 1 / K)."""
+    weigh as much as a torque of sqrt(K) [m0 g l0 / rad] (R = 1 / K); pea_leg_flight [-]: the factor on the
+    leg's rows and columns of a PEA flight phase's weight, applied after the flow projection
+    (`_state_weight`)."""
 
     scale: float = 0.1
     position_scale: float = 0.01
     velocity_scale: float = 0.1
+    pea_leg_flight: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("scale", "position_scale", "velocity_scale"):
+        for name in ("scale", "position_scale", "velocity_scale", "pea_leg_flight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"Weights.{name} = {value!r}: give a positive number")
@@ -183,13 +187,29 @@ def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
 
 
 def _state_weight(actuator: str, phase: str, f: np.ndarray, w: Weights) -> np.ndarray:
-    """Q per unit time: scale x diag(1/s^2) with the flow direction projected out (in scaled coordinates)."""
+    """Q per unit time: scale x diag(1/s^2) with the flow direction projected out (in scaled coordinates); in a
+    PEA flight phase the leg's rows and columns then scaled by `w.pea_leg_flight`.
+
+    Why the PEA leg's factor, and why after the projection: on the grazing PEA C_therm optima (`GRAZING`) the
+    LQR at the full leg weight tracks the leg's flight oscillation, which a detuned spring no longer makes, and
+    misses the apex. Scaling the leg's rows and columns after the projection leaves part of the weight on the
+    flow direction; the leg's scales changed before it (the flow kept unweighted) did worse. Measured (200
+    draws of seed 1, 20 hops, each PEA optimum at its tuned weight scale, factor 1 / 0.3 after / 0.3 before):
+    ballscrew-pea-therm on target (5 % of the fall height, hops 3-20) 90.5 / 100 / 85 %, steady p95 1.37 /
+    0.40 / 1.70 %, median cost increase +58 / +54 / +61 %; frictionless-pea-therm 13.5 / 23.5 / 10.5 %, cost
+    29x / 16x / 32x; the other seven PEA optima within 1.5 points on target and 2 points of cost at 0.3. On the
+    SEA (its leg and motor side scaled alike) knee-sea-therm went down (80.5 -> 75 % at scale 0.1), so the SEA
+    keeps the full weight."""
     layout = LAYOUTS[actuator]
     names = layout.flight if phase == "flight" else layout.stance
     s = np.array([w.velocity_scale if n.endswith("d") else w.position_scale for n in names])
     fs = f / s
     proj = np.eye(len(s)) - np.outer(fs, fs) / max(fs @ fs, 1e-300)
-    return w.scale * np.diag(1 / s) @ proj @ np.diag(1 / s)
+    Q = w.scale * np.diag(1 / s) @ proj @ np.diag(1 / s)
+    if actuator == "pea" and phase == "flight":
+        d = np.array([math.sqrt(w.pea_leg_flight) if n in ("l", "ld") else 1.0 for n in names])
+        Q = d[:, None] * Q * d[None, :]
+    return Q
 
 
 def _jumps(solution, refs, grids, fns, pv, model) -> list[np.ndarray]:
@@ -258,14 +278,13 @@ raising closed) 0.528 / 0.408 / 0.361 / 0.299 and frictionless-sea-mech (room bo
 0.152 / 0.147. The faster rates are not measured on the Monte Carlo, so the rate stays at 0.7."""
 REACH = 0.005  # [l0]: a direction whose bounded correction moves the apex less than this is not used
 DEFAULT_APEX_GAIN = {"pea": 1.0, "sea": 1.0}
-"""On for both actuators, but where the optimum's touchdown is grazing (`GRAZING`). The SEA's proportional LQR
-leaves the apex off target under a parameter error and the correction brings it back. On the seven PEA
-optima whose touchdown does not graze, the robustness study (1000 draws of 5 % errors, seed 0, 20 hops, dt
-1e-3; on target within 5 % of the fall height over hops 3-20) measured, without / with it: on target 94-100 %
--> 99-100 % on six (knee-pea-el 94 -> 98 %) and 71 % either way on knee-pea-mech, whose raising the torque
-limit closes; steady apex p95 0.4-1.3 % -> 0.1-0.7 % on the six; the median cost increase within 0.2 points;
-the largest closed-loop multiplier (measured at dt 2.5e-4) up from 0.004-0.14 to 0.19-0.48, the correction's
-own hop-to-hop mode."""
+"""On for both actuators, but where the optimum's touchdown is grazing (`GRAZING`). The SEA's proportional LQR leaves
+the apex off target under a parameter error and the correction brings it back. On the seven PEA optima whose touchdown
+does not graze, the robustness study (1000 draws of 5 % errors, seed 0, 20 hops, dt 1e-3, the leg's full flight weight;
+on target within 5 % of the fall height over hops 3-20) measured, without / with it: on target 94-100 % -> 99-100 % on
+six (knee-pea-el 94 -> 98 %) and 71 % either way on knee-pea-mech, whose raising the torque limit closes; steady apex
+p95 0.4-1.3 % -> 0.1-0.7 % on the six; the median cost increase within 0.2 points; the largest closed-loop multiplier
+(measured at dt 2.5e-4) up from 0.004-0.14 to 0.19-0.48, the correction's own hop-to-hop mode."""
 GRAZING = 0.1
 """A touchdown whose foot arrives at less than this share of the body's speed (`touchdown_foot_speed`) is
 grazing: its time is ill-conditioned in every error that moves the foot, and the per-hop correction there
@@ -275,13 +294,13 @@ of the body's speed: its nominal hop under the LQR 38x the optimiser's cost at d
 not help (200 draws of seed 1, dt 1e-3, gain 0 / 0.2 / 0.5: ballscrew-pea-therm on target 59.5 / 57.5 / 54.5 %,
 frictionless-pea-therm's nominal hop at dt 2.5e-4 1.055x / 1.20x / 5.05x the optimiser's cost). The other
 optima's feet arrive at 13-149 % of the body's speed.
-What moves a grazing optimum's apex is the leg's flight oscillation (the foot on the spring against the
-reflected rotor inertia), timed to bring the foot to rest at touchdown: on frictionless-pea-therm (20 hops, dt
-1e-3, weight scale 0.1) an error of +-5 % in k or j_rot alone puts the apexes 1-4 % high and the per-hop cost
-at 28-36x the optimiser's (0.0128: the optimum barely uses its motor), while +-5 % in zeta, m1, m2 or T_f stays
-within 0.3 % at 1.4-2.4x. A stiffer LQR holds those apexes (scale 100: within 0.4 %), but its nominal hop
-costs 22x the optimiser's at dt 2.5e-4 (scale 1: 1.11x, 10: 1.78x), so under this design the nominal cost and
-the on-target checks cannot both be met there."""
+What moves a grazing optimum's apex is the leg's flight oscillation (the foot on the spring against the reflected rotor
+inertia), timed to bring the foot to rest at touchdown: on frictionless-pea-therm (20 hops, dt 1e-3, weight scale 0.1,
+the leg's full flight weight: `Weights.pea_leg_flight` 1) an error of +-5 % in k or j_rot alone puts the apexes 1-4 %
+high and the per-hop cost at 28-36x the optimiser's (0.0128: the optimum barely uses its motor), while +-5 % in zeta,
+m1, m2 or T_f stays within 0.3 % at 1.4-2.4x. A stiffer LQR holds those apexes (scale 100: within 0.4 %), but its
+nominal hop costs 22x the optimiser's at dt 2.5e-4 (scale 1: 1.11x, 10: 1.78x), so under this design the nominal cost
+and the on-target checks cannot both be met there."""
 
 
 def touchdown_foot_speed(solution: Solution) -> float:
