@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 
 from mjhop.model.dynamics import PAPER_ALPHA, PAPER_SIGMA
-from mjhop.model.params import ParameterError
+from mjhop.model.params import ACTUATORS, ParameterError
 from mjhop.model.trajectory import Grid
 from mjhop.solution import Status
 
@@ -187,14 +187,14 @@ class SolverOptions:
                 f"SolverOptions: local_refine_rounds = {self.local_refine_rounds!r}, final_rounds = "
                 f"{self.final_rounds!r}: use 0 or more"
             )
-        if not set(self.sharp_actuators) <= {"pea", "sea"}:
+        for name in ("sharp_actuators", "unscaled_polish"):
+            if not set(getattr(self, name)) <= set(ACTUATORS):
+                raise ParameterError(
+                    f"SolverOptions.{name} = {getattr(self, name)!r}: name actuators among {', '.join(ACTUATORS)}"
+                )
+        if self.unscaled_step_max_iter < 1:
             raise ParameterError(
-                f"SolverOptions.sharp_actuators = {self.sharp_actuators!r}: name actuators among 'pea' and 'sea'"
-            )
-        if not set(self.unscaled_polish) <= {"pea", "sea"} or self.unscaled_step_max_iter < 1:
-            raise ParameterError(
-                f"SolverOptions: unscaled_polish = {self.unscaled_polish!r}, unscaled_step_max_iter = "
-                f"{self.unscaled_step_max_iter!r}: name actuators among 'pea' and 'sea', and at least 1 iteration"
+                f"SolverOptions.unscaled_step_max_iter = {self.unscaled_step_max_iter!r}: use at least 1 iteration"
             )
         if self.starts < 1 or self.stages < 1 or self.polish_stages < 1:
             raise ParameterError("SolverOptions: starts, stages and polish_stages must be at least 1")
