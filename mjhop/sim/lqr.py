@@ -190,16 +190,13 @@ def _state_weight(actuator: str, phase: str, f: np.ndarray, w: Weights) -> np.nd
     """Q per unit time: scale x diag(1/s^2) with the flow direction projected out (in scaled coordinates); in a
     PEA flight phase the leg's rows and columns then scaled by `w.pea_leg_flight`.
 
-    Why the PEA leg's factor, and why after the projection: on the grazing PEA C_therm optima (`GRAZING`) the
-    LQR at the full leg weight tracks the leg's flight oscillation, which a detuned spring no longer makes, and
-    misses the apex. Scaling the leg's rows and columns after the projection leaves part of the weight on the
-    flow direction; the leg's scales changed before it (the flow kept unweighted) did worse. Measured (200
-    draws of seed 1, 20 hops, each PEA optimum at its tuned weight scale, factor 1 / 0.3 after / 0.3 before):
-    ballscrew-pea-therm on target (5 % of the fall height, hops 3-20) 90.5 / 100 / 85 %, steady p95 1.37 /
-    0.40 / 1.70 %, median cost increase +58 / +54 / +61 %; frictionless-pea-therm 13.5 / 23.5 / 10.5 %, cost
-    29x / 16x / 32x; the other seven PEA optima within 1.5 points on target and 2 points of cost at 0.3. On the
-    SEA (its leg and motor side scaled alike) knee-sea-therm went down (80.5 -> 75 % at scale 0.1), so the SEA
-    keeps the full weight."""
+    Why the PEA leg's factor: on the grazing PEA C_therm optima (`GRAZING`) the LQR at the full leg weight
+    tracks the leg's flight oscillation, which a detuned spring no longer makes, and misses the apex. The
+    factor scales the projected weight, so part of the weight lies on the flow direction of a PEA flight phase.
+    Measured (the robustness study, `tools/robustness_study.py`, 1000 draws of seed 0, factor 1 / 0.3):
+    ballscrew-pea-therm on target (5 % of the fall height, hops 3-20) 91.0 / 100 %, steady p95 1.21 / 0.36 %,
+    median cost increase +57 / +49 %; frictionless-pea-therm 14.0 / 24.3 %, cost +2670 / +1577 %; the other
+    seven PEA optima within 0.5 point on target and 1.6 points of cost. The SEA keeps the full weight."""
     layout = LAYOUTS[actuator]
     names = layout.flight if phase == "flight" else layout.stance
     s = np.array([w.velocity_scale if n.endswith("d") else w.position_scale for n in names])
