@@ -290,6 +290,15 @@ def test_the_nominal_check_runs_at_the_coarsest_step_whose_halving_moves_its_cos
     assert made == [*ladder, step]
 
 
+def test_a_check_as_short_as_the_ladders_runs_is_the_ladders_run(monkeypatch):
+    """A check of RESOLUTION_HOPS hops is the ladder's run at the step chosen, not a run made again."""
+    fake, made = _nominal_with_step_error(4e5)
+    monkeypatch.setattr(rb, "nominal", fake)
+    out = rb.resolved_nominal(None, rb.StudyOptions(mode="lqr", hops=rb.RESOLUTION_HOPS, timestep=2.5e-4))
+    assert made == [2.5e-4 / 2**j for j in range(3)] and out["timestep"] == 1.25e-4
+    assert out["cost_ratio"] == 1.0 + 4e5 * 1.25e-4**2 and out["hops"] == rb.RESOLUTION_HOPS
+
+
 def test_the_nominal_ladder_reuses_earlier_runs_and_a_fall_is_never_resolved(monkeypatch):
     """An earlier result with the same options is not made again, nor an earlier check at the step chosen (a
     row's nominal run from before the ladder); a pair of runs one of which falls short of its hops does not

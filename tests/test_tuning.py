@@ -71,23 +71,27 @@ def test_a_scale_whose_monte_carlo_costs_too_much_is_passed_over():
     assert tuning.cost_increase_for("mech") == tuning.cost_increase_limit_mech != tuning.cost_increase_limit
 
 
-def test_the_nominal_goal_is_judged_at_the_check_step_not_the_monte_carlos():
-    """A scale's nominal cost ratio is that of the nominal hop at `check_timestep`, the step where the study
-    checks it, not at the Monte Carlo's (a grazing touchdown is resolved only at the finer one); the row
-    records the step."""
-    from dataclasses import replace
+def test_the_nominal_goal_is_judged_at_the_step_that_resolves_the_hop(monkeypatch):
+    """A scale's nominal cost ratio is that of the nominal hop at the step that resolves it
+    (`robustness.resolved_nominal` from `check_timestep`), as the study checks it, not at the Monte Carlo's
+    step nor at check_timestep where that leaves the hop unresolved (a grazing touchdown); the row records the
+    rule and the step. The nominal run here has a step error of 1e6 dt^2 (the ladder resolves it at 6.25e-5)."""
+    from mjhop.studies import tuning as tn
 
-    from mjhop.sim.lqr import Weights
-    from mjhop.studies.tuning import nominal_cost_ratio
+    def nominal(solution, options):
+        made.append(options.timestep)
+        ratio = 1.0 + 1e6 * options.timestep**2
+        return {"hops": options.hops, "apex_error_max": 0.0, "cost_ratio": ratio, "timestep": options.timestep}
 
+    made: list[float] = []
+    monkeypatch.setattr(rb, "nominal", nominal)
     sol = load(OPTIMA / "frictionless-sea-el.json")
-    tuning = WeightTuning(scales=(0.1,), samples=2, hops=3, check_timestep=5e-4)
-    study = rb.StudyOptions(threads=1)
-    tuned = tune_weights(sol, tuning, study)
-    nominal = replace(study, mode="lqr", hops=3, weights=replace(Weights(), scale=0.1))
-    at_check = nominal_cost_ratio(sol, replace(nominal, timestep=5e-4))
-    assert tuned["nominal_cost_ratio"]["0.1"] == at_check != nominal_cost_ratio(sol, nominal)
-    assert tuned["check_timestep"] == 5e-4
+    tuning = WeightTuning(scales=(0.1,), samples=2, hops=3, check_timestep=2.5e-4, cost_limit=1.001)
+    tuned = tn.tune_weights(sol, tuning, rb.StudyOptions(threads=1))
+    assert made[:4] == [2.5e-4, 1.25e-4, 6.25e-5, 3.125e-5]
+    assert tuned["nominal_timestep"]["0.1"] == 6.25e-5 == made[-1]
+    assert tuned["nominal_cost_ratio"]["0.1"] == 1.0 + 1e6 * 6.25e-5**2
+    assert tuned["check_timestep"] == 2.5e-4 and tuned["nominal_check"] == tn.NOMINAL_CHECK
 
 
 def test_the_multiplier_goal_is_judged_at_its_own_step():

@@ -597,7 +597,8 @@ def _reach_section(results: dict) -> list[str]:
         "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
         "reach.",
         "",
-        "| optimum | weight scale (tuning: on target / cost increase / nominal cost ratio / multiplier per scale) | "
+        "| optimum | weight scale (tuning: on target / cost increase / nominal cost ratio at its resolving step / "
+        "multiplier per scale) | "
         "misses low / high | "
         "reach raise / lower [l0] | "
         "band [l0] | stance at T_mmax | foot at touchdown | verdict | steady p95: too low / too high only | "

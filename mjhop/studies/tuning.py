@@ -16,6 +16,7 @@ from mjhop.studies.robustness import (
     measurement_fingerprint,
     monte_carlo,
     nominal,
+    resolved_nominal,
     summary,
 )
 from mjhop.studies.stability import CLOSED_LOOP_TIMESTEP, closed_loop_map
@@ -25,6 +26,9 @@ NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cos
 MAX_MULTIPLIER = ROBUSTNESS["multiplier"]  # the closed loop's largest return-map multiplier, at most
 COST_INCREASE = ROBUSTNESS["cost_increase"]  # the Monte Carlo's median cost-per-energy increase, at most
 COST_INCREASE_MECH = ROBUSTNESS["cost_increase_mech"]  # the same for a C_mech optimum
+NOMINAL_CHECK = "at the resolving step from check_timestep"
+"""How a scale's nominal hop is judged (`robustness.resolved_nominal`), recorded with the settings so that a row
+judged otherwise is tuned again."""
 
 
 @dataclass(frozen=True)
@@ -40,10 +44,11 @@ class WeightTuning:
     `cost_increase_limit` (`cost_increase_limit_mech` for a C_mech optimum), its nominal hop costs at most
     `cost_limit` times the optimiser's, and the closed loop's largest return-map multiplier (MuJoCo, nominal)
     is at most `max_multiplier`: the four checks of `verdicts.ROBUSTNESS` that the weight decides, the Monte
-    Carlo at the study's Monte Carlo step, the nominal hop at `check_timestep` (the study's
-    `robustness.NOMINAL_TIMESTEP`, where it is resolved: at 1e-3, ballscrew-pea-therm's nominal hop at
-    scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at 1.25e-4 1.003x; frictionless-pea-therm needs
-    finer still, `robustness.RESOLUTION`), the multiplier at `multiplier_timestep` (the study's
+    Carlo at the study's Monte Carlo step, the nominal hop at the step that resolves it, as the study
+    checks it (`robustness.resolved_nominal` from `check_timestep`, the study's `robustness.NOMINAL_TIMESTEP`:
+    at 1e-3, ballscrew-pea-therm's nominal hop at scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at
+    1.25e-4 1.003x; frictionless-pea-therm's grazing touchdown needs 6.25e-5, and judged at 2.5e-4 its scale 10
+    cost 1.08x, which the step made, not the weight), the multiplier at `multiplier_timestep` (the study's
     `stability.CLOSED_LOOP_TIMESTEP`, where MuJoCo's hop map is smooth over the difference step). The default
     is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the scale
     with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
@@ -113,22 +118,37 @@ class WeightTuning:
             "check_timestep",
             "multiplier_timestep",
         )
-        extra = {"scales": list(self.scales), "multiplier_measure": measurement_fingerprint()}
+        extra = {
+            "scales": list(self.scales),
+            "multiplier_measure": measurement_fingerprint(),
+            "nominal_check": NOMINAL_CHECK,
+        }
         return {f: getattr(self, f) for f in names} | extra
 
 
 def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
     """The mean per-hop cost of the nominal hopper over `options.hops` hops under the controller, against the
     optimiser's (nan when it falls)."""
-    run = nominal(solution, options)
-    return run["cost_ratio"] if run["hops"] >= options.hops else math.nan
+    return _ratio(nominal(solution, options), options.hops)
+
+
+def resolved_cost_ratio(solution: Solution, options: StudyOptions) -> tuple[float, float]:
+    """The nominal cost ratio (`nominal_cost_ratio`) at the step that resolves the nominal hop
+    (`robustness.resolved_nominal`, from options.timestep), and that step [time]."""
+    run = resolved_nominal(solution, options)
+    return _ratio(run, options.hops), float(run["timestep"])
+
+
+def _ratio(run: dict, hops: int) -> float:
+    return run["cost_ratio"] if run["hops"] >= hops else math.nan
 
 
 def tune_weights(
     solution: Solution, tuning: WeightTuning = WeightTuning(), options: StudyOptions | None = None
 ) -> dict:
     """{"scale": the chosen scale, "on_target": {scale: share on target}, "cost_increase": {scale: the Monte
-    Carlo's median cost-per-energy increase}, "nominal_cost_ratio": {scale: ratio}, "multiplier": {scale: the
+    Carlo's median cost-per-energy increase}, "nominal_cost_ratio": {scale: ratio}, "nominal_timestep": {scale:
+    the step that resolved it}, "multiplier": {scale: the
     closed loop's largest multiplier, None where not measured}, **tuning.record()} (`WeightTuning`). Scales are
     tried in order until one meets the goals; a multiplier is measured only for a scale that meets the other
     three. `options`: the study's other settings (the Monte Carlo's time step, threads); its mode is the
@@ -140,6 +160,7 @@ def tune_weights(
     shares: dict[float, float] = {}
     increases: dict[float, float] = {}
     ratios: dict[float, float] = {}
+    steps: dict[float, float] = {}
     multipliers: dict[float, float | None] = {}
     met = None
     for scale in tuning.scales:
@@ -147,8 +168,7 @@ def tune_weights(
         runs = summary(simulate(solution, errors, opts), solution, tuning.hops)
         shares[scale] = runs["on_target_fall_steady"]
         increases[scale] = runs["cost_per_energy_increase_median"]
-        checked = replace(opts, timestep=tuning.check_timestep)
-        ratios[scale] = nominal_cost_ratio(solution, checked)
+        ratios[scale], steps[scale] = resolved_cost_ratio(solution, replace(opts, timestep=tuning.check_timestep))
         multipliers[scale] = None
         cheap = increases[scale] <= tuning.cost_increase_for(solution.problem.cost_fn)
         if shares[scale] >= ON_TARGET_GOAL and cheap and ratios[scale] <= tuning.cost_limit:
@@ -161,6 +181,7 @@ def tune_weights(
         "on_target": {f"{s:g}": v for s, v in shares.items()},
         "cost_increase": {f"{s:g}": v for s, v in increases.items()},
         "nominal_cost_ratio": {f"{s:g}": v for s, v in ratios.items()},
+        "nominal_timestep": {f"{s:g}": v for s, v in steps.items()},
         "multiplier": {f"{s:g}": v for s, v in multipliers.items()},
         **tuning.record(),
     }
