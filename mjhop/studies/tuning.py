@@ -62,9 +62,13 @@ class WeightTuning:
     the multiplier need not fall: on ballscrew-sea-therm (its optimum of cost 0.061692, 200 draws,
     `tools/lqr_tradeoff.py --seed 1 --multipliers`) the median cost rises +1.3 %, +3.9 %, +11.9 %, +31 % at
     scales 0.03, 0.1, 0.3, 1 and the multiplier is 0.245, 0.198, 0.244, 0.266 (dt 1.25e-5), so of two scales
-    that meet the goals the lighter is the cheaper."""
+    that meet the goals the lighter is the cheaper. The stiff end is finer (20, 50, 100) because a grazing
+    touchdown needs it and its nominal cost rises steeply there: frictionless-pea-therm (200 draws of seed 1,
+    nominal hop at its resolving step, `tools/lqr_weight_scan.py`) on target 86.5 / 91.0 / 93.0 / 95.5 /
+    96.5 % at scales 10 / 20 / 30 / 50 / 100, nominal cost 1.011x at 20, 1.015x at 30, 1.019x at 50, 1.065x
+    at 100."""
 
-    scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0)
+    scales: tuple[float, ...] = (0.1, 0.03, 0.3, 1.0, 10.0, 20.0, 50.0, 100.0)
     seed: int = 1
     samples: int = 200
     hops: int = 20
