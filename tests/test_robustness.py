@@ -270,7 +270,7 @@ def _nominal_with_step_error(coefficient: float, falls: tuple[float, ...] = ()):
     [
         (4e5, 1.25e-4, True, 3),  # 1.025, 1.0063, 1.0016: halving 1.25e-4 moves the cost 0.47 %
         (1e6, 6.25e-5, True, 4),  # 1.0625, 1.0156, 1.0039, 1.0010: 4.6 %, 1.2 %, then 0.29 %
-        (1e8, 3.125e-5, False, 4),  # every halving moves it by more than 1 %: the finest run, unresolved
+        (1e8, 1.5625e-5, False, 5),  # every halving moves it by more than 1 %: the finest run, unresolved
     ],
 )
 def test_the_nominal_check_runs_at_the_coarsest_step_whose_halving_moves_its_cost_under_the_resolution(
@@ -278,7 +278,7 @@ def test_the_nominal_check_runs_at_the_coarsest_step_whose_halving_moves_its_cos
 ):
     """`resolved_nominal` halves the step from options.timestep until halving moves the nominal cost ratio
     (over RESOLUTION_HOPS hops) by less than RESOLUTION (1 %) and makes the check, of options.hops hops, at the
-    coarser step of that pair; where MAX_HALVINGS (3) halvings do not get there, at the finest, marked
+    coarser step of that pair; where MAX_HALVINGS (4) halvings do not get there, at the finest, marked
     unresolved. Its ladder lists the short runs, coarsest first."""
     fake, made = _nominal_with_step_error(coefficient)
     monkeypatch.setattr(rb, "nominal", fake)

@@ -310,7 +310,10 @@ share: half the nominal check's 2 % margin (`verdicts.ROBUSTNESS`), so the step'
 frictionless-pea-therm (foot at 0.3 % of the body's speed at touchdown) needs the ladder's finer steps: over 100
 hops 1.054x at 2.5e-4, 1.016x at 1.25e-4, 1.004x at 6.25e-5."""
 
-MAX_HALVINGS = 3  # the ladder's finest step is NOMINAL_TIMESTEP / 2**MAX_HALVINGS
+MAX_HALVINGS = 4
+"""The ladder's finest step is NOMINAL_TIMESTEP / 2**MAX_HALVINGS (1.5625e-5). A stiff LQR on a grazing
+touchdown needs the fourth: frictionless-pea-therm at weight scale 50 (20 hops) costs 1.175x, 1.062x, 1.037x and
+1.019x the optimiser's at 2.5e-4 down to 3.125e-5, every halving moving it by more than RESOLUTION."""
 RESOLUTION_HOPS = 20
 """Hops of the ladder's runs: the nominal hop under the LQR repeats itself hop after hop (its apex within 0.05 %
 from hop 3 on), so 20 hops give its per-hop cost at a fifth of the 100-hop check's time."""

@@ -11,8 +11,11 @@ from mjhop.sim.batch import StudyOptions, simulate
 from mjhop.solution import Solution
 from mjhop.studies.robustness import (
     DEFAULT_SPREAD,
+    MAX_HALVINGS,
     NOMINAL_TIMESTEP,
     ON_TARGET_GOAL,
+    RESOLUTION,
+    RESOLUTION_HOPS,
     measurement_fingerprint,
     monte_carlo,
     nominal,
@@ -26,7 +29,10 @@ NOMINAL_COST_RATIO = ROBUSTNESS["nominal_cost_ratio"]  # the nominal per-hop cos
 MAX_MULTIPLIER = ROBUSTNESS["multiplier"]  # the closed loop's largest return-map multiplier, at most
 COST_INCREASE = ROBUSTNESS["cost_increase"]  # the Monte Carlo's median cost-per-energy increase, at most
 COST_INCREASE_MECH = ROBUSTNESS["cost_increase_mech"]  # the same for a C_mech optimum
-NOMINAL_CHECK = "at the resolving step from check_timestep"
+NOMINAL_CHECK = (
+    f"at the resolving step from check_timestep: resolution {RESOLUTION:g}, at most {MAX_HALVINGS} halvings, "
+    f"{RESOLUTION_HOPS} hops"
+)
 """How a scale's nominal hop is judged (`robustness.resolved_nominal`), recorded with the settings so that a row
 judged otherwise is tuned again."""
 
