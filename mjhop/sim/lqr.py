@@ -295,10 +295,10 @@ What moves a grazing optimum's apex is the leg's flight oscillation (the foot on
 inertia), timed to bring the foot to rest at touchdown: on frictionless-pea-therm (20 hops, dt 1e-3, weight scale 0.1,
 the leg's full flight weight: `Weights.pea_leg_flight` 1) an error of +-5 % in k or j_rot alone puts the apexes 1-4 %
 high and the per-hop cost at 28-36x the optimiser's (0.0128: the optimum barely uses its motor), while +-5 % in zeta,
-m1, m2 or T_f stays within 0.3 % at 1.4-2.4x. A stiffer LQR holds those apexes (scale 100: within 0.4 %). At the leg's full flight weight its
-nominal hop cost 22x the optimiser's at dt 2.5e-4; at `Weights.pea_leg_flight` 0.3 and judged at the step that
-resolves it (3.125e-5 there), 1.019x at scale 50, where 95.5 % of the weight tuning's draws are on target
-(`tuning.WeightTuning`)."""
+m1, m2 or T_f stays within 0.3 % at 1.4-2.4x. A stiffer LQR holds those apexes (scale 100: within 0.4 %). At the
+leg's full flight weight its nominal hop cost 22x the optimiser's at dt 2.5e-4; at `Weights.pea_leg_flight` 0.3
+and judged at the step that resolves it (3.125e-5 there), 1.019x at scale 50, where 95.5 % of the weight
+tuning's draws are on target (`tuning.WeightTuning`)."""
 
 
 def touchdown_foot_speed(solution: Solution) -> float:
