@@ -38,17 +38,16 @@ def breakdown(sol, error: float, scale: float, hops: int) -> list[dict]:
     c = rb.COST_FUNCTIONS.index(sol.problem.cost_fn)
     nominal = sol.costs_exact[sol.problem.cost_fn]
     height = sol.params.apex_height
+    steady = rb.STEADY_FROM
     out = []
     for i, row in enumerate([{}, *rows]):
-        steady = rb.STEADY_FROM
-        found = floor.floor(sol, errors[i]) if row else None
         out.append(
             {
                 "error": ", ".join(f"{k} {v:+.0%}" for k, v in row.items()) or "none",
                 "made": bool(runs.hops[i] >= hops),
                 "apex_error": float(np.nanmax(np.abs(runs.apex[i, steady:] - height)) / height),
                 "lqr": float(np.nanmean(runs.costs[i, steady:, c]) / nominal - 1.0),
-                "floor": (found.increase if found.converged else math.nan) if found else 0.0,
+                "floor": floor.floor(sol, errors[i]).increase if row else 0.0,  # nan where not converged
             }
         )
     return out

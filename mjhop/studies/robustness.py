@@ -341,11 +341,12 @@ def resolved_nominal(solution: Solution, options: StudyOptions, previous: dict |
             resolved = True
             break
         step /= 2
-    check = {k: v for k, v in previous.items() if k not in ("resolved", "ladder")}
     if options.hops == RESOLUTION_HOPS:
         check = runs[step]  # the ladder's run at that step is the check itself
-    elif check.get("timestep") != step:
-        check = nominal(solution, replace(options, timestep=step))
+    else:
+        check = {k: v for k, v in previous.items() if k not in ("resolved", "ladder")}
+        if check.get("timestep") != step:
+            check = nominal(solution, replace(options, timestep=step))
     return check | {"resolved": resolved, "ladder": [runs[s] for s in sorted(runs, reverse=True)]}
 
 

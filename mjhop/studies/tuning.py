@@ -18,7 +18,6 @@ from mjhop.studies.robustness import (
     RESOLUTION_HOPS,
     measurement_fingerprint,
     monte_carlo,
-    nominal,
     resolved_nominal,
     summary,
 )
@@ -136,21 +135,13 @@ class WeightTuning:
         return {f: getattr(self, f) for f in names} | extra
 
 
-def nominal_cost_ratio(solution: Solution, options: StudyOptions) -> float:
-    """The mean per-hop cost of the nominal hopper over `options.hops` hops under the controller, against the
-    optimiser's (nan when it falls)."""
-    return _ratio(nominal(solution, options), options.hops)
-
-
 def resolved_cost_ratio(solution: Solution, options: StudyOptions) -> tuple[float, float]:
-    """The nominal cost ratio (`nominal_cost_ratio`) at the step that resolves the nominal hop
-    (`robustness.resolved_nominal`, from options.timestep), and that step [time]."""
+    """The mean per-hop cost of the nominal hopper over `options.hops` hops under the controller, against the
+    optimiser's (nan when it falls), at the step that resolves the nominal hop (`robustness.resolved_nominal`,
+    from options.timestep), and that step [time]."""
     run = resolved_nominal(solution, options)
-    return _ratio(run, options.hops), float(run["timestep"])
-
-
-def _ratio(run: dict, hops: int) -> float:
-    return run["cost_ratio"] if run["hops"] >= hops else math.nan
+    ratio = run["cost_ratio"] if run["hops"] >= options.hops else math.nan
+    return ratio, float(run["timestep"])
 
 
 def tune_weights(
