@@ -42,7 +42,7 @@ def test_the_state_weight_leaves_the_flow_unweighted_but_for_the_pea_legs_factor
         if actuator == "pea" and phase == "flight":
             d = np.sqrt([1.0, 0.3, 1.0, 0.3])  # (y, l, yd, ld)
             np.testing.assert_allclose(q_light, d[:, None] * q_full * d[None, :])
-            assert np.linalg.norm(q_light @ f) > 0  # part of the weight lies on the flow now
+            assert np.linalg.norm(q_light @ f) > 0  # part of the scaled weight lies on the flow
         else:
             np.testing.assert_array_equal(q_light, q_full)
     with pytest.raises(ParameterError, match="pea_leg_flight"):
