@@ -48,6 +48,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     )
     unladdered = [n for n, row in rows.items() if not _on_its_resolution_ladder(row["nominal"]["lqr"])]
     assert not unladdered, f"a nominal check under the LQR not at the step its ladder resolves: {unladdered}"
+    misstepped = [n for n, row in rows.items() if not _monte_carlo_at_its_step(row)]
+    assert not misstepped, f"a Monte Carlo not at the step `robustness.monte_carlo_step` gives: {misstepped}"
     measure = rb.measurement_fingerprint()
     remeasure = [n for n, row in rows.items() if row["multipliers"].get("measure") != measure]
     assert not remeasure, f"multipliers measured by other code than today's: {remeasure}"
@@ -90,3 +92,18 @@ def _on_its_resolution_ladder(run: dict) -> bool:
     except AttributeError:  # it would make a run the row lacks (on no solution)
         return False
     return (again["timestep"], again["resolved"]) == (run["timestep"], run["resolved"])
+
+
+def _monte_carlo_at_its_step(row: dict) -> bool:
+    """Whether a row's LQR Monte Carlo ran at the step `robustness.monte_carlo_step` picks from the nominal runs
+    the row records (a run it would need and lacks fails), by today's rule, and the open loop's and the
+    baseline's at MONTE_CARLO_TIMESTEP."""
+    step = row.get("monte_carlo_step") or {}
+    if step.get("rule") != rb.MONTE_CARLO_STEP_RULE:
+        return False
+    try:
+        ruled = rb.monte_carlo_step(None, None, row["nominal"]["lqr"], step)["timestep"]
+    except (AttributeError, TypeError):  # it would make a run the row lacks (on no solution)
+        return False
+    ran = {mode: mc.get("timestep") for mode, mc in row["monte_carlo"].items()}
+    return ran == {"open-loop": rb.MONTE_CARLO_TIMESTEP, "tracking": rb.MONTE_CARLO_TIMESTEP, "lqr": ruled}

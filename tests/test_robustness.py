@@ -317,3 +317,31 @@ def test_the_nominal_ladder_reuses_earlier_runs_and_a_fall_is_never_resolved(mon
     assert made == [2.5e-4, 1.25e-4] and (out["timestep"], out["resolved"]) == (2.5e-4, True)
     out = rb.resolved_nominal(None, replace(options, timestep=1.25e-4))
     assert (out["timestep"], out["resolved"]) == (3.125e-5, True)  # 1.25e-4 and 6.25e-5 do not agree: it fell
+
+
+@pytest.mark.parametrize(
+    ("coefficient", "falls", "step"),
+    [
+        (1e4, (), 1e-3),  # 1.010 at 1e-3 against 1.0006 at the check's 2.5e-4: within 2 %
+        (4e5, (), 2.5e-4),  # 1.4 at 1e-3, 1.025 at 2.5e-4 against the check's 1.0063 at 1.25e-4: 1.9 %
+        (1e6, (), 1.25e-4),  # 2.0, 1.0625 (5.8 % over the check's 1.0039 at 6.25e-5), then 1.0156: 1.2 %
+        (1e4, (1e-3,), 2.5e-4),  # within 2 % at 1e-3, but the hopper falls there
+    ],
+)
+def test_the_monte_carlo_runs_at_the_coarsest_step_whose_nominal_cost_is_within_the_checks_margin(
+    monkeypatch, coefficient, falls, step
+):
+    """`monte_carlo_step` keeps MONTE_CARLO_TIMESTEP (1e-3) where the nominal hop there makes every hop and costs
+    within MONTE_CARLO_RESOLUTION (2 %, the nominal check's margin) of its cost at the nominal check's step, and
+    otherwise takes the coarsest step of the check's ladder that does, so the step's error in the Monte Carlo's
+    runs is no larger than the nominal check allows."""
+    fake, made = _nominal_with_step_error(coefficient, falls=falls)
+    monkeypatch.setattr(rb, "nominal", fake)
+    options = rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4)
+    resolved = rb.resolved_nominal(None, options)
+    made.clear()
+    out = rb.monte_carlo_step(None, options, resolved)
+    assert out["timestep"] == step and out["rule"] == rb.MONTE_CARLO_STEP_RULE
+    assert made == [rb.MONTE_CARLO_TIMESTEP] and out["coarse"]["hops"] == rb.RESOLUTION_HOPS - bool(falls)
+    made.clear()
+    assert rb.monte_carlo_step(None, options, resolved, out) == out and made == []  # its coarse run reused

@@ -5,12 +5,14 @@ python tools/robustness_study.py [--optima models/optima] [--out results/robustn
 
 Controllers (`mjhop.studies.robustness.MODES`): open loop (T_m(t) on the clock), the baselines (`mjhop.sim.control`: SEA
 PD with re-indexing, PEA feed-forward on the clock with the stance energy pump) and the periodic hybrid LQR
-(`mjhop.sim.lqr`), all in MuJoCo at dt 1e-3 with native gear friction. Per optimum:
+(`mjhop.sim.lqr`), all in MuJoCo with native gear friction, at dt 1e-3 (`robustness.MONTE_CARLO_TIMESTEP`) but
+where the LQR's hop needs a finer step (`robustness.monte_carlo_step`). Per optimum:
 
 1. nominal: 100 hops under the LQR at the step that resolves the hop (`robustness.resolved_nominal`: from
-   `robustness.NOMINAL_TIMESTEP`, a quarter of the Monte Carlo's step, which leaves grazing touchdowns
-   unresolved, halved until halving moves the cost by under 1 %) and at the Monte Carlo's, and under the
-   baseline at the Monte Carlo's: hops sustained, worst apex error over hops 3-100, mean per-hop cost / the
+   `robustness.NOMINAL_TIMESTEP`, a quarter of 1e-3, which leaves grazing touchdowns
+   unresolved, halved until halving moves the cost by under 1 %) and at the LQR Monte Carlo's (the coarsest
+   of 1e-3 and that ladder's steps at which the nominal cost is within 2 % of the check's), and under the
+   baseline at 1e-3: hops sustained, worst apex error over hops 3-100, mean per-hop cost / the
    optimiser's;
 2. Monte Carlo: SAMPLES joint errors (5 % normal on k, zeta, m1, m2, j_rot, T_f; seed 0), HOPS hops, each
    controller: `robustness.summary` (survival, on target by the apex and by the fall height, over all hops
@@ -33,8 +35,9 @@ Each row records the content hash of the optimum it was computed from and the fi
 each controller and of the simulation that measures it (`robustness.controller_fingerprint`); a row whose
 optimum changed is computed again, and a row whose fingerprint changed has that controller's numbers computed
 again; its multipliers record the fingerprint of the code that measures them (`robustness.measurement_fingerprint`),
-and are measured again, and the LQR's weight tuned again, when it changes (`tests/test_docs.py` fails while
-docs/robustness holds a stale row).
+and are measured again, and the LQR's weight tuned again, when it changes; each Monte Carlo records its time
+step and the LQR's the rule that picked it (`robustness.MONTE_CARLO_STEP_RULE`), and runs again where the rule
+gives another (`tests/test_docs.py` fails while docs/robustness holds a stale row).
 Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comparison).
 """
 
@@ -156,17 +159,27 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None,
         else previous["nominal"]["tracking"],
         "lqr": nominal_lqr(sol, options["lqr"], None if "lqr" in redo else previous["nominal"].get("lqr")),
     }
+    earlier_step = None if "lqr" in redo else previous.get("monte_carlo_step")
+    out["monte_carlo_step"] = rb.monte_carlo_step(sol, options["lqr"], out["nominal"]["lqr"], earlier_step)
+    options["lqr"] = replace(options["lqr"], timestep=out["monte_carlo_step"]["timestep"])
+    restep = (earlier_step or {}).get("timestep") != options["lqr"].timestep
     out["nominal_at_monte_carlo_step"] = (
         rb.nominal(sol, replace(options["lqr"], hops=NOMINAL_HOPS))
-        if "lqr" in redo or "nominal_at_monte_carlo_step" not in previous
+        if "lqr" in redo or previous.get("nominal_at_monte_carlo_step", {}).get("timestep") != options["lqr"].timestep
         else previous["nominal_at_monte_carlo_step"]
     )
     out["monte_carlo"] = {}
     summarise = previous.get("summary_code") != summary_code
     for mode in CONTROLLERS:
-        if mode in redo or summarise or previous["monte_carlo"].get(mode, {}).get("runs") != samples[mode]:
+        before = previous["monte_carlo"].get(mode, {})
+        if (
+            mode in redo
+            or summarise
+            or before.get("runs") != samples[mode]
+            or before.get("timestep") != options[mode].timestep
+        ):
             made = monte_carlo_runs(sol, samples[mode], options[mode], runs)
-            out["monte_carlo"][mode] = rb.summary(made, sol, hops)
+            out["monte_carlo"][mode] = rb.summary(made, sol, hops) | {"timestep": options[mode].timestep}
             if mode == "lqr":  # the p95 verdict's sides, from the same runs (`p95_verdict`)
                 out["p95_sides"] = rb.steady_p95_by_side(made, sol)
         else:
@@ -174,7 +187,7 @@ def study(sol, samples: dict[str, int], hops: int, previous: dict | None = None,
             if mode == "lqr" and "p95_sides" in previous:
                 out["p95_sides"] = previous["p95_sides"]
     out["multipliers"] = multipliers(sol, redo | remeasure, previous["multipliers"], options, multiplier_steps(), tuned)
-    if "lqr" in redo:
+    if "lqr" in redo or restep:  # both made at the Monte Carlo's step
         grid = rb.one_at_a_time({p: np.array([-0.1, 0.1]) for p in SINGLE})
         rows = rb.table(rb.simulate(sol, grid, options["lqr"]), sol, hops)
         out["single_failures_lqr"] = [r["errors"] for r in rows if r["hops"] < hops]
@@ -314,7 +327,7 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
     lqr_option = f" --lqr-samples {samples['lqr']}" if samples["lqr"] != samples["open-loop"] else ""
     draws = f"{samples['open-loop']} draws" + (f" ({samples['lqr']} under the LQR)" if lqr_option else "")
     lines = [
-        f"# Robustness of the 18 optima (MuJoCo {mujoco.__version__}, dt 1e-3, native gear friction)",
+        f"# Robustness of the 18 optima (MuJoCo {mujoco.__version__}, native gear friction)",
         "",
         f"Made by `python tools/robustness_study.py --samples {samples['open-loop']}{lqr_option} --hops {hops} "
         "--out docs/robustness` "
@@ -334,13 +347,18 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
         f"The nominal LQR hop runs at the step that resolves it: dt {rb.NOMINAL_TIMESTEP:g} "
         "(`robustness.NOMINAL_TIMESTEP`) halved until halving moves the cost of "
         f"{rb.RESOLUTION_HOPS} nominal hops by less than {rb.RESOLUTION:.0%} (`robustness.resolved_nominal`; "
-        "those cost ratios, coarsest first, beside it); the Monte Carlo runs at 1e-3, and the nominal LQR "
-        "hop's cost ratio there is the next column: where "
-        "the two differ, the Monte Carlo's step does not resolve the optimum's hop (a grazing touchdown) and its "
-        "numbers include that error.",
+        "those cost ratios, coarsest first, beside it). The Monte Carlo runs at dt "
+        f"{rb.MONTE_CARLO_TIMESTEP:g} (`robustness.MONTE_CARLO_TIMESTEP`) where the nominal LQR hop's cost there "
+        f"({rb.RESOLUTION_HOPS} hops) is within {rb.MONTE_CARLO_RESOLUTION:.0%} of its cost at the nominal check's "
+        "step, the nominal check's own margin, and otherwise at the coarsest step of that ladder which is "
+        "(`robustness.monte_carlo_step`: a grazing touchdown needs a finer step); the open loop and the baseline "
+        f"at {rb.MONTE_CARLO_TIMESTEP:g}. The LQR Monte Carlo's step is the fourth column, with the nominal LQR "
+        f"hop's cost ratio there ({NOMINAL_HOPS} hops) and, where the step is finer, at "
+        f"{rb.MONTE_CARLO_TIMESTEP:g} ({rb.RESOLUTION_HOPS} hops).",
         "",
-        "| optimum | nominal LQR: hops / apex err / cost ratio | its step (ladder) | LQR cost ratio at dt 1e-3 | "
-        "nominal baseline (dt 1e-3) | "
+        "| optimum | nominal LQR: hops / apex err / cost ratio | its step (ladder) | LQR Monte Carlo's step "
+        f"(nominal cost ratio there; at {rb.MONTE_CARLO_TIMESTEP:g}) | "
+        f"nominal baseline (dt {rb.MONTE_CARLO_TIMESTEP:g}) | "
         "MC open loop: survival / on target / steady p95 / cost | MC baseline | MC LQR | +-10 % failures under "
         "the LQR |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -352,7 +370,7 @@ def markdown(results: dict, samples: dict[str, int], hops: int) -> str:
             cells.append(f"{n['hops']} / {_pct(n['apex_error_max'], '.2%')} / {n['cost_ratio']:.3f}")
             if mode == "lqr":
                 cells.append(_ladder_cell(n))
-                cells.append(f"{r['nominal_at_monte_carlo_step']['cost_ratio']:.3f}")
+                cells.append(_monte_carlo_step_cell(r))
         for mode in CONTROLLERS:
             mc = r["monte_carlo"][mode]
             cells.append(
@@ -536,6 +554,14 @@ def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
     )
 
 
+def _monte_carlo_step_cell(row: dict) -> str:
+    """The LQR Monte Carlo's step with the nominal hop's cost ratio there and, where finer, at
+    MONTE_CARLO_TIMESTEP, e.g. "6.25e-05 (1.038; 11.264)"."""
+    step, there = row["monte_carlo_step"], row["nominal_at_monte_carlo_step"]["cost_ratio"]
+    coarse = "" if step["timestep"] == rb.MONTE_CARLO_TIMESTEP else f"; {step['coarse']['cost_ratio']:.3f}"
+    return f"{step['timestep']:g} ({there:.3f}{coarse})"
+
+
 def _ladder_cell(run: dict) -> str:
     """A nominal LQR check's step and its ladder (`robustness.resolved_nominal`), e.g. "0.00025 (1.005, 1.001)"."""
     ladder = ", ".join(f"{r['cost_ratio']:.3f}" for r in run.get("ladder", [run]))
@@ -575,7 +601,8 @@ def _reach_section(results: dict) -> list[str]:
         f"seed {TUNING.seed}, not the reported seed 0; scales {', '.join(f'{s:g}' for s in TUNING.scales)}; the "
         f"first scale that meets the goals the weight decides is kept: at least {rb.ON_TARGET_GOAL:.0%} on target "
         f"and the median cost increase at most {TUNING.cost_increase_limit:+.0%} "
-        f"({TUNING.cost_increase_limit_mech:+.0%} for C_mech) in those draws, "
+        f"({TUNING.cost_increase_limit_mech:+.0%} for C_mech) in those draws, run at dt "
+        f"{rb.MONTE_CARLO_TIMESTEP:g} whatever the Monte Carlo's step, "
         f"the nominal hop ({TUNING.hops} hops, at the step that resolves it from dt {TUNING.check_timestep:g}, "
         f"as the study checks it) at most {TUNING.cost_limit:g}x the optimiser's cost and the closed "
         f"loop's largest multiplier (dt {TUNING.multiplier_timestep:g}) at most {TUNING.max_multiplier:g}; "
@@ -583,7 +610,8 @@ def _reach_section(results: dict) -> list[str]:
         f"a scale within the cost limit beats it on target by {TUNING.margin:.0%}). Misses: runs of the Monte "
         "Carlo above that survive off target, by the sign of "
         "their worst steady apex error. Reach: how far the per-hop correction at its "
-        "bound moves the apex, raising and lowering, in MuJoCo; band: 5 % of the fall height. A direction "
+        "bound moves the apex, raising and lowering, in MuJoCo at the Monte Carlo's step; band: 5 % of the fall "
+        "height. A direction "
         "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
         "share of stance shown). Foot at touchdown: the foot's speed as a share of the body's "
         "(`lqr.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
@@ -660,6 +688,23 @@ def _fresh(row: dict, sol, fingerprints: dict, summary_code: str, measure: str, 
         and row["multipliers"].get("lqr MuJoCo timestep") == stability.CLOSED_LOOP_TIMESTEP
         and row["multipliers"].get("measure") == measure
         and all(row["monte_carlo"][m].get("runs") == samples[m] for m in CONTROLLERS)
+        and _stepped_as_ruled(row)
+    )
+
+
+def _stepped_as_ruled(row: dict) -> bool:
+    """Whether a row's Monte Carlos ran at the steps today's rule gives from the runs it records: the LQR's at
+    `robustness.monte_carlo_step`'s, the others at `robustness.MONTE_CARLO_TIMESTEP`."""
+    step = row.get("monte_carlo_step") or {}
+    if (
+        step.get("rule") != rb.MONTE_CARLO_STEP_RULE
+        or (step.get("coarse") or {}).get("timestep") != rb.MONTE_CARLO_TIMESTEP
+    ):
+        return False
+    ruled = rb.monte_carlo_step(None, None, row["nominal"]["lqr"], step)["timestep"]
+    steps = {m: row["monte_carlo"][m].get("timestep") for m in CONTROLLERS}
+    return steps == {"open-loop": rb.MONTE_CARLO_TIMESTEP, "tracking": rb.MONTE_CARLO_TIMESTEP, "lqr": ruled} and (
+        step["timestep"] == ruled
     )
 
 

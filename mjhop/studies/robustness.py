@@ -296,13 +296,13 @@ STEADY_FROM = 2  # the first hop counted as steady (0-based: hops 3 to H), after
 
 
 NOMINAL_TIMESTEP = 2.5e-4
-"""[time] The first step of the nominal check's ladder (`resolved_nominal`), a quarter of the Monte Carlo's: a
+"""[time] The first step of the nominal check's ladder (`resolved_nominal`), a quarter of MONTE_CARLO_TIMESTEP: a
 grazing touchdown (the foot arriving nearly at rest, `lqr.touchdown_foot_speed`) is not resolved at 1e-3, where
 frictionless-pea-therm's nominal hop (100 hops) under the LQR costs 1.845x the optimiser's, against 1.17x at
 5e-4 and 1.05x at 2.5e-4 (ballscrew-pea-mech: 1.035x, 1.013x, 1.004x); one nominal run of 100 hops at this step
-takes about 40 s. The Monte Carlo stays at 1e-3: frictionless-pea-therm's misses are not the step's (100 draws
-of seed 0 at 1e-3 / 2.5e-4 / 1.25e-4: on target 9 / 10 / 10 %, median cost 31x / 29x / 28x the optimiser's).
-The closed loop's multiplier needs a finer step still (`stability.CLOSED_LOOP_TIMESTEP`)."""
+takes about 40 s. The Monte Carlo runs at the coarsest step that resolves the hop as well as the nominal check
+allows (`monte_carlo_step`). The closed loop's multiplier needs a finer step still
+(`stability.CLOSED_LOOP_TIMESTEP`)."""
 
 RESOLUTION = 0.01
 """A time step resolves an optimum's nominal hop when halving it moves the nominal per-hop cost by less than this
@@ -355,6 +355,51 @@ def _agree(coarse: dict, fine: dict, hops: int) -> bool:
     RESOLUTION of each other."""
     made = coarse["hops"] >= hops and fine["hops"] >= hops
     return made and abs(coarse["cost_ratio"] / fine["cost_ratio"] - 1.0) < RESOLUTION
+
+
+MONTE_CARLO_TIMESTEP = StudyOptions().timestep
+"""[time] The Monte Carlo's step where it resolves the optimum's hop (`monte_carlo_step`): 1e-3, at which a 1000 x
+20 Monte Carlo takes about a minute on two cores."""
+
+MONTE_CARLO_RESOLUTION = ROBUSTNESS["nominal_cost_ratio"] - 1.0
+"""A Monte Carlo step resolves an optimum's hop when its nominal per-hop cost there is within this share of its
+cost at the step that resolves the nominal check: the nominal check's own margin (2 %), so no more of the step's
+error is in the Monte Carlo's runs than the check allows. Grazing touchdowns need finer steps than 1e-3:
+frictionless-pea-therm at weight scale 50 costs 11.3x the optimiser's at 1e-3 (100 hops) and 1.037x at 6.25e-5
+against 1.019x at 3.125e-5 (20 hops); its 200 draws of seed 0 are 95.5 % on target at 1e-3 and 97.5 % at
+2.5e-4."""
+
+MONTE_CARLO_STEP_RULE = (
+    f"coarsest of {MONTE_CARLO_TIMESTEP:g} and the nominal ladder within {MONTE_CARLO_RESOLUTION:g} of the "
+    f"resolving step's cost, {RESOLUTION_HOPS} hops"
+)
+"""The rule `monte_carlo_step` applies, as a study's row records it (a row made by another rule is made again)."""
+
+
+def monte_carlo_step(
+    solution: Solution, options: StudyOptions, resolved: dict, previous: dict | None = None
+) -> dict[str, float | dict | str]:
+    """The Monte Carlo's time step [time]: the coarsest of MONTE_CARLO_TIMESTEP and the steps of `resolved`'s
+    ladder (a `resolved_nominal` result) down to its check's, at which the nominal hop over RESOLUTION_HOPS hops
+    under `options`' controller makes every hop and costs within MONTE_CARLO_RESOLUTION of the ladder's run at
+    the check's step; that step itself where none coarser does. Returns {"timestep", "coarse": the run at
+    MONTE_CARLO_TIMESTEP, "rule": MONTE_CARLO_STEP_RULE}; previous: an earlier result, whose coarse run is
+    reused."""
+    ladder = {float(run["timestep"]): run for run in resolved.get("ladder", [])}
+    finest = float(resolved["timestep"])
+    coarse = (previous or {}).get("coarse")
+    if not coarse or coarse.get("timestep") != MONTE_CARLO_TIMESTEP:
+        coarse = nominal(solution, replace(options, hops=RESOLUTION_HOPS, timestep=MONTE_CARLO_TIMESTEP))
+    reference = ladder[finest]
+    candidates = [coarse] + [ladder[s] for s in sorted(ladder, reverse=True) if s >= finest]
+    step = next((float(run["timestep"]) for run in candidates if _within(run, reference)), finest)
+    return {"timestep": step, "coarse": coarse, "rule": MONTE_CARLO_STEP_RULE}
+
+
+def _within(run: dict, reference: dict) -> bool:
+    """Whether a nominal run makes every hop and costs within MONTE_CARLO_RESOLUTION of `reference`."""
+    made = run["hops"] >= RESOLUTION_HOPS and reference["hops"] >= RESOLUTION_HOPS
+    return made and abs(run["cost_ratio"] / reference["cost_ratio"] - 1.0) <= MONTE_CARLO_RESOLUTION
 
 
 def nominal(solution: Solution, options: StudyOptions) -> dict[str, float | int | None]:

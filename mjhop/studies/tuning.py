@@ -44,24 +44,25 @@ class WeightTuning:
     draws must tell a share on target of 95 % from one of 100 %: on 40 draws frictionless-sea-mech at scale 1
     was 100 % on target and 94 % on the study's 1000; 200 draws put the standard error near 1.5 points.
 
-    A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 %
-    of the fall height), the runs' median cost per unit of fall energy rises over the optimum's by at most
+    A scale meets the tuning's goals when it puts at least ON_TARGET_GOAL of the runs on target (hops 3-H, 5 % of
+    the fall height), the runs' median cost per unit of fall energy rises over the optimum's by at most
     `cost_increase_limit` (`cost_increase_limit_mech` for a C_mech optimum), its nominal hop costs at most
-    `cost_limit` times the optimiser's, and the closed loop's largest return-map multiplier (MuJoCo, nominal)
-    is at most `max_multiplier`: the four checks of `verdicts.ROBUSTNESS` that the weight decides, the Monte
-    Carlo at the study's Monte Carlo step, the nominal hop at the step that resolves it, as the study
-    checks it (`robustness.resolved_nominal` from `check_timestep`, the study's `robustness.NOMINAL_TIMESTEP`:
-    at 1e-3, ballscrew-pea-therm's nominal hop at scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at
-    1.25e-4 1.003x; frictionless-pea-therm's grazing touchdown needs 6.25e-5, and judged at 2.5e-4 its scale 10
-    cost 1.08x, which the step made, not the weight), the multiplier at `multiplier_timestep` (the study's
-    `stability.CLOSED_LOOP_TIMESTEP`, where MuJoCo's hop map is smooth over the difference step). The default
-    is kept when it meets them; otherwise the first scale in `scales` that does; where none does, the scale
-    with the most runs on target among those whose nominal hop costs at most `cost_limit` times the
-    optimiser's, if it beats the default by at least `margin`. The
-    weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a stiffer LQR holds the apex closer
-    and damps the hop-to-hop modes harder where the proportional LQR leaves them slow, and fights the
-    feed-forward harder wherever the simulation differs from the design model, which the cost goals keep from
-    eating the optimum's saving.
+    `cost_limit` times the optimiser's, and the closed loop's largest return-map multiplier (MuJoCo, nominal) is at
+    most `max_multiplier`: the four checks of `verdicts.ROBUSTNESS` that the weight decides, the Monte Carlo at the
+    options' step (`robustness.MONTE_CARLO_TIMESTEP` in the study, 1e-3, whatever the step its reported Monte Carlo
+    runs at, `robustness.monte_carlo_step`: the tuning tries up to eight scales, and a grazing optimum's resolving
+    step would cost each of them 16x), the nominal hop at the step that resolves it, as the study checks it
+    (`robustness.resolved_nominal` from `check_timestep`, the study's `robustness.NOMINAL_TIMESTEP`: at 1e-3,
+    ballscrew-pea-therm's nominal hop at scale 1 costs 1.099x the optimiser's, at 2.5e-4 1.008x, at 1.25e-4 1.003x;
+    frictionless-pea-therm's grazing touchdown needs 6.25e-5, and judged at 2.5e-4 its scale 10 cost 1.08x, which
+    the step made, not the weight), the multiplier at `multiplier_timestep` (the study's
+    `stability.CLOSED_LOOP_TIMESTEP`, where MuJoCo's hop map is smooth over the difference step). The default is
+    kept when it meets them; otherwise the first scale in `scales` that does; where none does, the scale with the
+    most runs on target among those whose nominal hop costs at most `cost_limit` times the optimiser's, if it beats
+    the default by at least `margin`. The weight trades cost for robustness (docs/robustness/lqr_tradeoff.md): a
+    stiffer LQR holds the apex closer and damps the hop-to-hop modes harder where the proportional LQR leaves them
+    slow, and fights the feed-forward harder wherever the simulation differs from the design model, which the cost
+    goals keep from eating the optimum's saving.
 
     The scales run from the default outwards, the lighter first, because the cost rises with the scale while
     the multiplier need not fall: on ballscrew-sea-therm (its optimum of cost 0.061692, 200 draws,

@@ -203,7 +203,7 @@ def robustness(
         ("nominal_apex", "nominal apex error", ".2%"),
         ("nominal_cost_ratio", "nominal cost ratio", ".3f"),
         ("survival", "survival", ".1%"),
-        ("on_target", "on target", ".0%"),
+        ("on_target", "on target", ".1%"),
         ("steady_p95", "steady p95", ".1%"),
         (cost_key, "median cost increase", "+.1%"),
         ("multiplier", "multiplier", ".3f"),
