@@ -97,3 +97,18 @@ def test_the_steady_p95_bound_is_met_at_it_and_not_above_or_unmeasured():
     bound = verdicts.ROBUSTNESS["steady_p95"]
     assert verdicts.steady_p95_met(bound) and verdicts.steady_p95_met(0.0)
     assert not any(verdicts.steady_p95_met(v) for v in (bound * 1.001, None, float("nan")))
+
+
+def test_the_failed_keys_are_the_bounds_the_verdict_names_and_a_near_miss_shows_its_decimal():
+    """`robustness_failed` gives the ROBUSTNESS keys a verdict misses (a lower bound for hops, survival and on
+    target, an upper bound for the rest; nan misses both kinds), and the on-target miss prints a decimal, so
+    94.9 % does not read as the 95 % it misses."""
+    v = verdicts.robustness(
+        GOOD_NOMINAL,
+        GOOD_MC | {"on_target_fall_steady": 0.949, "apex_error_p95_steady": float("nan")},
+        0.3,
+        cost_fn="el",
+        converged=True,
+    )
+    assert verdicts.robustness_failed(v.measured, v.bounds) == ("on_target", "steady_p95")
+    assert v.misses[0] == "on target 94.9% (need >= 95.0%)"

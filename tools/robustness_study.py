@@ -521,7 +521,27 @@ def reach_verdict(row: dict) -> str:
                 f"{word} {share:.1%}: "
                 + (f"out of reach ({verb} closed by the torque limit)" if closed else "not shown out of reach")
             )
+    if len(parts) > 1 and target_out_of_reach(row):
+        parts.append(f"the target out of reach: the closed way's misses alone leave at most {_best_on_target(row):.1%}")
     return "; ".join(parts) or "–"
+
+
+def _closed_misses(row: dict) -> float:
+    """The share of the LQR's Monte Carlo runs that miss the target the way the torque limit closes (`reach`)."""
+    mc, r = row["monte_carlo"]["lqr"], row["reach"]
+    ways = (("missed_low_steady", "raise"), ("missed_high_steady", "lower"))
+    return sum(mc.get(key, 0.0) for key, way in ways if r[way]["mujoco"] < r["band"])
+
+
+def _best_on_target(row: dict) -> float:
+    """The most runs any controller within the torque limit could put on target: the survivors but those that
+    miss the way the torque limit closes."""
+    return row["monte_carlo"]["lqr"]["survival"] - _closed_misses(row)
+
+
+def target_out_of_reach(row: dict) -> bool:
+    """Whether the runs that miss the way the torque limit closes are alone too many for the on-target goal."""
+    return _best_on_target(row) < rb.ON_TARGET_GOAL
 
 
 def _over_cost_bound(row: dict, cost_fn: str) -> bool:
@@ -583,13 +603,58 @@ def _checks_section(results: dict) -> list[str]:
         f"p95 at most {b['steady_p95']:.0%}, median cost-per-energy increase at most {b['cost_increase']:.0%} "
         f"(C_therm, C_el) / {b['cost_increase_mech']:.0%} (C_mech); closed-loop multiplier (dt "
         f"{stability.CLOSED_LOOP_TIMESTEP:g}) at most {b['multiplier']:g}. **{len(passed)} of {len(rows)} pass**"
-        + (f": {', '.join(passed)}." if passed else "."),
+        + (f": {', '.join(passed)}." if passed else ".")
+        + _reach_summary(results, rows),
         "",
-        "| optimum | verdict |",
-        "|---|---|",
+        "| optimum | verdict | the misses: out of reach? (next section) |",
+        "|---|---|---|",
     ]
-    lines += [f"| {name} | {'PASS' if v.passes else '; '.join(v.reasons())} |" for name, v in rows.items()]
+    for name, v in rows.items():
+        reach = _misses_reach(results[name], name.rsplit("-", 1)[1], v)
+        cells = (
+            ("PASS", "–") if v.passes else ("; ".join(v.reasons()), "; ".join(f"{k}: {w}" for k, w in reach.items()))
+        )
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     return lines
+
+
+MISS_WORDS = {"on_target": "on target", "steady_p95": "steady p95"}
+
+
+def _misses_reach(row: dict, cost_fn: str, verdict: verdicts.Verdict) -> dict[str, str]:
+    """Per check the LQR misses, in words, whether the study shows it out of reach of any controller within the
+    torque limit (`reach_verdict`, `p95_verdict`, `cost_verdict`); a miss of another check, an unconverged
+    optimum or an unresolved nominal hop is not."""
+    failed = verdicts.robustness_failed(verdict.measured, verdict.bounds)
+    out = {}
+    for key in failed:
+        if key == "on_target":
+            shown = target_out_of_reach(row)
+        elif key == "steady_p95":
+            shown = p95_verdict(row).startswith("out of reach")
+        elif key.startswith("cost_increase"):
+            shown = cost_verdict(row, cost_fn).startswith("out of reach")
+        else:
+            shown = False
+        out[MISS_WORDS.get(key, key.replace("_", " "))] = "out of reach" if shown else "not shown out of reach"
+    if len(verdict.reasons()) > len(failed):  # not converged, or the nominal hop not resolved
+        out["other"] = "not shown out of reach"
+    return out
+
+
+def _reach_summary(results: dict, rows: dict[str, verdicts.Verdict]) -> str:
+    """The optima that miss only checks shown out of reach, and those that miss one not shown so."""
+    reach = {n: _misses_reach(results[n], n.rsplit("-", 1)[1], v) for n, v in rows.items() if not v.passes}
+    beyond = [n for n, r in reach.items() if set(r.values()) == {"out of reach"}]
+    open_ = [n for n in reach if n not in beyond]
+    text = ""
+    if beyond:
+        verb = "misses" if len(beyond) == 1 else "miss"
+        text += f" {len(beyond)} more {verb} only checks the study shows out of reach: {', '.join(beyond)}."
+    if open_:
+        verb = "misses" if len(open_) == 1 else "miss"
+        text += f" {len(open_)} {verb} a check not shown out of reach: {', '.join(open_)}."
+    return text
 
 
 def _reach_section(results: dict) -> list[str]:
@@ -613,7 +678,10 @@ def _reach_section(results: dict) -> list[str]:
         "bound moves the apex, raising and lowering, in MuJoCo at the Monte Carlo's step; band: 5 % of the fall "
         "height. A direction "
         "whose reach is below the band is closed by the torque limit (the feed-forward sits at T_mmax in the "
-        "share of stance shown). Foot at touchdown: the foot's speed as a share of the body's "
+        "share of stance shown); where the runs that miss a closed way are alone more than "
+        f"{1 - rb.ON_TARGET_GOAL:.0%} of the runs, no controller within the torque limit puts "
+        f"{rb.ON_TARGET_GOAL:.0%} on target, and the target is out of reach (`target_out_of_reach`). Foot at "
+        "touchdown: the foot's speed as a share of the body's "
         "(`lqr.touchdown_foot_speed`); near 0 the touchdown is grazing (the leg brings the foot to rest "
         "as it arrives, sparing the impact loss) and its timing is ill-conditioned in every error that moves "
         "the foot. Steady p95 by side, where the steady p95 misses its bound: the p95 with only the too-low "

@@ -197,7 +197,6 @@ def robustness(
         cost_key: _number(monte_carlo.get("cost_per_energy_increase_median")),
         "multiplier": _number(multiplier),
     }
-    at_least = {"nominal_hops", "survival", "on_target"}  # the others are upper bounds
     checks = [
         ("nominal_hops", "nominal hops", ".0f"),
         ("nominal_apex", "nominal apex error", ".2%"),
@@ -208,15 +207,29 @@ def robustness(
         (cost_key, "median cost increase", "+.1%"),
         ("multiplier", "multiplier", ".3f"),
     ]
+    bounds = {key: b[key] for key, *_ in checks}
+    failed = robustness_failed(measured, bounds)
     misses = tuple(
-        f"{words} {measured[key]:{spec}} (need {'>=' if key in at_least else '<='} {b[key]:{spec}})"
+        f"{words} {measured[key]:{spec}} (need {'>=' if key in AT_LEAST else '<='} {b[key]:{spec}})"
         for key, words, spec in checks
-        if not (measured[key] >= b[key] if key in at_least else measured[key] <= b[key])
+        if key in failed
     )
     if nominal.get("resolved") is False:  # the step's own error could decide the nominal check
         misses += (f"nominal hop not resolved at dt {nominal['timestep']:g}",)
-    bounds = {key: b[key] for key, *_ in checks}
     return Verdict("robustness", converged, misses, bounds, measured)
+
+
+AT_LEAST = frozenset({"nominal_hops", "survival", "on_target"})
+"""ROBUSTNESS's lower bounds; the others are upper bounds."""
+
+
+def robustness_failed(measured: Mapping[str, float], bounds: Mapping[str, float]) -> tuple[str, ...]:
+    """The keys of `bounds` (ROBUSTNESS's) whose measured value misses its bound; nan misses every bound."""
+    return tuple(
+        key
+        for key, bound in bounds.items()
+        if not (measured[key] >= bound if key in AT_LEAST else measured[key] <= bound)
+    )
 
 
 def _number(value: Any) -> float:
