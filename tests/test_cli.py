@@ -204,6 +204,25 @@ def test_robustness_runs_the_lqr_at_the_weight_scale_given():
     assert abs(cost("--weight-scale", "10") - cost()) > 1e-3
 
 
+def test_robustness_resolves_the_step_as_the_study_does():
+    """--resolve-step runs at the step `robustness.at_monte_carlo_step` gives: frictionless-sea-therm's nominal
+    LQR hop costs over 2 % more at 1e-3 than at its resolving step (docs/robustness), so it runs finer;
+    frictionless-sea-el's does not, so it stays at 1e-3. With --timestep too it is refused."""
+    import json
+
+    def step(name, *extra):
+        args = ["robustness", f"models/optima/{name}.json", "--mode", "lqr", "--hops", "3", "--json", *extra]
+        res = runner.invoke(app, args)
+        assert res.exit_code == 0, res.output
+        return json.loads(res.output.strip().splitlines()[-1])["timestep"]
+
+    assert step("frictionless-sea-therm") == 1e-3
+    assert step("frictionless-sea-therm", "--resolve-step") == 2.5e-4
+    assert step("frictionless-sea-el", "--resolve-step") == 1e-3
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--mode", "lqr", "--resolve-step", "--timestep", "5e-4"])
+    assert res.exit_code == 2 and "leave --timestep out" in res.output
+
+
 def test_sweep_bad_arguments():
     """Each refused with exit 2 and a message naming the fix, before anything is solved."""
     cases = [

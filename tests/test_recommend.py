@@ -12,6 +12,7 @@ from mjhop.model.design import Design
 from mjhop.model.params import TRANSMISSIONS, HopperParams, Units
 from mjhop.present import design_report
 from mjhop.studies import recommend
+from mjhop.studies import robustness as rb
 from tests.conftest import COARSE
 
 
@@ -44,6 +45,8 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     assert set(answer.robustness) == {"pea-el", "sea-el"}
     # a coarse optimum whose k sits at the top of its range, where a draw's +0.2 % is refused: said, not hidden
     assert all(("error" in r or 0 <= r["survival"] <= 1) and r["runs"] == 4 for r in answer.robustness.values())
+    steps = {rb.MONTE_CARLO_TIMESTEP} | {rb.NOMINAL_TIMESTEP / 2**j for j in range(rb.MAX_HALVINGS + 1)}
+    assert all(r["timestep"] in steps for r in answer.robustness.values() if "error" not in r)  # the rule's
     saved = json.loads((tmp_path / "design.json").read_text())
     assert saved["recommendations"][0]["actuator"] == rec.actuator
     assert {p.name for p in (tmp_path / "models").glob("*.xml")} == {
@@ -53,7 +56,7 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     report = design_report.write(tmp_path, answer, media=False).read_text()
     assert "PEA or SEA for frictionless" in report and f"| el (positive electrical energy) | {rec.actuator} |" in report
     for key, r in answer.robustness.items():
-        assert (f"| {answer.optima[key].problem} | not measured: " in report) == ("error" in r)
+        assert (f"| {answer.optima[key].problem} | | not measured: " in report) == ("error" in r)
     stamp = (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns
     recommend.run(design, tmp_path, options=COARSE, robustness_samples=4)
     assert (tmp_path / "frictionless-pea-el.json").stat().st_mtime_ns == stamp

@@ -345,3 +345,14 @@ def test_the_monte_carlo_runs_at_the_coarsest_step_whose_nominal_cost_is_within_
     assert made == [rb.MONTE_CARLO_TIMESTEP] and out["coarse"]["hops"] == rb.RESOLUTION_HOPS - bool(falls)
     made.clear()
     assert rb.monte_carlo_step(None, options, resolved, out) == out and made == []  # its coarse run reused
+
+
+def test_a_study_at_the_monte_carlo_step_runs_at_the_step_its_ladder_gives(monkeypatch):
+    """`at_monte_carlo_step` returns the options at `monte_carlo_step`'s step on the nominal ladder from
+    NOMINAL_TIMESTEP, everything else as given."""
+    fake, made = _nominal_with_step_error(4e5)
+    monkeypatch.setattr(rb, "nominal", fake)
+    options = rb.StudyOptions(mode="lqr", hops=7, timestep=1e-3, control_steps=5)
+    out = rb.at_monte_carlo_step(None, options)
+    assert out == replace(options, timestep=2.5e-4)  # as in the parametrised case above
+    assert made[0] == rb.NOMINAL_TIMESTEP and rb.MONTE_CARLO_TIMESTEP in made

@@ -131,6 +131,13 @@ def robustness(
     hops: Annotated[int, typer.Option(help="hops per run")] = 20,
     seed: Annotated[int, typer.Option(help="Monte Carlo seed")] = 0,
     timestep: Annotated[float, typer.Option(help="time step [time units]")] = 1e-3,
+    resolve_step: Annotated[
+        bool,
+        typer.Option(
+            help="run at the step that resolves the nominal hop under this controller instead (the robustness "
+            "study's rule: --timestep unless the hop needs a finer one)"
+        ),
+    ] = False,
     weight_scale: Annotated[
         float | None,
         typer.Option(help="the LQR's weight scale (--mode lqr; the study's tuned scale is in docs/robustness)"),
@@ -185,6 +192,10 @@ def robustness(
     (sol,) = load_all([solution])
     weights = lqr.Weights() if weight_scale is None else replace(lqr.Weights(), scale=weight_scale)
     options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep, weights=weights)
+    if resolve_step:
+        if timestep != rb.MONTE_CARLO_TIMESTEP:
+            fail(f"--resolve-step picks the step from {rb.MONTE_CARLO_TIMESTEP:g}: leave --timestep out")
+        options = rb.at_monte_carlo_step(sol, options)
     grids = rb.parse_grids(param or [])
     rb.check_study_size(sum(len(v) for v in grids.values()) + samples, hops, sol.problem.actuator)
     parts = [rb.one_at_a_time(grids)] if grids else []
@@ -194,7 +205,14 @@ def robustness(
     rb.check_errors(errors, sol.params, options)
     with ProgressBar() as bar:
         runs = rb.run_study(solution, errors, options, out, executor=executor, address=address, progress=bar)
-    summary = {"name": sol.name, "converged": sol.converged, "mode": mode, "hops": hops, **rb.summary(runs, sol, hops)}
+    summary = {
+        "name": sol.name,
+        "converged": sol.converged,
+        "mode": mode,
+        "hops": hops,
+        "timestep": options.timestep,
+        **rb.summary(runs, sol, hops),
+    }
     misses = [f"{k} {summary[k]:.1%} below {v:.1%}" for k, v in requirements.items() if not summary[k] >= v]
     if requirements:
         summary.update(passes=not misses and sol.converged, requirements=requirements, misses=misses)
@@ -205,7 +223,8 @@ def robustness(
         typer.echo(dumps(summary))
     else:
         typer.echo(
-            f"{sol.name}{not_optimum_note(sol)} ({mode}, {hops} hops): survival {summary['survival']:.1%}, on "
+            f"{sol.name}{not_optimum_note(sol)} ({mode}, {hops} hops, dt {options.timestep:g}): survival "
+            f"{summary['survival']:.1%}, on "
             f"target from hop {rb.STEADY_FROM + 1} {summary['on_target_fall_steady']:.1%} (within "
             f"{rb.ON_TARGET:.0%} of the fall height) / {summary['on_target_steady']:.1%} (of the apex height), apex "
             f"error p95 {_pct(summary['apex_error_p95'])}, median cost increase "

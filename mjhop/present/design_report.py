@@ -201,25 +201,28 @@ def _robustness_lines(answer: DesignAnswer) -> list[str]:
     runs = next(iter(answer.robustness.values()))["runs"]
     lines = [
         f"{runs} draws of 5 % normal errors on k, zeta, m1, m2, j_rot and T_f (seed 0), 20 hops each, in MuJoCo under "
-        "the periodic hybrid LQR (`mjhop.sim.lqr`). Survival: every hop made; on target: every apex of hops 3-20 "
+        "the periodic hybrid LQR (`mjhop.sim.lqr`), at the time step dt that resolves the optimum's hop "
+        "(`robustness.at_monte_carlo_step`). Survival: every hop made; on target: every apex of hops 3-20 "
         "within 5 % of the fall height; steady p95: the 95th percentile of the apex error over hops 3-20; cost: "
         "the median cost per unit of fall energy against the optimum's. Requirement (`verdicts.ROBUSTNESS`): "
         f"survival {b['survival']:.0%}, on target {b['on_target']:.0%}, steady p95 {b['steady_p95']:.0%}.",
         "",
-        "| optimum | survival | on target | steady p95 | cost | meets the requirement |",
-        "|---|---|---|---|---|---|",
+        "| optimum | dt | survival | on target | steady p95 | cost | meets the requirement |",
+        "|---|---|---|---|---|---|---|",
     ]
     for key, r in answer.robustness.items():
         if "error" in r:
-            lines.append(f"| {answer.optima[key].problem} | not measured: {r['error']} | | | | |")
+            lines.append(f"| {answer.optima[key].problem} | | not measured: {r['error']} | | | | |")
             continue
         meets = (
             r["survival"] >= b["survival"]
             and r["on_target_fall_steady"] >= b["on_target"]
             and r["apex_error_p95_steady"] <= b["steady_p95"]
         )
+        step = format(r["timestep"], "g") if "timestep" in r else "–"
         lines.append(
-            f"| {answer.optima[key].problem} | {r['survival']:.0%} | {r['on_target_fall_steady']:.0%} | "
+            f"| {answer.optima[key].problem} | {step} | {r['survival']:.0%} | "
+            f"{r['on_target_fall_steady']:.0%} | "
             f"{r['apex_error_p95_steady']:.2%} | {r['cost_per_energy_increase_median']:+.1%} | "
             f"{'yes' if meets else '**no**'} |"
         )

@@ -347,9 +347,11 @@ def robustness_of(
 ) -> dict[str, dict]:
     """{key: the Monte Carlo's numbers (`robustness.summary`: ROBUSTNESS_NUMBERS)} of each converged optimum under
     the periodic hybrid LQR, `samples` draws of the default 5 % errors on k, zeta, m1, m2, j_rot, T_f (seed 0),
-    ROBUSTNESS_HOPS hops; {"runs", "error"} where a draw leaves the parameters' allowed ranges. The runs are cached
-    under OUT/robustness/<key> (fingerprinted by the optimum's content and the study's settings), so a resumed
-    design does not run them again."""
+    ROBUSTNESS_HOPS hops, at the step that resolves the optimum's hop (`robustness.at_monte_carlo_step`: 1e-3 unless a
+    grazing touchdown needs a finer one; "timestep" in the numbers); {"runs", "error"} where a draw leaves the
+    parameters' allowed ranges. The runs are cached under OUT/robustness/<key> (fingerprinted by the optimum's
+    content and the study's settings, the step included), so a resumed design does not run them again (only the
+    few nominal runs that pick the step)."""
     if samples == 0:
         return {}
     options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
@@ -360,12 +362,16 @@ def robustness_of(
             continue
         cache = store.folder / "robustness" / key
         try:
-            runs = rb.run_study(store.path(sol.problem), errors, options, cache, progress=progress)
+            at_step = rb.at_monte_carlo_step(sol, options)
+            runs = rb.run_study(store.path(sol.problem), errors, at_step, cache, progress=progress)
         except ParameterError as exc:  # a draw outside what the model allows (a k at the top of its range, + 5 %)
             out[key] = {"runs": samples, "error": str(exc)}
             continue
         numbers = rb.summary(runs, sol, ROBUSTNESS_HOPS)
-        out[key] = {name: numbers[name] for name in ROBUSTNESS_NUMBERS} | {"runs": samples}
+        out[key] = {name: numbers[name] for name in ROBUSTNESS_NUMBERS} | {
+            "runs": samples,
+            "timestep": at_step.timestep,
+        }
     return out
 
 

@@ -396,6 +396,14 @@ def monte_carlo_step(
     return {"timestep": step, "coarse": coarse, "rule": MONTE_CARLO_STEP_RULE}
 
 
+def at_monte_carlo_step(solution: Solution, options: StudyOptions) -> StudyOptions:
+    """`options` at the Monte Carlo step that resolves the optimum's hop under its controller
+    (`monte_carlo_step` on the nominal ladder from NOMINAL_TIMESTEP, RESOLUTION_HOPS hops, `resolved_nominal`):
+    a few nominal runs, so that a Monte Carlo carries no more of the step's error than the nominal check allows."""
+    ladder = resolved_nominal(solution, replace(options, hops=RESOLUTION_HOPS, timestep=NOMINAL_TIMESTEP))
+    return replace(options, timestep=float(monte_carlo_step(solution, options, ladder)["timestep"]))
+
+
 def _within(run: dict, reference: dict) -> bool:
     """Whether a nominal run makes every hop and costs within MONTE_CARLO_RESOLUTION of `reference`."""
     made = run["hops"] >= RESOLUTION_HOPS and reference["hops"] >= RESOLUTION_HOPS
