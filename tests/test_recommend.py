@@ -47,6 +47,8 @@ def test_a_design_is_solved_validated_and_answered_in_si(tmp_path):
     assert all(("error" in r or 0 <= r["survival"] <= 1) and r["runs"] == 4 for r in answer.robustness.values())
     steps = {rb.MONTE_CARLO_TIMESTEP} | {rb.NOMINAL_TIMESTEP / 2**j for j in range(rb.MAX_HALVINGS + 1)}
     assert all(r["timestep"] in steps for r in answer.robustness.values() if "error" not in r)  # the rule's
+    picked = json.loads((tmp_path / "robustness-steps.json").read_text())  # kept for a resumed design
+    assert all(picked[k]["timestep"] == r["timestep"] for k, r in answer.robustness.items() if "error" not in r)
     saved = json.loads((tmp_path / "design.json").read_text())
     assert saved["recommendations"][0]["actuator"] == rec.actuator
     assert {p.name for p in (tmp_path / "models").glob("*.xml")} == {

@@ -35,7 +35,7 @@ from mjhop.ocp.sensitivity import NLP_PARAMETERS, SensitivityError, cost_gradien
 from mjhop.ocp.solver import transcription
 from mjhop.ocp.tasks import Progress, open_pool
 from mjhop.sim.batch import StudyOptions
-from mjhop.solution import Solution, cheaper
+from mjhop.solution import Solution, cheaper, load
 from mjhop.studies import pipeline
 from mjhop.studies import robustness as rb
 from mjhop.studies.pipeline import Workers
@@ -350,19 +350,26 @@ def robustness_of(
     ROBUSTNESS_HOPS hops, at the step that resolves the optimum's hop (`robustness.at_monte_carlo_step`: 1e-3 unless a
     grazing touchdown needs a finer one; "timestep" in the numbers); {"runs", "error"} where a draw leaves the
     parameters' allowed ranges. The runs are cached under OUT/robustness/<key> (fingerprinted by the optimum's
-    content and the study's settings, the step included), so a resumed design does not run them again (only the
-    few nominal runs that pick the step)."""
+    content and the study's settings, the step included) and the steps in OUT/robustness-steps.json
+    (`monte_carlo_step_computation`), so a resumed design does not run them again."""
     if samples == 0:
         return {}
     options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
     errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
+    converged = {key: sol for key, sol in solutions.items() if sol.converged}
+    steps = store.cached(
+        "robustness-steps.json",
+        converged,
+        _monte_carlo_step,
+        "Monte Carlo step",
+        computation=monte_carlo_step_computation(),
+        progress=progress,
+    )
     out = {}
-    for key, sol in solutions.items():
-        if not sol.converged:
-            continue
+    for key, sol in converged.items():
         cache = store.folder / "robustness" / key
         try:
-            at_step = rb.at_monte_carlo_step(sol, options)
+            at_step = replace(options, timestep=steps[key]["timestep"])
             runs = rb.run_study(store.path(sol.problem), errors, at_step, cache, progress=progress)
         except ParameterError as exc:  # a draw outside what the model allows (a k at the top of its range, + 5 %)
             out[key] = {"runs": samples, "error": str(exc)}
@@ -373,6 +380,23 @@ def robustness_of(
             "timestep": at_step.timestep,
         }
     return out
+
+
+def monte_carlo_step_computation() -> str:
+    """What a cached Monte Carlo step was picked by: the rule and the LQR's code and weights it ran
+    (`robustness.at_monte_carlo_step`), so a changed rule or controller picks it again."""
+    from mjhop.sim.lqr import Weights
+
+    return (
+        f"robustness.at_monte_carlo_step({rb.MONTE_CARLO_STEP_RULE}; lqr {rb.controller_fingerprint('lqr')}; "
+        f"{Weights()})"
+    )
+
+
+def _monte_carlo_step(path: str) -> dict:
+    """{"timestep": the step of the optimum's Monte Carlo under the LQR at its default weight} [time]."""
+    options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
+    return {"timestep": rb.at_monte_carlo_step(load(path), options).timestep}
 
 
 def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:
