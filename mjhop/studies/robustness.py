@@ -365,9 +365,9 @@ MONTE_CARLO_RESOLUTION = ROBUSTNESS["nominal_cost_ratio"] - 1.0
 """A Monte Carlo step resolves an optimum's hop when its nominal per-hop cost there is within this share of its
 cost at the step that resolves the nominal check: the nominal check's own margin (2 %), so no more of the step's
 error is in the Monte Carlo's runs than the check allows. Grazing touchdowns need finer steps than 1e-3:
-frictionless-pea-therm at weight scale 50 costs 11.3x the optimiser's at 1e-3 (100 hops) and 1.037x at 6.25e-5
-against 1.019x at 3.125e-5 (20 hops); its 200 draws of seed 0 are 95.5 % on target at 1e-3 and 97.5 % at
-2.5e-4."""
+frictionless-pea-therm's nominal hop at weight scale 50 (20 hops) costs 10.9x the optimiser's at 1e-3 and 1.037x at
+6.25e-5 against 1.019x at its resolving 3.125e-5, so its Monte Carlo runs at 6.25e-5, where 97.3 % of the study's
+1000 draws are on target against 94.9 % at 1e-3."""
 
 MONTE_CARLO_STEP_RULE = (
     f"coarsest of {MONTE_CARLO_TIMESTEP:g} and the nominal ladder within {MONTE_CARLO_RESOLUTION:g} of the "
