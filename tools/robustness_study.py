@@ -576,7 +576,7 @@ def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
 
 def _monte_carlo_step_cell(row: dict) -> str:
     """The LQR Monte Carlo's step with the nominal hop's cost ratio there and, where finer, at
-    MONTE_CARLO_TIMESTEP, e.g. "6.25e-05 (1.038; 11.264)"."""
+    MONTE_CARLO_TIMESTEP, e.g. "6.25e-05 (1.038; 10.910)"."""
     step, there = row["monte_carlo_step"], row["nominal_at_monte_carlo_step"]["cost_ratio"]
     coarse = "" if step["timestep"] == rb.MONTE_CARLO_TIMESTEP else f"; {step['coarse']['cost_ratio']:.3f}"
     return f"{step['timestep']:g} ({there:.3f}{coarse})"
@@ -623,8 +623,8 @@ MISS_WORDS = {"on_target": "on target", "steady_p95": "steady p95"}
 
 def _misses_reach(row: dict, cost_fn: str, verdict: verdicts.Verdict) -> dict[str, str]:
     """Per check the LQR misses, in words, whether the study shows it out of reach of any controller within the
-    torque limit (`reach_verdict`, `p95_verdict`, `cost_verdict`); a miss of another check, an unconverged
-    optimum or an unresolved nominal hop is not."""
+    torque limit: on target by `target_out_of_reach`, the steady p95 by `p95_verdict`, the cost by `cost_verdict`
+    (its floor); a miss of another check, an unconverged optimum or an unresolved nominal hop is not."""
     failed = verdicts.robustness_failed(verdict.measured, verdict.bounds)
     out = {}
     for key in failed:
