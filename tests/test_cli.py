@@ -207,7 +207,8 @@ def test_robustness_runs_the_lqr_at_the_weight_scale_given():
 def test_robustness_resolves_the_step_as_the_study_does():
     """--resolve-step runs at the step `robustness.at_monte_carlo_step` gives: frictionless-sea-therm's nominal
     LQR hop costs over 2 % more at 1e-3 than at its resolving step (docs/robustness), so it runs finer;
-    frictionless-sea-el's does not, so it stays at 1e-3. With --timestep too it is refused."""
+    frictionless-sea-el's does not, so it stays at 1e-3. With --timestep, or another controller than the LQR
+    (whose nominal hop drifts, so no step settles it), it is refused."""
     import json
 
     def step(name, *extra):
@@ -221,6 +222,8 @@ def test_robustness_resolves_the_step_as_the_study_does():
     assert step("frictionless-sea-el", "--resolve-step") == 1e-3
     res = runner.invoke(app, ["robustness", OPTIMUM, "--mode", "lqr", "--resolve-step", "--timestep", "5e-4"])
     assert res.exit_code == 2 and "leave --timestep out" in res.output
+    res = runner.invoke(app, ["robustness", OPTIMUM, "--mode", "open-loop", "--resolve-step"])
+    assert res.exit_code == 2 and "add --mode lqr" in res.output
 
 
 def test_sweep_bad_arguments():

@@ -134,8 +134,8 @@ def robustness(
     resolve_step: Annotated[
         bool,
         typer.Option(
-            help="run at the step that resolves the nominal hop under this controller instead (the robustness "
-            "study's rule: --timestep unless the hop needs a finer one)"
+            help="run at the step that resolves the nominal hop under the LQR instead (--mode lqr; the robustness "
+            "study's rule: 1e-3 unless the hop needs a finer one)"
         ),
     ] = False,
     weight_scale: Annotated[
@@ -193,6 +193,8 @@ def robustness(
     weights = lqr.Weights() if weight_scale is None else replace(lqr.Weights(), scale=weight_scale)
     options = rb.StudyOptions(mode=mode, hops=hops, timestep=timestep, weights=weights)
     if resolve_step:
+        if mode != "lqr":  # open loop and the baselines drift off the nominal hop, so their ladder never settles
+            fail(f"--resolve-step picks the step on the nominal hop under the LQR: add --mode lqr (not {mode})")
         if timestep != rb.MONTE_CARLO_TIMESTEP:
             fail(f"--resolve-step picks the step from {rb.MONTE_CARLO_TIMESTEP:g}: leave --timestep out")
         options = rb.at_monte_carlo_step(sol, options)

@@ -399,7 +399,9 @@ def monte_carlo_step(
 def at_monte_carlo_step(solution: Solution, options: StudyOptions) -> StudyOptions:
     """`options` at the Monte Carlo step that resolves the optimum's hop under its controller
     (`monte_carlo_step` on the nominal ladder from NOMINAL_TIMESTEP, RESOLUTION_HOPS hops, `resolved_nominal`):
-    a few nominal runs, so that a Monte Carlo carries no more of the step's error than the nominal check allows."""
+    a few nominal runs, so that a Monte Carlo carries no more of the step's error than the nominal check allows.
+    Meant for the LQR, whose nominal hop repeats itself: open loop and the baselines drift off it, and a ladder
+    whose runs fall ends at its finest step."""
     ladder = resolved_nominal(solution, replace(options, hops=RESOLUTION_HOPS, timestep=NOMINAL_TIMESTEP))
     return replace(options, timestep=float(monte_carlo_step(solution, options, ladder)["timestep"]))
 
