@@ -96,14 +96,10 @@ def _on_its_resolution_ladder(run: dict) -> bool:
 
 def _monte_carlo_at_its_step(row: dict) -> bool:
     """Whether a row's LQR Monte Carlo ran at the step `robustness.monte_carlo_step` picks from the nominal runs
-    the row records (a run it would need and lacks fails), by today's rule, and the open loop's and the
-    baseline's at MONTE_CARLO_TIMESTEP."""
-    step = row.get("monte_carlo_step") or {}
-    if step.get("rule") != rb.MONTE_CARLO_STEP_RULE:
-        return False
-    try:
-        ruled = rb.monte_carlo_step(None, None, row["nominal"]["lqr"], step)["timestep"]
-    except (AttributeError, TypeError):  # it would make a run the row lacks (on no solution)
+    the row records, by today's rule (`robustness.recorded_monte_carlo_step`: a run it would need and lacks
+    fails), and the open loop's and the baseline's at MONTE_CARLO_TIMESTEP."""
+    ruled = rb.recorded_monte_carlo_step(row["nominal"]["lqr"], row.get("monte_carlo_step") or {})
+    if ruled is None:
         return False
     ran = {mode: mc.get("timestep") for mode, mc in row["monte_carlo"].items()}
     return ran == {"open-loop": rb.MONTE_CARLO_TIMESTEP, "tracking": rb.MONTE_CARLO_TIMESTEP, "lqr": ruled}

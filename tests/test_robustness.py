@@ -356,3 +356,17 @@ def test_a_study_at_the_monte_carlo_step_runs_at_the_step_its_ladder_gives(monke
     out = rb.at_monte_carlo_step(None, options)
     assert out == replace(options, timestep=2.5e-4)  # as in the parametrised case above
     assert made[0] == rb.NOMINAL_TIMESTEP and rb.MONTE_CARLO_TIMESTEP in made
+
+
+def test_the_recorded_step_is_the_rules_on_the_records_alone(monkeypatch):
+    """`recorded_monte_carlo_step` gives `monte_carlo_step`'s step from a row's records without a run; records
+    of another rule, or a ladder without its check's run, give None (the row is stale)."""
+    fake, made = _nominal_with_step_error(4e5)
+    monkeypatch.setattr(rb, "nominal", fake)
+    options = rb.StudyOptions(mode="lqr", hops=100, timestep=2.5e-4)
+    resolved = rb.resolved_nominal(None, options)
+    step = rb.monte_carlo_step(None, options, resolved)
+    made.clear()
+    assert rb.recorded_monte_carlo_step(resolved, step) == step["timestep"] == 2.5e-4 and made == []
+    assert rb.recorded_monte_carlo_step(resolved, step | {"rule": "another"}) is None
+    assert rb.recorded_monte_carlo_step(resolved | {"ladder": resolved["ladder"][:1]}, step) is None

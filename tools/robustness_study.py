@@ -764,16 +764,10 @@ def _stepped_as_ruled(row: dict) -> bool:
     """Whether a row's Monte Carlos ran at the steps today's rule gives from the runs it records: the LQR's at
     `robustness.monte_carlo_step`'s, the others at `robustness.MONTE_CARLO_TIMESTEP`."""
     step = row.get("monte_carlo_step") or {}
-    if (
-        step.get("rule") != rb.MONTE_CARLO_STEP_RULE
-        or (step.get("coarse") or {}).get("timestep") != rb.MONTE_CARLO_TIMESTEP
-    ):
-        return False
-    ruled = rb.monte_carlo_step(None, None, row["nominal"]["lqr"], step)["timestep"]
+    ruled = rb.recorded_monte_carlo_step(row["nominal"]["lqr"], step)
     steps = {m: row["monte_carlo"][m].get("timestep") for m in CONTROLLERS}
-    return steps == {"open-loop": rb.MONTE_CARLO_TIMESTEP, "tracking": rb.MONTE_CARLO_TIMESTEP, "lqr": ruled} and (
-        step["timestep"] == ruled
-    )
+    expected = {"open-loop": rb.MONTE_CARLO_TIMESTEP, "tracking": rb.MONTE_CARLO_TIMESTEP, "lqr": ruled}
+    return ruled is not None and step["timestep"] == ruled and steps == expected
 
 
 def main() -> None:

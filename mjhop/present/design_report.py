@@ -219,9 +219,8 @@ def _robustness_lines(answer: DesignAnswer) -> list[str]:
             and r["on_target_fall_steady"] >= b["on_target"]
             and r["apex_error_p95_steady"] <= b["steady_p95"]
         )
-        step = format(r["timestep"], "g") if "timestep" in r else "–"
         lines.append(
-            f"| {answer.optima[key].problem} | {step} | {r['survival']:.0%} | "
+            f"| {answer.optima[key].problem} | {r['timestep']:g} | {r['survival']:.0%} | "
             f"{r['on_target_fall_steady']:.0%} | "
             f"{r['apex_error_p95_steady']:.2%} | {r['cost_per_energy_increase_median']:+.1%} | "
             f"{'yes' if meets else '**no**'} |"

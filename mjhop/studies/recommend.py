@@ -44,6 +44,7 @@ from mjhop.verify import accuracy, verdicts
 
 ROBUSTNESS_SAMPLES = 100  # Monte Carlo draws per optimum under the LQR
 ROBUSTNESS_HOPS = 20
+ROBUSTNESS_OPTIONS = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)  # the design's Monte Carlo, before its step
 ROBUSTNESS_NUMBERS = ("survival", "on_target_fall_steady", "apex_error_p95_steady", "cost_per_energy_increase_median")
 
 
@@ -354,7 +355,6 @@ def robustness_of(
     (`monte_carlo_step_computation`), so a resumed design does not run them again."""
     if samples == 0:
         return {}
-    options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
     errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)
     converged = {key: sol for key, sol in solutions.items() if sol.converged}
     steps = store.cached(
@@ -369,7 +369,7 @@ def robustness_of(
     for key, sol in converged.items():
         cache = store.folder / "robustness" / key
         try:
-            at_step = replace(options, timestep=steps[key]["timestep"])
+            at_step = replace(ROBUSTNESS_OPTIONS, timestep=steps[key]["timestep"])
             runs = rb.run_study(store.path(sol.problem), errors, at_step, cache, progress=progress)
         except ParameterError as exc:  # a draw outside what the model allows (a k at the top of its range, + 5 %)
             out[key] = {"runs": samples, "error": str(exc)}
@@ -395,8 +395,7 @@ def monte_carlo_step_computation() -> str:
 
 def _monte_carlo_step(path: str) -> dict:
     """{"timestep": the step of the optimum's Monte Carlo under the LQR at its default weight} [time]."""
-    options = StudyOptions(mode="lqr", hops=ROBUSTNESS_HOPS)
-    return {"timestep": rb.at_monte_carlo_step(load(path), options).timestep}
+    return {"timestep": rb.at_monte_carlo_step(load(path), ROBUSTNESS_OPTIONS).timestep}
 
 
 def _write_models(folder: Path, solutions: dict[str, Solution]) -> None:

@@ -396,6 +396,19 @@ def monte_carlo_step(
     return {"timestep": step, "coarse": coarse, "rule": MONTE_CARLO_STEP_RULE}
 
 
+def recorded_monte_carlo_step(resolved: dict, step: dict) -> float | None:
+    """The step `monte_carlo_step` gives from recorded runs alone [time]: a `resolved_nominal` result and an
+    earlier `monte_carlo_step` result; None where that was made by another rule or the records lack a run the
+    rule needs. A published Monte Carlo that ran at another step than this is stale."""
+    coarse = step.get("coarse") or {}
+    if step.get("rule") != MONTE_CARLO_STEP_RULE or coarse.get("timestep") != MONTE_CARLO_TIMESTEP:
+        return None
+    try:
+        return float(monte_carlo_step(None, None, resolved, step)["timestep"])  # type: ignore[arg-type]
+    except KeyError:  # the ladder lacks its check's run
+        return None
+
+
 def at_monte_carlo_step(solution: Solution, options: StudyOptions) -> StudyOptions:
     """`options` at the Monte Carlo step that resolves the optimum's hop under its controller
     (`monte_carlo_step` on the nominal ladder from NOMINAL_TIMESTEP, RESOLUTION_HOPS hops, `resolved_nominal`):
