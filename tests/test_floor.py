@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mjhop.model.params import ParameterError
 from mjhop.sim import batch
 from mjhop.solution import load
 from mjhop.studies import floor
@@ -44,3 +45,33 @@ def test_a_draw_built_stiffer_than_the_design_bound_has_its_problem():
     problem = floor.perturbed_problem(sol, batch.errors_matrix([{"k": 0.02}])[0])
     assert problem.fix_k == pytest.approx(1.02 * sol.params.k) == problem.params.k
     assert problem.params.bounds.k[1] == problem.params.k and problem.params.bounds.n_r == sol.params.bounds.n_r
+
+
+def test_the_lqr_along_the_unperturbed_hoppers_own_optimum_costs_the_optimum():
+    """A draw without errors is the optimum's own hopper: the LQR along its own optimum in MuJoCo pays that
+    optimum's cost per unit of fall energy (the nominal check's 1.02x) on target, every hop made, and its
+    floor is the optimum's cost."""
+    sol = load(OPTIMA / "frictionless-pea-el.json")
+    study = batch.StudyOptions(mode="lqr", hops=5)
+    known = floor.known_hopper(sol, np.zeros(len(batch.PARAMETERS)), study)
+    assert known.converged and known.hops == 5 and known.on_target
+    assert abs(known.floor) < 1e-5
+    assert abs(known.increase) < 0.02
+
+
+def test_the_lqr_along_a_heavier_hoppers_own_optimum_pays_about_its_floor():
+    """A body 10 % heavier: the LQR designed along that hopper's own optimum, run on it in MuJoCo, pays about
+    what the optimiser's best hop of it costs (its floor, within the nominal check's 2 % of the optimum's
+    cost), and more than the unperturbed optimum (the heavier body's fall loses more energy)."""
+    sol = load(OPTIMA / "frictionless-pea-mech.json")
+    study = batch.StudyOptions(mode="lqr", hops=5)
+    known = floor.known_hopper(sol, batch.errors_matrix([{"m1": 0.1}])[0], study)
+    assert known.converged and known.hops == 5 and known.on_target
+    assert known.floor > 0.02
+    assert abs(known.increase - known.floor) < 0.02
+
+
+def test_the_known_hopper_is_measured_under_the_lqr_only():
+    sol = load(OPTIMA / "frictionless-pea-el.json")
+    with pytest.raises(ParameterError, match="mode='lqr'"):
+        floor.known_hopper(sol, np.zeros(len(batch.PARAMETERS)), batch.StudyOptions(mode="tracking"))

@@ -9,6 +9,11 @@ at the apex height pays at least this much (up to MuJoCo's differences from the 
 cheaper optimum elsewhere the local polish does not find); so when the median floor of a sample of draws is
 above a Monte Carlo's cost bound, that bound is out of reach of any controller, not only of the one tried.
 A draw whose polish does not converge has no floor: it is counted apart, never as a number.
+
+A floor within a cost bound does not say that a controller reaches the bound. `known_hopper` measures what the
+controller pays with the draw's hopper known: the LQR designed along the draw's own optimum, run on that
+hopper in MuJoCo. Its gap to the floor is the LQR's own price; its gap to the LQR along the optimum's motion
+(the Monte Carlo's controller, which does not know the draw) is the price of not knowing the hopper.
 """
 
 from __future__ import annotations
@@ -20,11 +25,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mjhop.model.params import ParameterError
 from mjhop.model.problem import Problem
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.solver import finish, polish
-from mjhop.sim.batch import PARAMETERS, perturbed_params
+from mjhop.sim.batch import PARAMETERS, StudyOptions, perturbed_params, simulate
 from mjhop.solution import Solution
+from mjhop.studies.robustness import summary
 
 
 @dataclass(frozen=True)
@@ -54,18 +61,71 @@ resolves the optimum. On the uniform fine grid instead, none of 20 draws of a ba
 optimum (k = 1000, its flight up resolved on a locally refined 72/46/150) converged."""
 
 
-def floor(solution: Solution, errors: np.ndarray, options: SolverOptions | None = None) -> Floor:
-    """The floor of one draw (module doc), polished on the optimum's own mesh (COMPUTATION)."""
+def perturbed_optimum(solution: Solution, errors: np.ndarray, options: SolverOptions | None = None) -> Solution | None:
+    """The optimum of one draw's hopper (`perturbed_problem`), polished on the optimum's own mesh from its own
+    trajectory (COMPUTATION); None where the polish does not converge."""
     options = replace(options or SolverOptions(), fine_grid=solution.grid)
     problem = perturbed_problem(solution, errors)
     t0 = time.perf_counter()
     outcome = polish(problem, solution.trajectory, options)
     if not outcome.record.converged:
+        return None
+    return finish(problem, outcome, options, [outcome.record], time.perf_counter() - t0)
+
+
+def floor(solution: Solution, errors: np.ndarray, options: SolverOptions | None = None) -> Floor:
+    """The floor of one draw (module doc), polished on the optimum's own mesh (COMPUTATION)."""
+    t0 = time.perf_counter()
+    found = perturbed_optimum(solution, errors, options)
+    if found is None:
         return Floor(False, math.nan, time.perf_counter() - t0)
-    found = finish(problem, outcome, options, [outcome.record], time.perf_counter() - t0)
+    return Floor(True, _increase(found, solution), time.perf_counter() - t0)
+
+
+def _increase(found: Solution, solution: Solution) -> float:
+    """The exact cost of a draw's optimum against the optimum's, minus 1 [-]."""
     cost_fn = solution.problem.cost_fn
-    increase = float(found.costs_exact[cost_fn] / solution.costs_exact[cost_fn] - 1.0)
-    return Floor(True, increase, time.perf_counter() - t0)
+    return float(found.costs_exact[cost_fn] / solution.costs_exact[cost_fn] - 1.0)
+
+
+@dataclass(frozen=True)
+class KnownHopper:
+    """One draw under the LQR along its own optimum (module doc): whether the draw's polish converged, its
+    floor [-], and in MuJoCo the LQR's cost per hop per unit of fall energy against the optimum's, minus 1 [-]
+    (`robustness.summary`'s cost_per_energy_increase_median: the Monte Carlo's measure), whether every hop of
+    3 to H is on target (within 5 % of the fall height) and how many hops it made (nan and 0 where the polish
+    does not converge); wall_s [s]."""
+
+    converged: bool
+    floor: float
+    increase: float
+    on_target: bool
+    hops: int
+    wall_s: float
+
+
+def known_hopper(
+    solution: Solution, errors: np.ndarray, study: StudyOptions, options: SolverOptions | None = None
+) -> KnownHopper:
+    """One draw (`errors`: a row on PARAMETERS) under the LQR of `study` (its mode "lqr", hops, step and
+    weights) designed along the draw's own optimum (`perturbed_optimum`) and run on the draw's hopper, which
+    is that optimum's own MuJoCo model (`batch.perturbed_params` builds the model the batch perturbs)."""
+    if study.mode != "lqr":
+        raise ParameterError(f"known_hopper runs the LQR: give StudyOptions(mode='lqr'), not {study.mode!r}")
+    t0 = time.perf_counter()
+    found = perturbed_optimum(solution, errors, options)
+    if found is None:
+        return KnownHopper(False, math.nan, math.nan, False, 0, time.perf_counter() - t0)
+    runs = simulate(found, np.zeros((1, len(PARAMETERS))), study)
+    measured = summary(runs, solution, study.hops)
+    return KnownHopper(
+        True,
+        _increase(found, solution),
+        measured["cost_per_energy_increase_median"],
+        measured["on_target_fall_steady"] == 1.0,
+        int(runs.hops[0]),
+        time.perf_counter() - t0,
+    )
 
 
 def floors(
@@ -75,15 +135,30 @@ def floors(
     progress: Callable[[int, int], None] | None = None,
 ) -> list[Floor]:
     """The floor of each row of `errors`, in order; progress(done, total) after each."""
+    return _each(lambda row: floor(solution, row, options), errors, progress)
+
+
+def known_hoppers(
+    solution: Solution,
+    errors: np.ndarray,
+    study: StudyOptions,
+    options: SolverOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[KnownHopper]:
+    """`known_hopper` of each row of `errors`, in order; progress(done, total) after each."""
+    return _each(lambda row: known_hopper(solution, row, study, options), errors, progress)
+
+
+def _each(one: Callable, errors: np.ndarray, progress: Callable[[int, int], None] | None) -> list:
     out = []
     for i, row in enumerate(errors):
-        out.append(floor(solution, row, options))
+        out.append(one(row))
         if progress:
             progress(i + 1, len(errors))
     return out
 
 
-def median_increase(found: list[Floor]) -> float:
-    """The median floor over the converged draws (nan when none converged)."""
+def median_increase(found: list[Floor] | list[KnownHopper]) -> float:
+    """The median increase over the converged draws (nan when none converged)."""
     values = [f.increase for f in found if f.converged]
     return float(np.median(values)) if values else math.nan
