@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
 import json
+from dataclasses import replace
 from pathlib import Path
 
+from mjhop.sim import lqr
 from mjhop.solution import load, load_dir
 from mjhop.studies import floor, stability
 from mjhop.studies import robustness as rb
@@ -20,7 +23,8 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     from and the fingerprint of each controller's code: a row of a superseded optimum or of a changed
     controller fails here (regenerate with tools/robustness_study.py, which recomputes only what changed)."""
     rows = json.loads((DOCS / "robustness" / "robustness.json").read_text())
-    shipped = {name: sol.content_sha256() for name, sol in load_dir(OPTIMA).items()}
+    sols = load_dir(OPTIMA)
+    shipped = {name: sol.content_sha256() for name, sol in sols.items()}
     assert set(rows) == set(shipped)
     stale = [name for name, row in rows.items() if row.get("content_sha256") != shipped[name]]
     assert not stale, f"computed on superseded optima: {stale}"
@@ -45,6 +49,10 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     ]
     assert not floorless, (
         f"a cost over its bound without the shipped optimum's cost floor of today's computation: {floorless}"
+    )
+    unknown = [n for n, row in rows.items() if _needs_the_hopper_known(n, row) and not _known_of(row, sols[n])]
+    assert not unknown, (
+        f"a cost over its bound, its floor within it, without the known-hopper measurement of today's code: {unknown}"
     )
     unladdered = [n for n, row in rows.items() if not _on_its_resolution_ladder(row["nominal"]["lqr"])]
     assert not unladdered, f"a nominal check under the LQR not at the step its ladder resolves: {unladdered}"
@@ -77,6 +85,37 @@ def test_the_lqr_trade_off_is_of_todays_lqr_and_optima():
     assert named, "the trade-off names no optimum's content hash"
     stale = [name for name, sha in named if load(OPTIMA / f"{name}.json").content_sha256() != sha]
     assert not stale, f"the trade-off was run on other optima than models/optima's: {stale}"
+
+
+def _needs_the_hopper_known(name: str, row: dict) -> bool:
+    """A cost over its bound whose floor is within it: only the LQR along each draw's own optimum
+    (`floor.known_hopper`) says whether the bound is in a controller's reach."""
+    cost_fn = name.rsplit("-", 1)[1]
+    least = (row.get("cost_floor") or {}).get("median_increase")
+    spent = row["monte_carlo"]["lqr"]["cost_per_energy_increase_median"]
+    return not cost_increase_met(spent, cost_fn) and least is not None and cost_increase_met(least, cost_fn)
+
+
+def _known_of(row: dict, sol) -> bool:
+    """Whether a row's known-hopper measurement is of this optimum, floor computation and runs (the LQR's code,
+    weight and Monte Carlo step: `robustness.study_fingerprint`), summary and floor code."""
+    known = row.get("known_hopper") or {}
+    if "of" not in known:
+        return False
+    options = rb.StudyOptions(
+        mode="lqr",
+        hops=known["hops"],
+        timestep=row["monte_carlo_step"]["timestep"],
+        weights=replace(lqr.Weights(), scale=row["lqr_weights"]["scale"]),
+    )
+    return known["of"] == [
+        sol.content_sha256(),
+        known["draws"],
+        floor.COMPUTATION,
+        rb.study_fingerprint(sol, options),
+        rb.summary_fingerprint(),
+        rb.code_fingerprint(inspect.getsource(floor)),
+    ]
 
 
 def _on_its_resolution_ladder(run: dict) -> bool:

@@ -44,6 +44,7 @@ Writes OUT/robustness.json and OUT/robustness.md (tables and the PEA vs SEA comp
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import time
 from dataclasses import replace
@@ -285,6 +286,55 @@ def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
         "increase": [f.increase for f in found],
         "wall_s": sum(f.wall_s for f in found),
     }
+
+
+def known_hopper_options(row: dict, hops: int) -> rb.StudyOptions:
+    """The options of a row's LQR Monte Carlo: its tuned weight scale at its Monte Carlo's step."""
+    return replace(lqr_options(row["lqr_weights"]["scale"], hops), timestep=row["monte_carlo_step"]["timestep"])
+
+
+def known_hopper_key(sol, draws: int, options: rb.StudyOptions) -> list:
+    """What a known-hopper measurement was computed from: the floor's key, the runs' (`robustness.study_fingerprint`:
+    the optimum, mode, hops, step, weights and the LQR's code), the summary's code and `mjhop.studies.floor`'s."""
+    return [
+        *_floor_key(sol, draws),
+        rb.study_fingerprint(sol, options),
+        rb.summary_fingerprint(),
+        rb.code_fingerprint(inspect.getsource(floor)),
+    ]
+
+
+def known_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: Progress) -> dict:
+    """The first `draws` of the LQR's Monte Carlo under the LQR along each draw's own optimum
+    (`floor.known_hopper`: the hopper known), and under the Monte Carlo's LQR (along the optimum's motion) on
+    the same draws, so the two medians compare like for like."""
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
+    options = known_hopper_options(row, hops)
+    task = progress.add_task(f"{sol.name}: the hopper known", total=len(errors))
+    t0 = time.perf_counter()
+    found = floor.known_hoppers(sol, errors, options, progress=lambda done, _: progress.update(task, completed=done))
+    unknown = rb.summary(rb.simulate(sol, errors, options), sol, hops)
+    converged = [f for f in found if f.converged]
+    return {
+        "of": known_hopper_key(sol, draws, options),
+        "hops": hops,
+        "draws": len(found),
+        "converged": len(converged),
+        "median_increase": floor.median_increase(found),
+        "increase": [f.increase for f in found],
+        "on_target": float(np.mean([f.on_target for f in converged])) if converged else float("nan"),
+        "survival": float(np.mean([f.hops >= hops for f in converged])) if converged else float("nan"),
+        "unknown_median_increase": unknown["cost_per_energy_increase_median"],
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _needs_known_hopper(row: dict, cost_fn: str) -> bool:
+    """Whether a row's cost miss needs the known-hopper measurement: the LQR misses its bound while the floor
+    is within it (a floor above the bound settles the miss already)."""
+    least = (row.get("cost_floor") or {}).get("median_increase")
+    bound = verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)]
+    return _over_cost_bound(row, cost_fn) and least is not None and np.isfinite(least) and least <= bound
 
 
 def _over_p95_bound(row: dict) -> bool:
@@ -560,7 +610,12 @@ def cost_verdict(row: dict, cost_fn: str) -> str:
         return "not shown out of reach (no floor)"
     if least > bound:
         return f"out of reach (the floor is above {bound:+.0%})"
-    return "not shown out of reach"
+    known = (row.get("known_hopper") or {}).get("median_increase")
+    if known is None or not np.isfinite(known):
+        return "not shown out of reach"
+    if known <= bound:
+        return f"not shown out of reach: in reach with the hopper known ({known:+.1%})"
+    return f"not shown out of reach (with the hopper known {known:+.1%})"
 
 
 def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
@@ -624,19 +679,21 @@ MISS_WORDS = {"on_target": "on target", "steady_p95": "steady p95"}
 def _misses_reach(row: dict, cost_fn: str, verdict: verdicts.Verdict) -> dict[str, str]:
     """Per check the LQR misses, in words, whether the study shows it out of reach of any controller within the
     torque limit: on target by `target_out_of_reach`, the steady p95 by `p95_verdict`, the cost by `cost_verdict`
-    (its floor); a miss of another check, an unconverged optimum or an unresolved nominal hop is not."""
+    (its floor; where that is within the bound, the verdict's words on the hopper known); a miss of another
+    check, an unconverged optimum or an unresolved nominal hop is not."""
     failed = verdicts.robustness_failed(verdict.measured, verdict.bounds)
     out = {}
     for key in failed:
         if key == "on_target":
-            shown = target_out_of_reach(row)
+            words = "out of reach" if target_out_of_reach(row) else "not shown out of reach"
         elif key == "steady_p95":
-            shown = p95_verdict(row).startswith("out of reach")
+            words = "out of reach" if p95_verdict(row).startswith("out of reach") else "not shown out of reach"
         elif key.startswith("cost_increase"):
-            shown = cost_verdict(row, cost_fn).startswith("out of reach")
+            words = cost_verdict(row, cost_fn)
+            words = "out of reach" if words.startswith("out of reach") else words
         else:
-            shown = False
-        out[MISS_WORDS.get(key, key.replace("_", " "))] = "out of reach" if shown else "not shown out of reach"
+            words = "not shown out of reach"
+        out[MISS_WORDS.get(key, key.replace("_", " "))] = words
     if len(verdict.reasons()) > len(failed):  # not converged, or the nominal hop not resolved
         out["other"] = "not shown out of reach"
     return out
@@ -691,15 +748,19 @@ def _reach_section(results: dict) -> list[str]:
         "optimised again as a hopper of its own at the optimum's design (`mjhop.studies.floor`: the best hop "
         "the optimiser finds for it next to the optimum's motion), against the LQR's median increase per unit "
         "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
-        "reach.",
+        "reach. With the hopper known, where the floor is within the bound: the same draws under the LQR designed "
+        "along each draw's own optimum and run on that hopper (`floor.known_hopper`), its median cost increase, "
+        "on target, and the Monte Carlo's LQR (along the optimum's motion) on the same draws; the first is what "
+        "the LQR reaches knowing the hopper, the gap to the last the price of not knowing it.",
         "",
         "| optimum | weight scale (tuning: on target / cost increase / nominal cost ratio at its resolving step / "
         "multiplier per scale) | "
         "misses low / high | "
         "reach raise / lower [l0] | "
         "band [l0] | stance at T_mmax | foot at touchdown | verdict | steady p95: too low / too high only | "
-        "p95 verdict | cost: LQR / floor (draws) | cost verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "p95 verdict | cost: LQR / floor (draws) | with the hopper known: cost (draws; on target; the LQR on "
+        "those draws) | cost verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, row in results.items():
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
@@ -716,9 +777,20 @@ def _reach_section(results: dict) -> list[str]:
             f"{reach_verdict(row)} | {_p95_cells(row)} | {p95_verdict(row)} | "
             f"{_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
             + (f"{_pct(fl.get('median_increase'), '+.1%')} ({fl['converged']} of {fl['draws']})" if fl else "–")
-            + f" | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
+            + f" | {_known_cell(row.get('known_hopper'))} | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
         )
     return lines
+
+
+def _known_cell(known: dict | None) -> str:
+    """A row's known-hopper measurement: its median cost increase (converged of the draws; on target; the
+    Monte Carlo's LQR on the same draws), or a dash where none was needed."""
+    if not known:
+        return "–"
+    return (
+        f"{_pct(known['median_increase'], '+.1%')} ({known['converged']} of {known['draws']}; "
+        f"{_pct(known['on_target'])}; {_pct(known['unknown_median_increase'], '+.1%')})"
+    )
 
 
 def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
@@ -821,6 +893,15 @@ def main() -> None:
                 row.pop("cost_floor", None)  # the LQR meets the bound: no floor needed (a ballscrew polish is slow)
             elif (row.get("cost_floor") or {}).get("of") != _floor_key(sols[name], args.floor_draws):
                 row["cost_floor"] = cost_floor(sols[name], samples["lqr"], args.floor_draws, progress)
+                atomic_write_text(path, dumps(results, indent=1))
+            if not _needs_known_hopper(row, sols[name].problem.cost_fn):
+                row.pop("known_hopper", None)
+            elif (row.get("known_hopper") or {}).get("of") != known_hopper_key(
+                sols[name], args.floor_draws, known_hopper_options(row, args.hops)
+            ):
+                row["known_hopper"] = known_hopper(
+                    sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
+                )
                 atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(args.out / "robustness.md", markdown(results, samples, args.hops))
