@@ -3,7 +3,7 @@
 A recording is one run of `mjhop.sim.batch` under the LQR, chunk by chunk: the state at each chunk's start and
 the motor's input over the chunk (ctrl per step, and the feedback gains on the motor coordinate that the
 batch puts into MuJoCo's affine actuator bias). For candidate errors e, the hopper is the batch's model
-perturbed by e (the batch's own perturbation, so the candidate is the hopper a run with errors e simulates);
+built from `batch.perturbed_params` (the model a run with errors e simulates, as `tests/test_batch.py` checks);
 from each recorded chunk start, under the recorded input, it runs the chunk's steps, and the residual is its
 miss of the recorded next chunk's starting velocity per unit of time, weighted by each dof's mass (a
 generalised force [m0 g]). Starting every chunk from the recorded state keeps each residual local: the fit sees
@@ -124,8 +124,9 @@ class _Chunks:
     """The residual of the module doc over a recording's chunks."""
 
     def __init__(self, solution: Solution, recording: Recording) -> None:
-        sim = SimOptions(timestep=recording.options.timestep)  # the LQR's batch model: no PD in the actuator
-        self.model = control.batch_model(solution.problem.actuator, solution.params, control.OPEN_LOOP, sim)
+        self.solution = solution
+        self.sim = SimOptions(timestep=recording.options.timestep)
+        self.model = self._model({})
         nq = self.model.nq
         self.start, self.end_v = recording.state[:-1], recording.state[1:, nq:]
         self.ctrl, self.bias = recording.ctrl, recording.biasprm
@@ -148,10 +149,15 @@ class _Chunks:
         largest = max(effect.values())
         return tuple(name for name in IDENTIFIED if largest > 0 and effect[name] > EXCITED * largest)
 
+    def _model(self, errors: dict[str, float]) -> mujoco.MjModel:
+        """The LQR's batch model (no PD in the actuator) of the hopper with these errors."""
+        row = np.array([errors.get(name, 0.0) for name in PARAMETERS])
+        params = batch.perturbed_params(self.solution.params, row)
+        return control.batch_model(self.solution.problem.actuator, params, control.OPEN_LOOP, self.sim)
+
     def _one(self, errors: dict[str, float]) -> np.ndarray:
         n, nq = len(self.start), self.model.nq
-        b = mujoco.batch.Batch(self.model, nsim=n, nthread=min(self.threads, n))
-        batch._perturb(b, self.model, {name: np.full(n, errors.get(name, 0.0)) for name in PARAMETERS})
+        b = mujoco.batch.Batch(self._model(errors), nsim=n, nthread=min(self.threads, n))
         b.expand("actuator_biasprm")[:, 0, :3] = self.bias
         b.bind("qpos")[:], b.bind("qvel")[:] = self.start[:, :nq], self.start[:, nq:]
         rec = b.rollout(self.ctrl.shape[1], control=self.ctrl[..., None], record=("qvel",))
