@@ -7,9 +7,9 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from mjhop.sim import lqr
+from mjhop.sim import identify, lqr
 from mjhop.solution import load, load_dir
-from mjhop.studies import floor, stability
+from mjhop.studies import adaptive, floor, stability
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning
 from mjhop.verify.verdicts import ROBUSTNESS, cost_increase_met, steady_p95_met
@@ -53,6 +53,11 @@ def test_the_robustness_study_is_of_the_shipped_optima():
     unknown = [n for n, row in rows.items() if _needs_the_hopper_known(n, row) and not _known_of(row, sols[n])]
     assert not unknown, (
         f"a cost over its bound, its floor within it, without the known-hopper measurement of today's code: {unknown}"
+    )
+    unlearned = [n for n, row in rows.items() if _needs_the_hopper_known(n, row) and not _identified_of(row, sols[n])]
+    assert not unlearned, (
+        f"a cost over its bound, its floor within it, without the identified-hopper measurement of today's code: "
+        f"{unlearned}"
     )
     unladdered = [n for n, row in rows.items() if not _on_its_resolution_ladder(row["nominal"]["lqr"])]
     assert not unladdered, f"a nominal check under the LQR not at the step its ladder resolves: {unladdered}"
@@ -100,17 +105,29 @@ def _known_of(row: dict, sol) -> bool:
     """Whether a row's known-hopper measurement is of this optimum, floor computation and runs (the LQR's code,
     weight and Monte Carlo step: `robustness.study_fingerprint`), summary and floor code."""
     known = row.get("known_hopper") or {}
-    if "of" not in known:
-        return False
+    return "of" in known and known["of"] == _known_key(row, sol, known)
+
+
+def _identified_of(row: dict, sol) -> bool:
+    """Whether a row's identified-hopper measurement is of the known hopper's inputs (`_known_of`) and of
+    today's identification and adaptive study."""
+    learned = row.get("identified_hopper") or {}
+    return "of" in learned and learned["of"] == [
+        *_known_key(row, sol, learned),
+        rb.code_fingerprint(inspect.getsource(identify), inspect.getsource(adaptive)),
+    ]
+
+
+def _known_key(row: dict, sol, measured: dict) -> list:
     options = rb.StudyOptions(
         mode="lqr",
-        hops=known["hops"],
+        hops=measured["hops"],
         timestep=row["monte_carlo_step"]["timestep"],
         weights=replace(lqr.Weights(), scale=row["lqr_weights"]["scale"]),
     )
-    return known["of"] == [
+    return [
         sol.content_sha256(),
-        known["draws"],
+        measured["draws"],
         floor.COMPUTATION,
         rb.study_fingerprint(sol, options),
         rb.summary_fingerprint(),

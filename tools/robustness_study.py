@@ -27,6 +27,8 @@ where the LQR's hop needs a finer step (`robustness.monte_carlo_step`). Per opti
 6. where the LQR's median cost increase misses its bound, the cost floor (`mjhop.studies.floor`): the first
    FLOOR_DRAWS draws of the LQR's Monte Carlo optimised again as hoppers of their own at the optimum's design,
    the median of their costs against the optimum's: where it is above the bound, no controller meets it;
+   where it is within, the same draws under the LQR along each draw's own optimum (`floor.known_hopper`: the
+   hopper known) and identified from their first hops, then re-planned (`mjhop.studies.adaptive`);
 7. the LQR Monte Carlo's steady p95 with the hops of one side only (`robustness.steady_p95_by_side`, from the
    same runs): where the p95 misses its bound, the other side's alone meets it and the torque limit closes
    the way back from this side, the miss is out of reach.
@@ -56,9 +58,9 @@ from rich.progress import Progress
 
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
-from mjhop.sim import batch, lqr
+from mjhop.sim import batch, identify, lqr
 from mjhop.solution import load, load_dir
-from mjhop.studies import floor, stability
+from mjhop.studies import adaptive, floor, stability
 from mjhop.studies import robustness as rb
 from mjhop.studies.tuning import WeightTuning, tune_weights
 from mjhop.verify import verdicts
@@ -325,6 +327,41 @@ def known_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: 
         "on_target": float(np.mean([f.on_target for f in converged])) if converged else float("nan"),
         "survival": float(np.mean([f.hops >= hops for f in converged])) if converged else float("nan"),
         "unknown_median_increase": unknown["cost_per_energy_increase_median"],
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def identified_hopper_key(sol, draws: int, options: rb.StudyOptions) -> list:
+    """What an identified-hopper measurement was computed from: the known hopper's key (its runs, the floor's
+    polish) and the code of the identification and of the adaptive study."""
+    return [
+        *known_hopper_key(sol, draws, options),
+        rb.code_fingerprint(inspect.getsource(identify), inspect.getsource(adaptive)),
+    ]
+
+
+def identified_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: Progress) -> dict:
+    """The first `draws` of the LQR's Monte Carlo identified from their first hops and re-planned
+    (`mjhop.studies.adaptive`): the cost a controller that learns the hopper pays after the switch."""
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
+    options = known_hopper_options(row, hops)
+    task = progress.add_task(f"{sol.name}: the hopper identified", total=len(errors))
+    t0 = time.perf_counter()
+    found = adaptive.identified_hoppers(
+        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done)
+    )
+    converged = [f for f in found if f.converged]
+    return {
+        "of": identified_hopper_key(sol, draws, options),
+        "hops": hops,
+        "learn_hops": adaptive.LEARN_HOPS,
+        "draws": len(found),
+        "converged": len(converged),
+        "median_increase": floor.median_increase(found),
+        "increase": [f.increase for f in found],
+        "on_target": float(np.mean([f.on_target for f in converged])) if converged else float("nan"),
+        "survival": float(np.mean([f.hops >= hops for f in converged])) if converged else float("nan"),
+        "identification_error": max((f.identification_error for f in converged), default=float("nan")),
         "wall_s": time.perf_counter() - t0,
     }
 
@@ -613,6 +650,12 @@ def cost_verdict(row: dict, cost_fn: str) -> str:
     known = (row.get("known_hopper") or {}).get("median_increase")
     if known is None or not np.isfinite(known):
         return "not shown out of reach"
+    learned = (row.get("identified_hopper") or {}).get("median_increase")
+    if learned is not None and np.isfinite(learned) and learned <= bound:
+        return (
+            f"not shown out of reach: in reach with the hopper known ({known:+.1%}) and with it identified "
+            f"from its first hops ({learned:+.1%})"
+        )
     if known <= bound:
         return f"not shown out of reach: in reach with the hopper known ({known:+.1%})"
     return f"not shown out of reach (with the hopper known {known:+.1%})"
@@ -751,7 +794,11 @@ def _reach_section(results: dict) -> list[str]:
         "reach. With the hopper known, where the floor is within the bound: the same draws under the LQR designed "
         "along each draw's own optimum and run on that hopper (`floor.known_hopper`), its median cost increase, "
         "on target, and the Monte Carlo's LQR (along the optimum's motion) on the same draws; the first is what "
-        "the LQR reaches knowing the hopper, the gap to the last the price of not knowing it.",
+        "the LQR reaches knowing the hopper, the gap to the last the price of not knowing it. Identified: the same "
+        f"draws hop {adaptive.LEARN_HOPS} hops under the Monte Carlo's LQR, their errors are identified from "
+        "those steps (`mjhop.sim.identify`, the full state measured without noise; the largest miss of an "
+        "identified error beside it), and the LQR along the identified hopper's own optimum takes over "
+        "(`mjhop.studies.adaptive`); its median cost increase over the hops after the switch, and on target.",
         "",
         "| optimum | weight scale (tuning: on target / cost increase / nominal cost ratio at its resolving step / "
         "multiplier per scale) | "
@@ -759,8 +806,8 @@ def _reach_section(results: dict) -> list[str]:
         "reach raise / lower [l0] | "
         "band [l0] | stance at T_mmax | foot at touchdown | verdict | steady p95: too low / too high only | "
         "p95 verdict | cost: LQR / floor (draws) | with the hopper known: cost (draws; on target; the LQR on "
-        "those draws) | cost verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "those draws) | identified: cost (draws; on target; largest miss) | cost verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, row in results.items():
         w, mc, r = row["lqr_weights"], row["monte_carlo"]["lqr"], row["reach"]
@@ -777,7 +824,8 @@ def _reach_section(results: dict) -> list[str]:
             f"{reach_verdict(row)} | {_p95_cells(row)} | {p95_verdict(row)} | "
             f"{_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
             + (f"{_pct(fl.get('median_increase'), '+.1%')} ({fl['converged']} of {fl['draws']})" if fl else "–")
-            + f" | {_known_cell(row.get('known_hopper'))} | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
+            + f" | {_known_cell(row.get('known_hopper'))} | {_identified_cell(row.get('identified_hopper'))}"
+            + f" | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
         )
     return lines
 
@@ -790,6 +838,17 @@ def _known_cell(known: dict | None) -> str:
     return (
         f"{_pct(known['median_increase'], '+.1%')} ({known['converged']} of {known['draws']}; "
         f"{_pct(known['on_target'])}; {_pct(known['unknown_median_increase'], '+.1%')})"
+    )
+
+
+def _identified_cell(learned: dict | None) -> str:
+    """A row's identified-hopper measurement: its median cost increase (converged of the draws; on target; the
+    largest miss of an identified error), or a dash where none was needed."""
+    if not learned:
+        return "–"
+    return (
+        f"{_pct(learned['median_increase'], '+.1%')} ({learned['converged']} of {learned['draws']}; "
+        f"{_pct(learned['on_target'])}; {learned['identification_error']:.1e})"
     )
 
 
@@ -900,6 +959,15 @@ def main() -> None:
                 sols[name], args.floor_draws, known_hopper_options(row, args.hops)
             ):
                 row["known_hopper"] = known_hopper(
+                    sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
+                )
+                atomic_write_text(path, dumps(results, indent=1))
+            if not _needs_known_hopper(row, sols[name].problem.cost_fn):
+                row.pop("identified_hopper", None)
+            elif (row.get("identified_hopper") or {}).get("of") != identified_hopper_key(
+                sols[name], args.floor_draws, known_hopper_options(row, args.hops)
+            ):
+                row["identified_hopper"] = identified_hopper(
                     sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
                 )
                 atomic_write_text(path, dumps(results, indent=1))
