@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 from urllib.parse import urlsplit
 
 from mjhop.errors import UserInputError
 
 DASK_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss", "inproc")
 CONNECT_TIMEOUT_S = 10.0
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 def check_address(address: str) -> str:
@@ -36,3 +43,33 @@ def dask_client(address, *, timeout_s: float = CONNECT_TIMEOUT_S):
         raise UserInputError(
             f"--address {address}: no Dask scheduler answered within {timeout_s:g} s ({exc})"
         ) from None
+
+
+def map_local(
+    fn: Callable[[T], R],
+    items: Sequence[T],
+    jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[R]:
+    """[fn(item) for item in items], in order, on `jobs` local worker processes (spawned, so no CasADi or
+    MuJoCo state is shared; in this process for jobs <= 1); progress(done, total) as each finishes. `fn` and
+    the items must pickle (a module-level function, or a `functools.partial` of one) where jobs > 1."""
+    out: list = [None] * len(items)
+    if jobs <= 1 or len(items) <= 1:
+        for i, item in enumerate(items):
+            out[i] = fn(item)
+            if progress:
+                progress(i + 1, len(items))
+        return out
+    with cf.ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+        for done, future in enumerate(cf.as_completed(futures), start=1):
+            out[futures[future]] = future.result()
+            if progress:
+                progress(done, len(items))
+    return out
+
+
+def local_jobs() -> int:
+    """The cores this process may run on: the default for `map_local`'s jobs."""
+    return max(1, len(os.sched_getaffinity(0)))
