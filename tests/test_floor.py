@@ -75,3 +75,26 @@ def test_the_known_hopper_is_measured_under_the_lqr_only():
     sol = load(OPTIMA / "frictionless-pea-el.json")
     with pytest.raises(ParameterError, match="mode='lqr'"):
         floor.known_hopper(sol, np.zeros(len(batch.PARAMETERS)), batch.StudyOptions(mode="tracking"))
+
+
+def _draws(values):
+    return [floor.Floor(True, float(v), 0.0) for v in values]
+
+
+def test_the_median_interval_is_the_binomial_order_statistics():
+    """Of 20 draws, the draws below the median count Binomial(20, 1/2): P(6 <= B <= 14) = 0.959 >= 95 % while
+    P(7 <= B <= 13) = 0.885, so the interval is the 6th and 15th smallest; 5 draws give no pair at 95 %."""
+    assert floor.median_interval(_draws(range(1, 21))) == (6.0, 15.0)
+    assert all(np.isnan(floor.median_interval(_draws(range(5)))))
+
+
+def test_the_median_interval_covers_the_median_at_least_as_often_as_it_says():
+    """Coverage: over 2000 samples of 20 draws of a known distribution (exponential, median ln 2), the
+    interval holds the true median in at least 95 % of them (the order statistics' 95.9 %, less sampling
+    noise of 0.4 %)."""
+    rng = np.random.default_rng(0)
+    covered = [
+        low <= np.log(2.0) <= high
+        for low, high in (floor.median_interval(_draws(rng.exponential(1.0, 20))) for _ in range(2000))
+    ]
+    assert np.mean(covered) >= 0.95

@@ -15,9 +15,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
+from mjhop.executor import map_local
 from mjhop.model.params import ParameterError
 from mjhop.ocp.options import SolverOptions
 from mjhop.sim import control, identify
@@ -87,11 +89,9 @@ def identified_hoppers(
     study: StudyOptions,
     options: SolverOptions | None = None,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> list[IdentifiedHopper]:
-    """`identified_hopper` of each row of `errors`, in order; progress(done, total) after each."""
-    out = []
-    for row in errors:
-        out.append(identified_hopper(solution, row, study, options))
-        if progress:
-            progress(len(out), len(errors))
-    return out
+    """`identified_hopper` of each row of `errors`, in order, on `jobs` local processes; progress(done, total)
+    after each."""
+    one = partial(identified_hopper, solution, study=study, options=options)
+    return map_local(one, list(errors), jobs, progress)

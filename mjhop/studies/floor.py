@@ -22,9 +22,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
+from mjhop.executor import map_local
 from mjhop.model.params import ParameterError
 from mjhop.model.problem import Problem
 from mjhop.ocp.options import SolverOptions
@@ -133,9 +135,10 @@ def floors(
     errors: np.ndarray,
     options: SolverOptions | None = None,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> list[Floor]:
-    """The floor of each row of `errors`, in order; progress(done, total) after each."""
-    return _each(lambda row: floor(solution, row, options), errors, progress)
+    """The floor of each row of `errors`, in order, on `jobs` local processes; progress(done, total) after each."""
+    return map_local(partial(floor, solution, options=options), list(errors), jobs, progress)
 
 
 def known_hoppers(
@@ -144,21 +147,30 @@ def known_hoppers(
     study: StudyOptions,
     options: SolverOptions | None = None,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> list[KnownHopper]:
-    """`known_hopper` of each row of `errors`, in order; progress(done, total) after each."""
-    return _each(lambda row: known_hopper(solution, row, study, options), errors, progress)
-
-
-def _each(one: Callable, errors: np.ndarray, progress: Callable[[int, int], None] | None) -> list:
-    out = []
-    for i, row in enumerate(errors):
-        out.append(one(row))
-        if progress:
-            progress(i + 1, len(errors))
-    return out
+    """`known_hopper` of each row of `errors`, in order, on `jobs` local processes; progress(done, total) after
+    each."""
+    return map_local(partial(known_hopper, solution, study=study, options=options), list(errors), jobs, progress)
 
 
 def median_increase(found: list[Floor] | list[KnownHopper]) -> float:
     """The median increase over the converged draws (nan when none converged)."""
     values = [f.increase for f in found if f.converged]
     return float(np.median(values)) if values else math.nan
+
+
+CONFIDENCE = 0.95  # of the interval a median of draws is given with
+
+
+def median_interval(found: list[Floor] | list[KnownHopper], confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """A distribution-free interval for the median increase of all draws, from the converged ones: the order
+    statistics (j, k) around the sample's median with P(X_(j) <= median < X_(k)) >= confidence under the
+    binomial count of draws below the median (nan, nan where too few draws give any such pair: 6 for 95 %)."""
+    values = np.sort([f.increase for f in found if f.converged])
+    n = len(values)
+    cdf = np.cumsum([math.comb(n, i) for i in range(n + 1)]) / 2.0**n  # P(B <= i), B ~ Binomial(n, 1/2)
+    for j in range(n // 2, 0, -1):  # widen symmetrically until the pair covers
+        if cdf[n - j] - cdf[j - 1] >= confidence:
+            return float(values[j - 1]), float(values[n - j])
+    return math.nan, math.nan
