@@ -56,6 +56,7 @@ import mujoco
 import numpy as np
 from rich.progress import Progress
 
+from mjhop.executor import local_jobs
 from mjhop.fileio import atomic_write_text, dumps
 from mjhop.model.params import ACTUATORS, COST_FUNCTIONS, TRANSMISSIONS
 from mjhop.sim import batch, identify, lqr
@@ -70,7 +71,9 @@ NOMINAL_HOPS = 100
 SINGLE = ("k", "zeta", "m1", "m2", "j_rot", "T_f", "contact", "timestep", "apex")
 CONTROLLERS = ("open-loop", "tracking", "lqr")
 NAMES = {"open-loop": "open loop", "tracking": "baseline", "lqr": "LQR"}
-FLOOR_DRAWS = 20  # draws re-optimised per optimum for its cost floor (about 1-10 s each)
+FLOOR_DRAWS = 100
+"""Draws re-optimised per optimum for its cost floor, and run with the hopper known and identified (1-30 s
+each): enough for the 95 % interval of their median (order statistics 40 and 61 of 100) to be a few % wide."""
 
 
 def multipliers(
@@ -279,12 +282,15 @@ def cost_floor(sol, samples: int, draws: int, progress: Progress) -> dict:
     seed 0): the perturbed hoppers' own optima at the optimum's design. Keyed by the optimum and the draws."""
     errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
     task = progress.add_task(f"{sol.name}: cost floor", total=len(errors))
-    found = floor.floors(sol, errors, progress=lambda done, total: progress.update(task, completed=done))
+    found = floor.floors(
+        sol, errors, progress=lambda done, total: progress.update(task, completed=done), jobs=local_jobs()
+    )
     return {
         "of": _floor_key(sol, draws),
         "draws": len(found),
         "converged": sum(f.converged for f in found),
         "median_increase": floor.median_increase(found),
+        "median_interval": list(floor.median_interval(found)),
         "increase": [f.increase for f in found],
         "wall_s": sum(f.wall_s for f in found),
     }
@@ -314,20 +320,32 @@ def known_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: 
     options = known_hopper_options(row, hops)
     task = progress.add_task(f"{sol.name}: the hopper known", total=len(errors))
     t0 = time.perf_counter()
-    found = floor.known_hoppers(sol, errors, options, progress=lambda done, _: progress.update(task, completed=done))
+    found = floor.known_hoppers(
+        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done), jobs=local_jobs()
+    )
     unknown = rb.summary(rb.simulate(sol, errors, options), sol, hops)
-    converged = [f for f in found if f.converged]
     return {
         "of": known_hopper_key(sol, draws, options),
+        **_hoppers_summary(found, hops),
+        "unknown_median_increase": unknown["cost_per_energy_increase_median"],
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _hoppers_summary(found: list, hops: int) -> dict:
+    """Draws run under an LQR of their own (`floor.KnownHopper`, `adaptive.IdentifiedHopper`): how many, how
+    many converged, the median cost increase with its 95 % interval, each draw's, and over the converged
+    ones the share on target and the share that made every hop."""
+    converged = [f for f in found if f.converged]
+    return {
         "hops": hops,
         "draws": len(found),
         "converged": len(converged),
         "median_increase": floor.median_increase(found),
+        "median_interval": list(floor.median_interval(found)),
         "increase": [f.increase for f in found],
         "on_target": float(np.mean([f.on_target for f in converged])) if converged else float("nan"),
         "survival": float(np.mean([f.hops >= hops for f in converged])) if converged else float("nan"),
-        "unknown_median_increase": unknown["cost_per_energy_increase_median"],
-        "wall_s": time.perf_counter() - t0,
     }
 
 
@@ -348,22 +366,43 @@ def identified_hopper(sol, row: dict, samples: int, draws: int, hops: int, progr
     task = progress.add_task(f"{sol.name}: the hopper identified", total=len(errors))
     t0 = time.perf_counter()
     found = adaptive.identified_hoppers(
-        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done)
+        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done), jobs=local_jobs()
     )
-    converged = [f for f in found if f.converged]
     return {
         "of": identified_hopper_key(sol, draws, options),
-        "hops": hops,
+        **_hoppers_summary(found, hops),
         "learn_hops": adaptive.LEARN_HOPS,
-        "draws": len(found),
-        "converged": len(converged),
-        "median_increase": floor.median_increase(found),
-        "increase": [f.increase for f in found],
-        "on_target": float(np.mean([f.on_target for f in converged])) if converged else float("nan"),
-        "survival": float(np.mean([f.hops >= hops for f in converged])) if converged else float("nan"),
-        "identification_error": max((f.identification_error for f in converged), default=float("nan")),
+        "identification_error": max((f.identification_error for f in found if f.converged), default=float("nan")),
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def per_draw_measures(sol, row: dict, samples: int, draws: int, hops: int, progress: Progress) -> tuple:
+    """The measurements of a row made draw by draw, in order (each may need the one before): (row field,
+    whether the row needs it, the key of what it is computed from, the computation), each lazy. The floor is
+    needed where the LQR misses its cost bound (a ballscrew polish is slow: not made where the bound is met),
+    the known and identified hoppers where the floor is within it."""
+    cost_fn = sol.problem.cost_fn
+    return (
+        (
+            "cost_floor",
+            lambda: _over_cost_bound(row, cost_fn),
+            lambda: _floor_key(sol, draws),
+            lambda: cost_floor(sol, samples, draws, progress),
+        ),
+        (
+            "known_hopper",
+            lambda: _needs_known_hopper(row, cost_fn),
+            lambda: known_hopper_key(sol, draws, known_hopper_options(row, hops)),
+            lambda: known_hopper(sol, row, samples, draws, hops, progress),
+        ),
+        (
+            "identified_hopper",
+            lambda: _needs_known_hopper(row, cost_fn),
+            lambda: identified_hopper_key(sol, draws, known_hopper_options(row, hops)),
+            lambda: identified_hopper(sol, row, samples, draws, hops, progress),
+        ),
+    )
 
 
 def _needs_known_hopper(row: dict, cost_fn: str) -> bool:
@@ -638,27 +677,49 @@ def _over_cost_bound(row: dict, cost_fn: str) -> bool:
 
 def cost_verdict(row: dict, cost_fn: str) -> str:
     """Whether the LQR's median cost increase meets its bound and, where not, whether the cost floor (the
-    perturbed hoppers' own optima) is above the bound already, so that no controller meets it."""
+    perturbed hoppers' own optima) is above the bound already, so that no controller meets it, and where it is
+    not, what the LQR pays with the hopper known and identified; each median of draws with its 95 % interval,
+    said to hold the bound where it does."""
     bound = verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)]
-    least = (row.get("cost_floor") or {}).get("median_increase")
+    floor_row = row.get("cost_floor") or {}
+    least = floor_row.get("median_increase")
     if not _over_cost_bound(row, cost_fn):
         return "within the bound"
     if least is None or not np.isfinite(least):
         return "not shown out of reach (no floor)"
     if least > bound:
-        return f"out of reach (the floor is above {bound:+.0%})"
-    known = (row.get("known_hopper") or {}).get("median_increase")
+        return f"out of reach (the floor is above {bound:+.0%}; {_interval_words(floor_row, bound)})"
+    known_row = row.get("known_hopper") or {}
+    known = known_row.get("median_increase")
     if known is None or not np.isfinite(known):
         return "not shown out of reach"
-    learned = (row.get("identified_hopper") or {}).get("median_increase")
+    learned_row = row.get("identified_hopper") or {}
+    learned = learned_row.get("median_increase")
     if learned is not None and np.isfinite(learned) and learned <= bound:
         return (
-            f"not shown out of reach: in reach with the hopper known ({known:+.1%}) and with it identified "
-            f"from its first hops ({learned:+.1%})"
+            f"not shown out of reach: in reach with the hopper known ({known:+.1%}; "
+            f"{_interval_words(known_row, bound)}) and with it identified from its first hops ({learned:+.1%}; "
+            f"{_interval_words(learned_row, bound)})"
         )
     if known <= bound:
-        return f"not shown out of reach: in reach with the hopper known ({known:+.1%})"
+        words = _interval_words(known_row, bound)
+        return f"not shown out of reach: in reach with the hopper known ({known:+.1%}; {words})"
     return f"not shown out of reach (with the hopper known {known:+.1%})"
+
+
+def _interval_words(measured: dict, bound: float) -> str:
+    """A median's 95 % interval in words and where the bound lies against it, e.g. "95% interval +9.8% to
+    +16.0%, the bound inside it: these draws do not settle the median's side of it"."""
+    low, high = measured.get("median_interval", (float("nan"), float("nan")))
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return "too few draws for a 95% interval"
+    if high < bound:
+        side = "below the bound"
+    elif low > bound:
+        side = "above the bound"
+    else:
+        side = "the bound inside it: these draws do not settle the median's side of it"
+    return f"95% interval {low:+.1%} to {high:+.1%}, {side}"
 
 
 def lqr_verdict(row: dict, cost_fn: str) -> verdicts.Verdict:
@@ -791,7 +852,9 @@ def _reach_section(results: dict) -> list[str]:
         "optimised again as a hopper of its own at the optimum's design (`mjhop.studies.floor`: the best hop "
         "the optimiser finds for it next to the optimum's motion), against the LQR's median increase per unit "
         "of fall energy, where that misses its bound; a floor above the bound puts it out of any controller's "
-        "reach. With the hopper known, where the floor is within the bound: the same draws under the LQR designed "
+        "reach. Each median of draws comes with its distribution-free 95 % interval in brackets "
+        "(`floor.median_interval`: order statistics). With the hopper known, where the floor is within the "
+        "bound: the same draws under the LQR designed "
         "along each draw's own optimum and run on that hopper (`floor.known_hopper`), its median cost increase, "
         "on target, and the Monte Carlo's LQR (along the optimum's motion) on the same draws; the first is what "
         "the LQR reaches knowing the hopper, the gap to the last the price of not knowing it. Identified: the same "
@@ -823,7 +886,7 @@ def _reach_section(results: dict) -> list[str]:
             f"{r['band']:.4f} | {r['stance_at_limit']:.0%} | {_pct(row.get('touchdown_foot_speed'), '.1%')} | "
             f"{reach_verdict(row)} | {_p95_cells(row)} | {p95_verdict(row)} | "
             f"{_pct(mc.get('cost_per_energy_increase_median'), '+.1%')} / "
-            + (f"{_pct(fl.get('median_increase'), '+.1%')} ({fl['converged']} of {fl['draws']})" if fl else "–")
+            + (f"{_median_cell(fl)} ({fl['converged']} of {fl['draws']})" if fl else "–")
             + f" | {_known_cell(row.get('known_hopper'))} | {_identified_cell(row.get('identified_hopper'))}"
             + f" | {cost_verdict(row, name.rsplit('-', 1)[1])} |"
         )
@@ -836,7 +899,7 @@ def _known_cell(known: dict | None) -> str:
     if not known:
         return "–"
     return (
-        f"{_pct(known['median_increase'], '+.1%')} ({known['converged']} of {known['draws']}; "
+        f"{_median_cell(known)} ({known['converged']} of {known['draws']}; "
         f"{_pct(known['on_target'])}; {_pct(known['unknown_median_increase'], '+.1%')})"
     )
 
@@ -847,9 +910,16 @@ def _identified_cell(learned: dict | None) -> str:
     if not learned:
         return "–"
     return (
-        f"{_pct(learned['median_increase'], '+.1%')} ({learned['converged']} of {learned['draws']}; "
+        f"{_median_cell(learned)} ({learned['converged']} of {learned['draws']}; "
         f"{_pct(learned['on_target'])}; {learned['identification_error']:.1e})"
     )
+
+
+def _median_cell(measured: dict) -> str:
+    """A median increase of draws with its 95 % interval (`floor.median_interval`), e.g. "+13.5% [+9.8, +16.0]"."""
+    low, high = measured.get("median_interval", (float("nan"), float("nan")))
+    interval = f" [{low:+.1%}, {high:+.1%}]".replace("%,", ",") if np.isfinite(low) and np.isfinite(high) else ""
+    return _pct(measured["median_increase"], "+.1%") + interval
 
 
 def _in_words(winners: dict[tuple[str, str], str]) -> list[str]:
@@ -948,29 +1018,14 @@ def main() -> None:
         row["touchdown_foot_speed"] = lqr.touchdown_foot_speed(sols[name])
     with Progress() as progress:
         for name, row in results.items():
-            if not _over_cost_bound(row, sols[name].problem.cost_fn):
-                row.pop("cost_floor", None)  # the LQR meets the bound: no floor needed (a ballscrew polish is slow)
-            elif (row.get("cost_floor") or {}).get("of") != _floor_key(sols[name], args.floor_draws):
-                row["cost_floor"] = cost_floor(sols[name], samples["lqr"], args.floor_draws, progress)
-                atomic_write_text(path, dumps(results, indent=1))
-            if not _needs_known_hopper(row, sols[name].problem.cost_fn):
-                row.pop("known_hopper", None)
-            elif (row.get("known_hopper") or {}).get("of") != known_hopper_key(
-                sols[name], args.floor_draws, known_hopper_options(row, args.hops)
+            for field, needed, key, compute in per_draw_measures(
+                sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
             ):
-                row["known_hopper"] = known_hopper(
-                    sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
-                )
-                atomic_write_text(path, dumps(results, indent=1))
-            if not _needs_known_hopper(row, sols[name].problem.cost_fn):
-                row.pop("identified_hopper", None)
-            elif (row.get("identified_hopper") or {}).get("of") != identified_hopper_key(
-                sols[name], args.floor_draws, known_hopper_options(row, args.hops)
-            ):
-                row["identified_hopper"] = identified_hopper(
-                    sols[name], row, samples["lqr"], args.floor_draws, args.hops, progress
-                )
-                atomic_write_text(path, dumps(results, indent=1))
+                if not needed():
+                    row.pop(field, None)
+                elif (row.get(field) or {}).get("of") != key():
+                    row[field] = compute()
+                    atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(path, dumps(results, indent=1))
     atomic_write_text(args.out / "robustness.md", markdown(results, samples, args.hops))
     print(args.out / "robustness.md")
