@@ -57,3 +57,38 @@ def test_a_recording_is_of_one_hopper_under_the_lqr():
         identify.record(sol, np.zeros(len(batch.PARAMETERS)), batch.StudyOptions(mode="tracking"))
     with pytest.raises(ParameterError, match="one row"):
         identify.record(sol, np.zeros((2, len(batch.PARAMETERS))), LQR)
+
+
+def test_a_sensor_adds_its_own_reproducible_noise_to_the_states_only():
+    """The noise is on the states the fit reads, drawn from the sensor's stream: the same stream gives the same
+    noise, another stream other noise, of about the standard deviation asked on each of position and
+    velocity; the controller's input is left as recorded."""
+    sol = load(OPTIMA / "frictionless-pea-el.json")
+    _, recording = identify.record(sol, np.zeros(len(batch.PARAMETERS)), batch.StudyOptions(mode="lqr", hops=1))
+    sensor = identify.Sensor(position_sd=1e-5, velocity_sd=1e-3)
+    read = sensor.measure(recording)
+    nq = recording.state.shape[1] // 2
+    noise = read.state - recording.state
+    assert np.std(noise[:, :nq]) == pytest.approx(1e-5, rel=0.1)
+    assert np.std(noise[:, nq:]) == pytest.approx(1e-3, rel=0.1)
+    assert np.array_equal(sensor.measure(recording).state, read.state)
+    other = identify.Sensor(1e-5, 1e-3, stream=1).measure(recording)
+    assert not np.allclose(other.state, read.state)
+    assert np.array_equal(read.ctrl, recording.ctrl) and np.array_equal(read.biasprm, recording.biasprm)
+    with pytest.raises(ParameterError, match=">= 0"):
+        identify.Sensor(position_sd=-1e-5, velocity_sd=0.0)
+
+
+def test_the_fit_degrades_with_the_sensors_noise():
+    """Noise on the velocities the chunks end at is noise on the residual: a quiet sensor (1e-5 l0 / time)
+    still finds the errors within 1e-3, a noisy one (1e-2) misses some by more than ten times that."""
+    sol = load(OPTIMA / "knee-sea-el.json")
+    errors = batch.errors_matrix([DRAW])[0]
+    _, recording = identify.record(sol, errors, LQR)
+    span = recording.ctrl.shape[1] * LQR.timestep
+    misses = []
+    for velocity_sd in (1e-5, 1e-2):
+        sensor = identify.Sensor(position_sd=velocity_sd * span, velocity_sd=velocity_sd)
+        found = identify.identify(sol, sensor.measure(recording))
+        misses.append(np.max(np.abs(found.errors - errors)))
+    assert misses[0] < 1e-3 and misses[1] > 1e-2

@@ -14,8 +14,9 @@ are recorded and not only the force), so the hopper's own errors make the residu
 the motion excites; an error that moves no recorded chunk (gear friction of an optimum without a gearbox,
 n_r = 1) is left at 0 and said to be so.
 
-The measurement is the full state without noise, as the study's LQR is given it: what identification
-reaches at its best, not a sensor study.
+The measurement is the full state, as the study's LQR is given it; without noise by default: what
+identification reaches at its best. A `Sensor` adds white noise to the recorded states the fit sees (the
+run itself, and the LQR in it, see the true state), to measure how fast that best degrades.
 """
 
 from __future__ import annotations
@@ -64,6 +65,33 @@ class Identified:
     residual_rms: float
     nominal_rms: float
     iterations: int
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """White normal noise on a recording's states as the fit sees them: standard deviations on every
+    position [l0] and every velocity [l0 / time] (the MuJoCo flight layout's qpos and qvel), drawn from the
+    stream (seed, stream) so that each draw of a study gets noise of its own, the same on every rerun."""
+
+    position_sd: float
+    velocity_sd: float
+    seed: int = 0
+    stream: int = 0
+
+    def __post_init__(self) -> None:
+        if not (self.position_sd >= 0 and self.velocity_sd >= 0):
+            raise ParameterError(
+                f"sensor noise {self.position_sd}, {self.velocity_sd}: standard deviations must be >= 0"
+            )
+
+    def measure(self, recording: Recording) -> Recording:
+        """The recording with its states as this sensor reads them (ctrl and gains are the controller's own)."""
+        rng = np.random.default_rng([self.seed, self.stream])
+        state = np.array(recording.state, dtype=float)
+        nq = state.shape[1] // 2
+        state[:, :nq] += rng.normal(0.0, self.position_sd, state[:, :nq].shape)
+        state[:, nq:] += rng.normal(0.0, self.velocity_sd, state[:, nq:].shape)
+        return replace(recording, state=state)
 
 
 def record(solution: Solution, errors: np.ndarray, options: StudyOptions) -> tuple[Runs, Recording]:

@@ -50,12 +50,17 @@ class IdentifiedHopper:
 
 
 def identified_hopper(
-    solution: Solution, errors: np.ndarray, study: StudyOptions, options: SolverOptions | None = None
+    solution: Solution,
+    errors: np.ndarray,
+    study: StudyOptions,
+    options: SolverOptions | None = None,
+    sensor: identify.Sensor | None = None,
 ) -> IdentifiedHopper:
     """One draw (`errors`: a row on PARAMETERS) identified from LEARN_HOPS hops under the LQR of `study`, then
     run study.hops hops under the LQR along the identified hopper's optimum, from the state of the last learning
     apex. The hopper built is then the re-planned optimum's model with the errors left, (1 + e) / (1 + e_found)
-    - 1 on each parameter, as `batch.perturb` composes relative errors."""
+    - 1 on each parameter, as `batch.perturb` composes relative errors. `sensor`: the noise on the states the
+    identification reads (`identify.Sensor`; None: the exact state)."""
     if study.mode != "lqr":
         raise ParameterError(f"identified_hopper runs the LQR: give StudyOptions(mode='lqr'), not {study.mode!r}")
     t0 = time.perf_counter()
@@ -63,7 +68,7 @@ def identified_hopper(
     learned, recording = identify.record(solution, errors, replace(study, hops=LEARN_HOPS))
     if learned.hops[0] < LEARN_HOPS:
         return IdentifiedHopper(False, math.nan, math.nan, False, 0, time.perf_counter() - t0)
-    found = identify.identify(solution, recording)
+    found = identify.identify(solution, sensor.measure(recording) if sensor else recording)
     fitted = [PARAMETERS.index(name) for name in found.identified]
     miss = float(np.max(np.abs(found.errors[fitted] - errors[fitted])))
     planned = perturbed_optimum(solution, found.errors, options)
@@ -90,8 +95,21 @@ def identified_hoppers(
     options: SolverOptions | None = None,
     progress: Callable[[int, int], None] | None = None,
     jobs: int = 1,
+    sensor: identify.Sensor | None = None,
 ) -> list[IdentifiedHopper]:
     """`identified_hopper` of each row of `errors`, in order, on `jobs` local processes; progress(done, total)
-    after each."""
-    one = partial(identified_hopper, solution, study=study, options=options)
-    return map_local(one, list(errors), jobs, progress)
+    after each. With a `sensor`, row i's noise is drawn from its stream i."""
+    one = partial(_identified_draw, solution, study=study, options=options, sensor=sensor)
+    return map_local(one, list(enumerate(errors)), jobs, progress)
+
+
+def _identified_draw(
+    solution: Solution,
+    draw: tuple[int, np.ndarray],
+    study: StudyOptions,
+    options: SolverOptions | None,
+    sensor: identify.Sensor | None,
+) -> IdentifiedHopper:
+    index, errors = draw
+    own = replace(sensor, stream=index) if sensor else None
+    return identified_hopper(solution, errors, study, options, own)
