@@ -10,7 +10,8 @@ standard deviation [l0 / time] and the position one that moves a chunk's end by 
 (velocity_sd x the update period). The LQR itself sees the true state. Per noise level: the identification's
 miss (median and largest over the draws, of the largest miss per draw), then over the hops after the switch
 the median cost increase per unit of fall energy with its 95 % interval (`floor.median_interval`) and the
-share of draws on target. Exits 1 where a draw's learning or re-plan does not converge.
+share of draws on target; beside them, the study's LQR (not learning) on the same draws. Exits 1 where a
+draw's learning or re-plan does not converge.
 """
 
 from __future__ import annotations
@@ -69,9 +70,16 @@ def level(sol, errors: np.ndarray, study: StudyOptions, velocity_sd: float, prog
     }
 
 
-def table(name: str, rows: list[dict], study: StudyOptions) -> str:
+def unlearned_increase(sol, errors: np.ndarray, study: StudyOptions) -> float:
+    """The median cost increase per unit of fall energy of the same draws under the study's LQR, which does
+    not learn the hopper (`robustness.summary` of one batch)."""
+    return rb.summary(rb.simulate(sol, errors, study), sol, study.hops)["cost_per_energy_increase_median"]
+
+
+def table(name: str, rows: list[dict], study: StudyOptions, unlearned: float) -> str:
     lines = [
-        f"{name}: {rows[0]['draws']} draws, {study.hops} hops after the switch at dt {study.timestep:g}",
+        f"{name}: {rows[0]['draws']} draws, {study.hops} hops after the switch at dt {study.timestep:g}; "
+        f"the study's LQR on the same draws {unlearned:+.1%}",
         "",
         "| velocity noise [l0/time] | converged | miss median / largest | cost increase (95 % interval) | on target |",
         "|---|---|---|---|---|",
@@ -98,7 +106,7 @@ def main() -> int:
     errors = rb.monte_carlo(MONTE_CARLO_SAMPLES, 0, rb.DEFAULT_SPREAD)[: args.draws]
     with Progress() as progress:
         rows = [level(sol, errors, study, sd, progress) for sd in args.velocity_sd]
-    print(table(sol.name, rows, study))
+    print(table(sol.name, rows, study, unlearned_increase(sol, errors, study)))
     return 0 if all(r["converged"] == r["draws"] for r in rows) else 1
 
 
