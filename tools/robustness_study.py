@@ -316,13 +316,8 @@ def known_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: 
     """The first `draws` of the LQR's Monte Carlo under the LQR along each draw's own optimum
     (`floor.known_hopper`: the hopper known), and under the Monte Carlo's LQR (along the optimum's motion) on
     the same draws, so the two medians compare like for like."""
-    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
-    options = known_hopper_options(row, hops)
-    task = progress.add_task(f"{sol.name}: the hopper known", total=len(errors))
     t0 = time.perf_counter()
-    found = floor.known_hoppers(
-        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done), jobs=local_jobs()
-    )
+    errors, options, found = _own_law_draws(sol, row, samples, draws, hops, progress, "known", floor.known_hoppers)
     unknown = rb.summary(rb.simulate(sol, errors, options), sol, hops)
     return {
         "of": known_hopper_key(sol, draws, options),
@@ -330,6 +325,17 @@ def known_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: 
         "unknown_median_increase": unknown["cost_per_energy_increase_median"],
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _own_law_draws(sol, row: dict, samples: int, draws: int, hops: int, progress: Progress, what: str, run) -> tuple:
+    """(errors, options, what `run` found): the first `draws` of the LQR's Monte Carlo, each under an LQR of its
+    own (`run`: `floor.known_hoppers` or `adaptive.identified_hoppers`) at the row's Monte Carlo options, on
+    local processes with a progress bar "the hopper `what`"."""
+    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
+    options = known_hopper_options(row, hops)
+    task = progress.add_task(f"{sol.name}: the hopper {what}", total=len(errors))
+    found = run(sol, errors, options, progress=lambda done, _: progress.update(task, completed=done), jobs=local_jobs())
+    return errors, options, found
 
 
 def _hoppers_summary(found: list, hops: int) -> dict:
@@ -361,12 +367,9 @@ def identified_hopper_key(sol, draws: int, options: rb.StudyOptions) -> list:
 def identified_hopper(sol, row: dict, samples: int, draws: int, hops: int, progress: Progress) -> dict:
     """The first `draws` of the LQR's Monte Carlo identified from their first hops and re-planned
     (`mjhop.studies.adaptive`): the cost a controller that learns the hopper pays after the switch."""
-    errors = rb.monte_carlo(samples, 0, rb.DEFAULT_SPREAD)[:draws]
-    options = known_hopper_options(row, hops)
-    task = progress.add_task(f"{sol.name}: the hopper identified", total=len(errors))
     t0 = time.perf_counter()
-    found = adaptive.identified_hoppers(
-        sol, errors, options, progress=lambda done, _: progress.update(task, completed=done), jobs=local_jobs()
+    _, options, found = _own_law_draws(
+        sol, row, samples, draws, hops, progress, "identified", adaptive.identified_hoppers
     )
     return {
         "of": identified_hopper_key(sol, draws, options),
