@@ -55,19 +55,30 @@ def map_local(
     MuJoCo state is shared; in this process for jobs <= 1); progress(done, total) as each finishes. `fn` and
     the items must pickle (a module-level function, or a `functools.partial` of one) where jobs > 1."""
     out: list = [None] * len(items)
-    if jobs <= 1 or len(items) <= 1:
+    pool = local_pool(min(jobs, len(items)))
+    if pool is None:
         for i, item in enumerate(items):
             out[i] = fn(item)
             if progress:
                 progress(i + 1, len(items))
         return out
-    with cf.ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=mp.get_context("spawn")) as pool:
+    with pool:
         futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         for done, future in enumerate(cf.as_completed(futures), start=1):
             out[futures[future]] = future.result()
             if progress:
                 progress(done, len(items))
     return out
+
+
+def local_pool(jobs: int) -> cf.Executor | None:
+    """A pool of `jobs` local worker processes (None for jobs <= 1: run in this process).
+
+    Workers are spawned (not forked) so no CasADi or MuJoCo state is shared; each builds its solvers once.
+    """
+    if jobs <= 1:
+        return None
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
 
 
 def local_jobs() -> int:

@@ -11,6 +11,7 @@ import typer
 from typer.core import TyperGroup
 
 from mjhop.errors import UserInputError
+from mjhop.executor import local_jobs
 
 try:
     from typer import _click as _click_lib  # the click that Typer runs on: its own copy in newer Typer
@@ -140,11 +141,9 @@ def check_executor(executor: str, address: str | None) -> None:
 
 
 def job_count(jobs: int | None) -> int:
-    import os
-
     if jobs is not None and jobs < 1:
         fail(f"--jobs {jobs}: need at least 1 job")
-    return jobs or max(1, len(os.sched_getaffinity(0)))
+    return jobs or local_jobs()
 
 
 SOLUTIONS_HELP = "solution .json files (each checked whole before any is simulated)"

@@ -4,12 +4,12 @@ progress reported to a callback; results come back in task order."""
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing as mp
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
 
+from mjhop.executor import local_pool
 from mjhop.model.problem import Problem
 from mjhop.model.trajectory import Grid, Trajectory
 from mjhop.ocp.options import SolverOptions
@@ -95,16 +95,6 @@ def runner(pool: cf.Executor | None, progress: Progress | None = None) -> Runner
         return map_tasks(tasks, pool, stage, progress)
 
     return run
-
-
-def local_pool(jobs: int) -> cf.Executor | None:
-    """A pool of `jobs` local worker processes (None for jobs <= 1: run in this process).
-
-    Workers are spawned (not forked) so no CasADi state is shared; each builds its solvers once.
-    """
-    if jobs <= 1:
-        return None
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
 
 
 @contextmanager
