@@ -681,8 +681,8 @@ def _over_cost_bound(row: dict, cost_fn: str) -> bool:
 def cost_verdict(row: dict, cost_fn: str) -> str:
     """Whether the LQR's median cost increase meets its bound and, where not, whether the cost floor (the
     perturbed hoppers' own optima) is above the bound already, so that no controller meets it, and where it is
-    not, what the LQR pays with the hopper known and identified; each median of draws with its 95 % interval,
-    said to hold the bound where it does."""
+    not, what the LQR pays with the hopper known and identified; each median of draws with its 95 % interval
+    and where the bound lies against it (`_interval_words`)."""
     bound = verdicts.ROBUSTNESS[verdicts.cost_increase_key(cost_fn)]
     floor_row = row.get("cost_floor") or {}
     least = floor_row.get("median_increase")
@@ -919,7 +919,7 @@ def _identified_cell(learned: dict | None) -> str:
 
 
 def _median_cell(measured: dict) -> str:
-    """A median increase of draws with its 95 % interval (`floor.median_interval`), e.g. "+13.5% [+9.8, +16.0]"."""
+    """A median increase of draws with its 95 % interval (`floor.median_interval`), e.g. "+13.5% [+9.8, +16.0%]"."""
     low, high = measured.get("median_interval", (float("nan"), float("nan")))
     interval = f" [{low:+.1%}, {high:+.1%}]".replace("%,", ",") if np.isfinite(low) and np.isfinite(high) else ""
     return _pct(measured["median_increase"], "+.1%") + interval
