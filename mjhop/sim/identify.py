@@ -21,13 +21,13 @@ run itself, and the LQR in it, see the true state), to measure how fast that bes
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
 from mujoco import minimize
 
+from mjhop.executor import local_jobs
 from mjhop.model.params import ParameterError
 from mjhop.sim import batch, control
 from mjhop.sim.batch import PARAMETERS, Runs, StudyOptions, simulate
@@ -159,7 +159,7 @@ class _Chunks:
         self.start, self.end_v = recording.state[:-1], recording.state[1:, nq:]
         self.ctrl, self.bias = recording.ctrl, recording.biasprm
         self.span = recording.ctrl.shape[1] * self.model.opt.timestep  # [time] per chunk
-        self.threads = recording.options.threads or max(1, len(os.sched_getaffinity(0)))
+        self.threads = recording.options.threads or local_jobs()
         self.weight = _mass_diagonal(self.model)
 
     def residual(self, names: tuple[str, ...], x: np.ndarray) -> np.ndarray:

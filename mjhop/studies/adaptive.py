@@ -25,8 +25,7 @@ from mjhop.ocp.options import SolverOptions
 from mjhop.sim import control, identify
 from mjhop.sim.batch import PARAMETERS, StudyOptions, simulate
 from mjhop.solution import Solution
-from mjhop.studies.floor import perturbed_optimum
-from mjhop.studies.robustness import summary
+from mjhop.studies.floor import one_run_measures, perturbed_optimum
 
 LEARN_HOPS = 2
 """Hops under the Monte Carlo's LQR whose steps identify the hopper: with the full state measured, two give
@@ -77,15 +76,7 @@ def identified_hopper(
     left = (1.0 + errors) / (1.0 + found.errors) - 1.0
     start = learned.apex_state[0, LEARN_HOPS - 1] - control.reference(planned).x0
     runs = simulate(planned, left[None], study, start[None])
-    measured = summary(runs, solution, study.hops)
-    return IdentifiedHopper(
-        True,
-        miss,
-        measured["cost_per_energy_increase_median"],
-        measured["on_target_fall_steady"] == 1.0,
-        int(runs.hops[0]),
-        time.perf_counter() - t0,
-    )
+    return IdentifiedHopper(True, miss, *one_run_measures(runs, solution, study.hops), time.perf_counter() - t0)
 
 
 def identified_hoppers(

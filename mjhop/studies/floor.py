@@ -31,7 +31,7 @@ from mjhop.model.params import ParameterError
 from mjhop.model.problem import Problem
 from mjhop.ocp.options import SolverOptions
 from mjhop.ocp.solver import finish, polish
-from mjhop.sim.batch import PARAMETERS, StudyOptions, perturbed_params, simulate
+from mjhop.sim.batch import PARAMETERS, Runs, StudyOptions, perturbed_params, simulate
 from mjhop.solution import Solution
 from mjhop.studies.robustness import summary
 
@@ -119,15 +119,17 @@ def known_hopper(
     if found is None:
         return KnownHopper(False, math.nan, math.nan, False, 0, time.perf_counter() - t0)
     runs = simulate(found, np.zeros((1, len(PARAMETERS))), study)
-    measured = summary(runs, solution, study.hops)
     return KnownHopper(
-        True,
-        _increase(found, solution),
-        measured["cost_per_energy_increase_median"],
-        measured["on_target_fall_steady"] == 1.0,
-        int(runs.hops[0]),
-        time.perf_counter() - t0,
+        True, _increase(found, solution), *one_run_measures(runs, solution, study.hops), time.perf_counter() - t0
     )
+
+
+def one_run_measures(runs: Runs, solution: Solution, hops: int) -> tuple[float, bool, int]:
+    """A one-run batch under the LQR measured as the Monte Carlo measures its runs (`robustness.summary`): its
+    cost per hop per unit of fall energy against `solution`'s, minus 1 [-], whether every hop of 3 to `hops`
+    is on target, and how many hops it made."""
+    measured = summary(runs, solution, hops)
+    return measured["cost_per_energy_increase_median"], measured["on_target_fall_steady"] == 1.0, int(runs.hops[0])
 
 
 def floors(
